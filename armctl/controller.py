@@ -109,13 +109,16 @@ class Controller:
         self._q = self.backend.read_positions()
         if self.recorder is not None:
             if self._t0 is None:
-                self._t0 = self.backend.now()
-            self.recorder.write(self.backend.now() - self._t0, self._q, self.backend.read_gripper())
+                self._t0 = self.backend.measured_at
+            self.recorder.write(self.backend.measured_at - self._t0, self._q, self.backend.read_gripper())
         return command
 
     def follow(self, trajectory: Trajectory, *, progress: Progress | None = None,
                settle: bool = True) -> RunReport:
-        """Stream ``trajectory`` (times relative to its first sample) through the gate, one tick per ``dt``.
+        """Stream ``trajectory`` (times relative to its first sample) through the gate, one sample per tick of
+        ``dt``. A tick that comes late (a busy machine) sends the next sample, not the one then due: the stream
+        pauses and the plan's path is kept, rather than the arm chasing a plan ahead of it (no catch-up within
+        the acceleration limits could avoid overshooting a plan that already brakes at them).
 
         Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
         once (the backend sends nothing more after a fault).
@@ -213,7 +216,7 @@ class Controller:
             # the recorder's own row count: a Ctrl-C between writing a row and counting it cannot lose one
             while duration is None or (recorder.count - first) * self.dt <= duration + 1e-9:
                 self._q = self.backend.read_positions()
-                recorder.write(self.backend.now() - start, self._q, self.backend.read_gripper())
+                recorder.write(self.backend.measured_at - start, self._q, self.backend.read_gripper())
                 if progress is not None and duration:
                     progress(min(1.0, (recorder.count - first) * self.dt / duration))
                 self.backend.wait(self.dt)

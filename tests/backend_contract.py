@@ -108,6 +108,14 @@ class BackendContract:
         q[:] = 123.0  # a copy: scribbling on it changes nothing
         assert not np.allclose(backend.read_positions(), 123.0)
 
+    def test_a_read_says_when_it_was_sampled(self, backend: Backend) -> None:
+        for _ in range(3):
+            backend.wait(0.02)
+            before = backend.now()
+            backend.read_positions()
+            after = backend.now()
+            assert before <= backend.measured_at <= after  # on the backend's own clock, within the read
+
     def test_clock_advances_by_wait(self, backend: Backend) -> None:
         t0 = backend.now()
         backend.wait(0.1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,10 +14,11 @@ from hypothesis import strategies as st
 
 import armctl
 from armctl.backends.mujoco import MujocoBackend
-from armctl.controller import Controller, Interrupted
+from armctl.controller import Controller, Interrupted, RunReport
 from armctl.errors import PlanningError, TrajectoryError
 from armctl.limits import GatedCommand
-from armctl.trajectory import Trajectory
+from armctl.planning import joint_move
+from armctl.trajectory import Trajectory, TrajectoryWriter, read_trajectory
 
 from .conftest import load
 
@@ -128,3 +130,61 @@ def test_a_margin_keeps_plans_and_commands_inside_the_limits() -> None:
         assert report.limited_ticks == 0
         Q = np.array([c.q for c in backend.sent])
         assert np.all(Q >= arm.lower + margin - 1e-12) and np.all(Q <= arm.upper - margin + 1e-12)
+
+
+class StallingBackend(MujocoBackend):
+    """The twin, with the controller's process stalled for ``stall`` s right after its ``at``-th read (descheduled
+    by a busy machine, say): the arm moves on meanwhile, the samples already read are from before the stall."""
+
+    def __init__(self, arm: armctl.Arm, at: int | None = None, stall: float = 0.0) -> None:
+        super().__init__(arm)
+        self.at, self.stall, self.reads = at, stall, 0
+        self.sent: list[GatedCommand] = []
+
+    def command_positions(self, command: GatedCommand) -> None:
+        self.sent.append(command)
+        super().command_positions(command)
+
+    def read_positions(self) -> np.ndarray:
+        q = super().read_positions()
+        self.reads += 1
+        if self.reads == self.at:
+            MujocoBackend.wait(self, self.stall)
+        return q
+
+
+def _recorded_move(tmp_path: Path, at: int | None, stall: float = 0.0) -> tuple[Trajectory, RunReport, StallingBackend]:
+    """A 1.2 s joint move of the OM-X on the twin, recorded, with the loop stalled after read ``at`` (or never)."""
+    arm = load("open_manipulator_x")
+    goal = np.clip(arm.home + np.radians([70, 20, -20, 30]), arm.lower, arm.upper)
+    out = tmp_path / f"rec{at}-{stall}.csv"
+    with StallingBackend(arm, at, stall) as backend, TrajectoryWriter(out, arm) as recorder:
+        controller = Controller(backend, recorder=recorder)
+        report = controller.follow(joint_move(arm, controller.q, goal, dt=controller.dt), settle=False)
+        for _ in range(60):  # and hold the goal a while
+            controller.tick(goal)
+    return read_trajectory(out, arm), report, backend
+
+
+STALL = 0.036  # s: a whole number of physics steps, so the twin's clock shows it exactly
+
+
+def test_a_sample_is_stamped_when_it_was_measured_not_when_the_loop_got_to_it(tmp_path: Path) -> None:
+    reference, _, _ = _recorded_move(tmp_path, None)
+    stall_at = 40  # the read of tick 39 (the first read is the controller's own, at start)
+    stalled, _, _ = _recorded_move(tmp_path, stall_at, STALL)
+    k = stall_at - 2  # that sample's row (rows start at tick 1)
+    # lockstep physics is deterministic: up to and including the stalled sample, both runs are the same motion
+    assert np.array_equal(stalled.q[:k + 1], reference.q[:k + 1])
+    assert np.allclose(stalled.t[:k + 1], reference.t[:k + 1], atol=1e-9)
+    assert stalled.t[k + 1] - stalled.t[k] > 0.01 + STALL - 0.002  # the gap comes after it
+
+
+def test_a_stalled_loop_pauses_the_plan_instead_of_chasing_it(tmp_path: Path) -> None:
+    reference, ref_report, _ = _recorded_move(tmp_path, None)
+    for stall in (STALL, 0.5):
+        stalled, report, backend = _recorded_move(tmp_path, 40, stall)
+        # every sample is sent, in order, unchanged: the rest of the motion is late by the stall, on the same path
+        assert np.array_equal(np.array(report.commanded), np.array(ref_report.commanded))
+        assert report.limited_ticks == 0
+        assert stalled.t[-1] == pytest.approx(reference.t[-1] + stall, abs=0.003)

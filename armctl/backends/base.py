@@ -36,7 +36,16 @@ class Backend(ABC):
 
     @abstractmethod
     def read_positions(self) -> NDArray[np.float64]:
-        """Measured joint positions (n,) rad."""
+        """Measured joint positions (n,) rad; :attr:`measured_at` says when they were sampled."""
+
+    _measured_at: float = 0.0
+
+    @property
+    def measured_at(self) -> float:
+        """The backend's clock (s, as :meth:`now`) when the joints last returned by :meth:`read_positions` were
+        sampled: for servos, when the read went out (they sample on receipt), not when the answer was taken in,
+        so that a process held up between the two still stamps its samples right."""
+        return self._measured_at
 
     @abstractmethod
     def command_positions(self, command: GatedCommand) -> None:

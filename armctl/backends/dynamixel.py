@@ -233,8 +233,10 @@ class DynamixelBackend(Backend):
     # ------------------------------------------------------------------------------------------ protocol
 
     def read_positions(self) -> NDArray[np.float64]:
-        """Joint positions (n,) rad: one Sync Read of every servo."""
-        return self._read()[0]
+        """Joint positions (n,) rad: one Sync Read of every servo (:attr:`measured_at`: when it went out)."""
+        q = self._read()[0]
+        self._measured_at = self.link.sync_read_sent - self._t0
+        return q
 
     def read_gripper(self) -> float | None:
         """Gripper servo angle in rad, or None when the arm has no gripper servo. It comes from the same Sync Read

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import errno
 import os
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,6 +164,7 @@ class Link:
         self.ph = PacketHandler(2.0)
         self.port = _ExclusivePortHandler(port)
         self.retried = 0  # transactions that needed more than one attempt
+        self.sync_read_sent = 0.0  # time.monotonic() when the last Sync Read's (last attempt's) request went out
 
     # ------------------------------------------------------------------------------------------------ port
 
@@ -325,6 +327,7 @@ class Link:
         self._prepare()
         result = COMM_SUCCESS
         for _ in self._attempts():
+            self.sync_read_sent = time.monotonic()
             try:
                 result = reader.txRxPacket()
             except _PORT_ERRORS as exc:

@@ -139,8 +139,10 @@ class MujocoBackend(Backend):
     # ---------------------------------------------------------------------------------------- protocol
 
     def read_positions(self) -> NDArray[np.float64]:
-        """Joint positions (n,) rad."""
-        return self._live()[1].qpos[self._qadr].copy()
+        """Joint positions (n,) rad, at simulated time :attr:`measured_at`."""
+        data = self._live()[1]
+        self._measured_at = float(data.time)
+        return data.qpos[self._qadr].copy()
 
     def read_velocities(self) -> NDArray[np.float64]:
         """Joint velocities (n,) rad/s."""
