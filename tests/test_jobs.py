@@ -90,15 +90,35 @@ def test_relative_jog_in_the_tool_frame() -> None:
     assert np.linalg.norm(np.array(data["xyz"]) - expected) < 1e-3
 
 
-def _align(recorded: Trajectory, replayed: Trajectory) -> np.ndarray:
-    """Per-sample joint error (rad) of ``replayed`` against ``recorded`` at the time shift that fits best."""
+def _align(recorded: Trajectory, replayed: Trajectory, resolution: float = 0.001) -> np.ndarray:
+    """Per-sample joint error (rad) of ``replayed`` against ``recorded`` at the time shift that fits best.
+
+    The shift is the approach plus the loop's latency, which need not be a whole number of ticks (samples are
+    stamped when they are read), so it is searched at ``resolution`` s: on a 10 ms grid a joint moving at
+    80 deg/s could show up to 0.4 deg of pure misalignment."""
     best = None
-    for shift in np.arange(0.0, replayed.t[-1] - recorded.duration + 1e-9, 0.01):
-        err = np.array([np.abs(replayed.sample(t + shift)[0] - q).max() for t, q in zip(recorded.t, recorded.q)])
+    for shift in np.arange(0.0, replayed.t[-1] - recorded.duration + 1e-9, resolution):
+        at = recorded.t + shift
+        q = np.column_stack([np.interp(at, replayed.t, replayed.q[:, j]) for j in range(replayed.q.shape[1])])
+        err = np.abs(q - recorded.q).max(axis=1)
         if best is None or err.max() < best.max():
             best = err
     assert best is not None
     return best
+
+
+def test_align_finds_a_shift_between_ticks() -> None:
+    """The comparison itself: a copy delayed by 2.1234 s (not a whole number of 10 ms ticks) aligns to within the
+    search resolution (1 ms at up to 2 rad/s: 1e-3 rad), where a tick-sized grid would leave 3.4 ms of it."""
+    def motion(t: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.sin(2.0 * t), np.cos(1.3 * t)])
+
+    t = np.arange(0.0, 3.0, 0.01)
+    recorded = Trajectory(t, motion(t))
+    later = np.arange(0.0, 6.0, 0.01)
+    replayed = Trajectory(later, motion(later - 2.1234))
+    assert _align(recorded, replayed).max() < 1.5e-3
+    assert _align(recorded, replayed, resolution=0.01).max() > 5e-3  # what a tick-sized grid would have reported
 
 
 def test_record_then_replay_round_trip_on_the_twin(tmp_path: Path) -> None:
