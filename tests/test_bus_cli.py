@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -170,3 +171,34 @@ def test_bus_benchmark_reports_the_wire_arithmetic_and_armctl_share():
     text = format_bus([report])
     assert "open_manipulator_x" in text and "sw / wire [%]" in text
     json.dumps(report)
+
+
+def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fed(sim_bus):
+    """``armctl sim-bus`` stopped for 150 ms (SIGSTOP: a machine too busy to schedule it) while armctl keeps
+    sending goals every 10 ms: those goals were sent in time, so a real servo would have taken them; the
+    emulator must not fire the Bus Watchdog on a silence it did not see."""
+    arm = load("open_manipulator_x")
+    port, process = sim_bus(OMX, "--physics", "profile")
+    with DynamixelBackend(arm, port=port, calibration_file=False) as backend:
+        gate = SafetyGate(arm, 0.01)
+        gate.reset(backend.read_positions())
+        for _ in range(20):
+            backend.command_positions(gate(arm.home))
+            backend.wait(0.01)
+            backend.read_positions()
+        process.send_signal(signal.SIGSTOP)
+        try:
+            for _ in range(15):  # Sync Writes only (no answer expected), into the pty's buffer
+                backend.command_positions(gate(arm.home))
+                time.sleep(0.01)
+        finally:
+            process.send_signal(signal.SIGCONT)
+        goal = arm.home + np.radians([10, 5, -5, 5])
+        for _ in range(150):
+            backend.command_positions(gate(goal))
+            backend.wait(0.01)
+        # the joints' servos were sent a goal every 10 ms throughout (the gripper's only its reads)
+        joints = [c.servo_id for c in backend.servo_map.channels if c.index < arm.n]
+        assert [backend.link.read(i, 98, 1)[0][0] for i in joints] == [5] * len(joints)  # none fired
+        assert np.abs(backend.read_positions() - goal).max() < math.radians(1.0)
+        assert backend.watchdog_rearms == 0

@@ -7,6 +7,7 @@ See :mod:`armctl.virtual_bus` for what the emulated servos do; the instructions 
 from __future__ import annotations
 
 import os
+import select
 import selectors
 import threading
 import time
@@ -77,6 +78,10 @@ class VirtualBus:
         self._closed = False
         self.port_closed = False
         self.thread_error: BaseException | None = None  # first exception raised while serving, if any
+        # While an instruction is processed: the time up to which the answering thread saw the port silent.
+        # The instruction arrived after it, but exactly when is unknown if the thread was not scheduled for a
+        # while; a Bus Watchdog fires only on a silence that was seen (see VirtualServo.update).
+        self.silence_seen_until: float | None = None
 
     # ----- construction from an arm description -------------------------------------------------------
     # >>> from_arm: the attribute names used here (joints[i].servo.id/.model/.zero_tick/.direction/
@@ -257,7 +262,12 @@ class VirtualBus:
         sel.register(self._master_fd, selectors.EVENT_READ)
         sel.register(self._wake_r, selectors.EVENT_READ)
         try:
+            looked = time.monotonic()
             while not self._stopping.is_set():
+                # with nothing waiting in the port, the bus has seen silence up to here, and no further,
+                # whatever comes in while this thread waits (or is not scheduled, on a busy machine)
+                if not self._input_pending():
+                    looked = time.monotonic()
                 events = sel.select(self._next_timeout())
                 for key, _ in events:
                     if key.fd == self._wake_r:
@@ -269,11 +279,14 @@ class VirtualBus:
                         continue
                     t_rx = time.monotonic()
                     for packet in self._parser.feed(chunk):
+                        self.silence_seen_until = looked
                         try:
                             replies = self._process(packet, t_rx)
                         except Exception as exc:  # an emulator bug: keep serving, report it
                             self.thread_error = self.thread_error or exc
                             replies = []
+                        finally:
+                            self.silence_seen_until = None
                         if replies:
                             self._send(replies, t_rx, len(packet.raw))
                         if self._stopping.is_set():
@@ -292,13 +305,23 @@ class VirtualBus:
         return max(0.0, min(0.25, min(deadlines) - time.monotonic() + 0.0005))
 
     def _tick(self) -> None:
-        """Fire due Bus Watchdogs even when nobody looks at those servos."""
+        """Fire due Bus Watchdogs even when nobody looks at those servos — unless an instruction is waiting
+        unread: after the process was not scheduled for a while, a wait can end "timed out" with data pending,
+        which came in before now and is to be taken first."""
         now = time.monotonic()
         with self._lock:
-            for s in self._servos:
-                deadline = s._watchdog_deadline()
-                if deadline is not None and deadline <= now:
-                    s.update(now)
+            due = [s for s in self._servos if (d := s._watchdog_deadline()) is not None and d <= now]
+        if not due or self._input_pending():
+            return
+        with self._lock:
+            for s in due:
+                s.update(now)
+
+    def _input_pending(self) -> bool:
+        try:
+            return bool(select.select([self._master_fd], [], [], 0.0)[0])
+        except (OSError, ValueError):
+            return False
 
     def _byte_time(self) -> float:
         return 10.0 / self.baudrate

@@ -206,11 +206,15 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
     # ----- time: Bus Watchdog, motion, the read-only items
 
     def update(self, now: float) -> None:
-        """Advance the servo to ``now``: watchdog deadline first, then motion."""
+        """Advance the servo to ``now``: watchdog deadline first, then motion. While the bus processes an
+        instruction, the watchdog fires only if its deadline passed before the silence the bus saw ended (the
+        instruction may have been waiting in the port, unread, while the emulator was not scheduled: a real
+        servo would have taken it at once)."""
         if now <= self._t:
             return
         deadline = self._watchdog_deadline()
-        if deadline is not None and deadline <= now:
+        seen = self._bus.silence_seen_until
+        if deadline is not None and deadline <= (now if seen is None else min(now, seen)):
             self._advance(max(deadline, self._t))
             self._watchdog_fire(max(deadline, self._t))
         self._advance(now)
