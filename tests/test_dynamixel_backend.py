@@ -605,3 +605,23 @@ def test_profile_units_never_mean_unlimited():
     assert profile_units(math.pi, 4 * math.pi) == (131, 34)  # 30 rpm / 0.229 rpm; 7200 rpm² / 214.577 rpm²
     assert profile_units(1e-6, 1e-6) == (1, 1)
     assert ctd.BUS_WATCHDOG_UNIT_MS == 20
+
+
+def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
+    """The process held up between its silence check and the Sync Write (a busy machine): the servos' watchdogs
+    fired and refused that goal. The backend must find out from the send time, not from the check before it."""
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    drive(backend, arm.home, 0.2)  # at rest, watchdogs fed
+    send = backend.link.sync_write
+    stalls = iter([0.25])
+
+    def late_send(writer):
+        delay = next(stalls, 0.0)
+        time.sleep(delay)
+        send(writer)
+
+    monkeypatch.setattr(backend.link, "sync_write", late_send)
+    drive(backend, arm.home + 0.1, 0.5)  # the first of these goals is refused; the backend re-arms and resends
+    assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert np.abs(backend.read_positions() - (arm.home + 0.1)).max() < math.radians(1.0)

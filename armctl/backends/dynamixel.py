@@ -266,7 +266,14 @@ class DynamixelBackend(Backend):
         self._fresh = None
         with self._io():
             self._check_watchdog_gap()
+            checked, accepted = self._last_io, dict(self._last_goal)
             self._sync_write_goal(ids, ticks)
+            # held up between that check and the send (a busy machine)? then the servos may have stopped
+            # themselves and refused this goal: look, and send it again once they are armed again
+            silence = self.link.sync_write_sent - checked
+            if self._watchdog_units and self._torque and silence > 0.5 * self.watchdog:
+                if self._rearm_after(silence, accepted):
+                    self._sync_write_goal(ids, ticks)
 
     def set_torque(self, on: bool) -> None:
         """Torque on (goal := present first, so nothing jumps) or off (limp), every servo at once, confirmed."""
@@ -440,17 +447,21 @@ class DynamixelBackend(Backend):
         if not self._watchdog_units or not self._torque:
             return
         silence = time.monotonic() - self._last_io
-        if silence <= 0.5 * self.watchdog:
-            return
+        if silence > 0.5 * self.watchdog:
+            self._rearm_after(silence, self._last_goal)
+
+    def _rearm_after(self, silence: float, last_goal: dict[int, int]) -> bool:
+        """After ``silence`` s without an instruction: re-arm the servos whose Bus Watchdog fired if each stopped
+        within tolerance of ``last_goal`` (its last goal taken), else a fault. True if any had fired."""
         start = self.regs.address(Item.BUS_WATCHDOG)
         reader = self.link.sync_reader(start, 1, self.servo_map.ids)
         fired = [i for i, (data, _) in self.link.sync_read(reader, what="Bus Watchdog").items()
                  if self.regs.decode(data, start, Item.BUS_WATCHDOG) == ctd.BUS_WATCHDOG_ERROR]
         if not fired:
-            return
+            return False
         present = dict(zip(self.servo_map.ids, self._present_ticks().tolist()))
-        moving = [i for i in fired if i in self._last_goal and abs(
-            self.servo_map.channel(i).to_rad(present[i]) - self.servo_map.channel(i).to_rad(self._last_goal[i]))
+        moving = [i for i in fired if i in last_goal and abs(
+            self.servo_map.channel(i).to_rad(present[i]) - self.servo_map.channel(i).to_rad(last_goal[i]))
             > WATCHDOG_REARM_TOLERANCE]
         if moving:
             c = self.servo_map.channel(moving[0])
@@ -463,6 +474,7 @@ class DynamixelBackend(Backend):
             self._write(servo_id, Item.BUS_WATCHDOG, self._watchdog_units)
             self._last_goal[servo_id] = present[servo_id]
         self.watchdog_rearms += 1
+        return True
 
     def _sync_write_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]) -> None:
         self.link.sync_write(self._encode_goal(ids, ticks))

@@ -165,6 +165,7 @@ class Link:
         self.port = _ExclusivePortHandler(port)
         self.retried = 0  # transactions that needed more than one attempt
         self.sync_read_sent = 0.0  # time.monotonic() when the last Sync Read's (last attempt's) request went out
+        self.sync_write_sent = 0.0  # ... and the last Sync Write
 
     # ------------------------------------------------------------------------------------------------ port
 
@@ -346,6 +347,7 @@ class Link:
     def sync_write(self, writer: GroupSyncWrite) -> None:
         """Send one Sync Write (no answer comes back)."""
         self._prepare()
+        self.sync_write_sent = time.monotonic()
         try:
             result = writer.txPacket()
         except _PORT_ERRORS as exc:
