@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -102,3 +103,30 @@ def test_a_servo_fault_during_replay_stops_the_stream(tmp_path: Path) -> None:
     assert proc.returncode == 1, stderr
     assert "Traceback" not in stderr and "overload" in stderr.lower() and str(goal) in stderr
     assert writes_after == []  # nothing more was sent to the arm once the fault was seen
+
+
+def test_a_replay_the_arm_did_not_follow_exits_1(tmp_path: Path) -> None:
+    """joint1 jammed (something holds it at its start; no servo error): the stream ran, the arm did not."""
+    arm = load(NAME)
+    t = np.arange(0, 1.5, 0.02)
+    q = np.clip(arm.home + 0.3 * np.sin(np.pi * t / 3.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]),
+                arm.lower, arm.upper)
+    src = tmp_path / "move.csv"
+    write_trajectory(src, arm, Trajectory(t, q), rate_hz=50)
+    with VirtualBus.from_arm(arm) as bus:
+        jammed = threading.Event()
+
+        def hold() -> None:
+            while not jammed.is_set():
+                bus.set_present_position_tick(arm.joints[0].servo.id, arm.joints[0].servo.zero_tick)
+                time.sleep(0.002)
+
+        holder = threading.Thread(target=hold, daemon=True)
+        holder.start()
+        try:
+            result = on_bus(bus.port, "replay", CONFIG, str(src))
+        finally:
+            jammed.set()
+            holder.join()
+    assert_clean_error(result, 1, "did not follow")
+    assert "joint1" in result.stderr

@@ -24,6 +24,7 @@ from .common import UsageError, add_config_argument, add_json_flag, arm_from, pr
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
+REPLAY_END_TOLERANCE = math.radians(0.5)  # rad: a replay succeeded if every joint ended this close to the last sample
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -267,11 +268,20 @@ def run_replay(args: argparse.Namespace) -> int:
             return 130
         bar.done()
         q = controller.q
+    # the arm, not the stream, says whether the replay happened: a jammed or stopped joint ends elsewhere
+    miss = np.abs(q - trajectory.q[-1])
+    success = bool(miss.max() <= REPLAY_END_TOLERANCE)
     if args.json:
-        print_json({**_pose_json(arm, q), "samples": len(trajectory), "ticks": len(report.t), "success": True})
+        print_json({**_pose_json(arm, q), "samples": len(trajectory), "ticks": len(report.t), "success": success,
+                    "end_error_deg": math.degrees(float(miss.max()))})
     else:
         print(f"replayed {len(trajectory)} samples ({trajectory.duration / speed:.2f} s) from {args.file}")
         print(_describe(arm, q))
+    if not success:
+        j = int(np.argmax(miss))
+        print(f"armctl replay: the arm did not follow: {arm.joint_names[j]} ended {math.degrees(miss[j]):.1f} deg "
+              f"from the last sample (tolerance {math.degrees(REPLAY_END_TOLERANCE):.1f} deg)", file=sys.stderr)
+        return 1
     return 0
 
 
