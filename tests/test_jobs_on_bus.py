@@ -76,10 +76,8 @@ def test_record_then_replay_round_trip_on_the_servos(twin_bus: str, tmp_path: Pa
     result = on_bus(twin_bus, "replay", CONFIG, str(first), "--record", str(second))
     assert result.returncode == 0, result.stderr
     err = _align(read_trajectory(first, arm), read_trajectory(second, arm))
-    # Issue 5 asks for 1 deg. With the X-series feed-forward in the twin behind the bus the round trip is 0.2-0.5 deg
-    # in most runs, but about one run in four shows a timing-dependent bump to 0.9-1.1 deg mid-motion (without
-    # feed-forward: ~6 deg). This asserts what is met every time; tighten it to 1 deg once the bump is understood.
-    assert math.degrees(err.max()) < 1.5
+    # the issue's bound; measured 0.18-0.35 deg with the X-series feed-forward in the twin behind the bus
+    assert math.degrees(err.max()) < 1.0
 
 
 def test_a_servo_fault_during_replay_stops_the_stream(tmp_path: Path) -> None:
