@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .limits import GatedCommand, SafetyGate
 from .planning import joint_move, line_move, solve_goal
-from .trajectory import Trajectory, TrajectoryWriter, check_limits
+from .trajectory import Trajectory, TrajectoryWriter, check_limits, limit_usage
 
 from .arm import Arm
 
@@ -29,6 +29,10 @@ if TYPE_CHECKING:
 __all__ = ["Controller", "RunReport", "Interrupted", "APPROACH_SPEED"]
 
 APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's first sample
+# After a late tick a stream catches up with its own clock by playing faster — at most this many times as fast,
+# and only as far as the plan's speed and acceleration leave room under the limits — its rate changing by at
+# most CATCH_UP_RAMP per tick (so the change of rate adds little acceleration of its own).
+MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
 Progress = Callable[[float], None]
 
 
@@ -116,24 +120,42 @@ class Controller:
     def follow(self, trajectory: Trajectory, *, progress: Progress | None = None,
                settle: bool = True) -> RunReport:
         """Stream ``trajectory`` (times relative to its first sample) through the gate, one sample per tick of
-        ``dt``. A tick that comes late (a busy machine) sends the next sample, not the one then due: the stream
-        pauses and the plan's path is kept, rather than the arm chasing a plan ahead of it (no catch-up within
-        the acceleration limits could avoid overshooting a plan that already brakes at them).
+        ``dt``, on its own clock. A tick that comes late (a busy machine) sends the next sample, not the one then
+        due — skipping ahead would make the arm chase a plan ahead of it, overshooting one that already brakes at
+        the limits — and the stream then catches up by playing faster, within the room the plan leaves under the
+        speed and acceleration limits (see :data:`MAX_CATCH_UP`); with no room it stays late, on the same path.
 
         Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
         once (the backend sends nothing more after a fault).
         """
         report = RunReport([], [], [])
-        t0 = trajectory.t[0]
-        steps = max(1, int(math.ceil(trajectory.duration / self.dt - 1e-9)))
+        t0, duration, dt = trajectory.t[0], trajectory.duration, self.dt
+        usage = limit_usage(self.plan_arm, trajectory) if len(trajectory) > 2 else 1.0
+        fastest = min(MAX_CATCH_UP, 1.0 / usage) if usage > 0 else MAX_CATCH_UP
+        fastest = max(1.0, fastest - CATCH_UP_RAMP)  # the rate's own ramp adds a little acceleration
+        tau, rate, origin = 0.0, 1.0, self.backend.now()  # plan time (s) sent, its rate, the stream's start
+        on_time = 0.0  # how far behind the plan a tick normally starts (the read-back's time): not lateness
         try:
-            for k in range(1, steps + 1):
-                q, g = trajectory.sample(t0 + k * self.dt)
-                self._log(report, self.tick(q, g), k * self.dt)
+            while True:
+                # the sample for plan time tau is due at origin + tau - dt (one tick ahead of the arm)
+                behind = (self.backend.now() - origin) - tau
+                if rate == 1.0:
+                    on_time = min(on_time, behind) if report.t else behind
+                # keep playing faster while more is left to make up than slowing back down will still gain
+                lag, surplus = behind - on_time, rate - 1.0
+                late = lag > 0.5 * dt and lag > (surplus * surplus / (2.0 * CATCH_UP_RAMP) + surplus) * dt
+                rate += min(max((fastest if late else 1.0) - rate, -CATCH_UP_RAMP), CATCH_UP_RAMP)
+                if abs(rate - 1.0) < 1e-9:
+                    rate = 1.0
+                tau = min(tau + rate * dt, duration)
+                q, g = trajectory.sample(t0 + tau)
+                self._log(report, self.tick(q, g), tau)
                 if progress is not None:
-                    progress(k / steps)
+                    progress(tau / duration if duration > 0 else 1.0)
+                if tau >= duration:
+                    break
             if settle:
-                self._settle(trajectory.q[-1], report, steps * self.dt)
+                self._settle(trajectory.q[-1], report, tau)
         except KeyboardInterrupt:
             self.stop()
             raise Interrupted(report) from None

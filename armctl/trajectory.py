@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from .arm import Arm
 
 __all__ = ["Trajectory", "TrajectoryWriter", "read_trajectory", "write_trajectory", "check_limits", "retime",
+           "limit_usage",
            "retime_factor", "ACCEL_WINDOW", "LIMIT_TOLERANCE"]
 
 # A recorded sample this far (rad) beyond a limit — about 3 encoder ticks, a servo or the twin pressing on its
@@ -302,11 +303,18 @@ def check_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajectory"
     raise TrajectoryError(f"{source}: too fast: {what}; --retime would slow it {factor:.2f}×")
 
 
-def retime_factor(arm: Arm, trajectory: Trajectory) -> float:
-    """How many times slower ``trajectory`` must play to respect every speed and acceleration limit (≥ 1)."""
+def limit_usage(arm: Arm, trajectory: Trajectory) -> float:
+    """The time scale at which ``trajectory`` would just touch a speed or acceleration limit: the largest of
+    |velocity| / limit and √(|acceleration| / limit) over every sample and joint (0 for a still trajectory;
+    above 1: too fast; 0.5: it could play twice as fast)."""
     v = np.abs(trajectory.velocities()) / arm.max_velocity
     a = np.abs(trajectory.accelerations()) / arm.max_acceleration
-    return float(max(1.0, v.max() if v.size else 0.0, math.sqrt(a.max()) if a.size else 0.0))
+    return float(max(v.max() if v.size else 0.0, math.sqrt(a.max()) if a.size else 0.0))
+
+
+def retime_factor(arm: Arm, trajectory: Trajectory) -> float:
+    """How many times slower ``trajectory`` must play to respect every speed and acceleration limit (≥ 1)."""
+    return max(1.0, limit_usage(arm, trajectory))
 
 
 def retime(arm: Arm, trajectory: Trajectory, margin: float = 1.02) -> Trajectory:

@@ -153,14 +153,17 @@ class StallingBackend(MujocoBackend):
         return q
 
 
-def _recorded_move(tmp_path: Path, at: int | None, stall: float = 0.0) -> tuple[Trajectory, RunReport, StallingBackend]:
-    """A 1.2 s joint move of the OM-X on the twin, recorded, with the loop stalled after read ``at`` (or never)."""
+def _recorded_move(tmp_path: Path, at: int | None, stall: float = 0.0, speed: float = 1.0,
+                   ) -> tuple[Trajectory, RunReport, StallingBackend]:
+    """A joint move of the OM-X on the twin at ``speed`` × its limits, recorded, with the loop stalled after
+    read ``at`` (or never)."""
     arm = load("open_manipulator_x")
     goal = np.clip(arm.home + np.radians([70, 20, -20, 30]), arm.lower, arm.upper)
-    out = tmp_path / f"rec{at}-{stall}.csv"
+    out = tmp_path / f"rec{at}-{stall}-{speed}.csv"
     with StallingBackend(arm, at, stall) as backend, TrajectoryWriter(out, arm) as recorder:
         controller = Controller(backend, recorder=recorder)
-        report = controller.follow(joint_move(arm, controller.q, goal, dt=controller.dt), settle=False)
+        plan = joint_move(arm, controller.q, goal, dt=controller.dt, speed=speed)
+        report = controller.follow(plan, settle=False)
         for _ in range(60):  # and hold the goal a while
             controller.tick(goal)
     return read_trajectory(out, arm), report, backend
@@ -180,11 +183,26 @@ def test_a_sample_is_stamped_when_it_was_measured_not_when_the_loop_got_to_it(tm
     assert stalled.t[k + 1] - stalled.t[k] > 0.01 + STALL - 0.002  # the gap comes after it
 
 
-def test_a_stalled_loop_pauses_the_plan_instead_of_chasing_it(tmp_path: Path) -> None:
-    reference, ref_report, _ = _recorded_move(tmp_path, None)
+def test_after_a_stall_the_stream_catches_up_within_the_limits(tmp_path: Path) -> None:
+    reference, ref_report, _ = _recorded_move(tmp_path, None, speed=0.5)
+    stalled, report, backend = _recorded_move(tmp_path, 40, STALL, speed=0.5)
+    # a plan at half the limits has room to play faster: it is back on its own clock well before the end...
+    assert report.limited_ticks == 0 and ref_report.limited_ticks == 0  # ...by what the gate passes unchanged
+    assert stalled.t[-1] == pytest.approx(reference.t[-1], abs=0.011)
+    late = stalled.t > stalled.t[40] + 0.6  # measured: back within 0.1 deg of the unstalled run 0.55 s after
+    ref_q = np.column_stack([np.interp(stalled.t[late], reference.t, reference.q[:, j]) for j in range(4)])
+    assert np.abs(stalled.q[late] - ref_q).max() < math.radians(0.1)
+    _assert_commands_within_limits(backend.arm, backend.sent, 0.01)
+
+
+@pytest.mark.parametrize("speed", [1.0, 0.5])
+def test_a_stall_never_makes_the_arm_chase_or_overshoot_its_plan(tmp_path: Path, speed: float) -> None:
+    _, ref_report, _ = _recorded_move(tmp_path, None, speed=speed)
     for stall in (STALL, 0.5):
-        stalled, report, backend = _recorded_move(tmp_path, 40, stall)
-        # every sample is sent, in order, unchanged: the rest of the motion is late by the stall, on the same path
-        assert np.array_equal(np.array(report.commanded), np.array(ref_report.commanded))
-        assert report.limited_ticks == 0
-        assert stalled.t[-1] == pytest.approx(reference.t[-1] + stall, abs=0.003)
+        _, report, backend = _recorded_move(tmp_path, 40, stall, speed=speed)
+        assert report.limited_ticks == 0  # every command is the plan's own sample: on the path, within limits
+        Q, R = np.array(report.commanded), np.array(ref_report.commanded)
+        lo, hi = R.min(axis=0), R.max(axis=0)
+        assert np.all(Q >= lo - 1e-12) and np.all(Q <= hi + 1e-12)  # a monotonic move stays monotonic
+        assert np.all(np.diff(Q, axis=0) * np.sign(R[-1] - R[0]) >= -1e-12)
+        _assert_commands_within_limits(backend.arm, backend.sent, 0.01)
