@@ -9,8 +9,10 @@ limp arm does), Present Position reads the simulated joint. Ticks follow the con
 Threading: a background thread steps the physics in real time (in chunks of at most ``max_chunk`` steps). The
 bus calls the hook methods with its own lock held, so each of them only takes this object's lock, which the
 stepping thread holds for one chunk (well under a millisecond) and never while it waits for anything else: no
-deadlock, and replies are never held up by physics. If the machine cannot keep up (more than ``max_lag`` s
-behind), simulated time is let slip rather than run in a burst.
+deadlock, and replies are never held up by physics. A read or a goal first steps the twin up to the wall
+clock (so on a machine too busy to run the thread on time, the servos still report the arm as it is now, not
+as it was when the thread last ran). If the machine cannot keep up (more than ``max_lag`` s behind),
+simulated time is let slip rather than run in a burst.
 
 Modelling choices: each servo is the twin's PID position loop; it holds its load through its integral term,
 preloaded with the torque that holds the present pose whenever torque comes on (so torque on is bumpless), rather
@@ -72,6 +74,7 @@ class TwinPhysics:
         mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
         self.model, self.data = model, data
         self.max_chunk, self.max_lag = int(max_chunk), float(max_lag)
+        self._catch_up_steps = max(self.max_chunk, int(math.ceil(self.max_lag / float(timestep))))
         # every actuator in its own group, so that each can be disabled on its own (opt.disableactuator)
         model.actuator_group[:] = np.arange(model.nactuator)
         self._damping = model.actuator_damping.copy()
@@ -131,6 +134,7 @@ class TwinPhysics:
             return 2048.0
         c = self.servo_map.channel(servo_id)
         with self._lock:
+            self._advance(self._catch_up_steps)
             q = self._joint_q(c)
         return c.zero_tick + c.sign * q * c.model.ticks_per_rad
 
@@ -141,6 +145,7 @@ class TwinPhysics:
             return
         c = self.servo_map.channel(servo_id)
         with self._lock:
+            self._advance(self._catch_up_steps)
             self._goal[servo_id] = c.to_rad(tick)
             self._update_actuator(c.index, new_goal=True)
 
@@ -217,25 +222,31 @@ class TwinPhysics:
             self._thread.start()
 
     def _run(self) -> None:
-        mj, model, data, dt = self._mj, self.model, self.data, self.model.opt.timestep
         while not self._stop.wait(0.001):
             with self._lock:
-                if self.error is not None:
-                    continue
-                behind = int((time.monotonic() - self._anchor - data.time) / dt)
-                if behind * dt > self.max_lag:  # cannot keep up: let simulated time slip
-                    self._anchor += (behind - self.max_chunk) * dt
-                    behind = self.max_chunk
-                steps = min(behind, self.max_chunk)
-                if steps > 0 and self._drive:
-                    for _ in range(steps):  # the feed-forward inputs at every step
-                        mj.mj_step1(model, data)
-                        self._drive_inputs(float(data.time) + 0.5 * dt)
-                        mj.mj_step2(model, data)
-                elif steps > 0:
-                    mj.mj_step(model, data, steps)
-                    if not np.all(np.isfinite(data.qpos)):
-                        self.error = f"the twin of {self.arm.name} became unstable at t = {data.time:.3f} s"
+                self._advance(self.max_chunk)
+
+    def _advance(self, max_steps: int) -> None:
+        """Step (lock held) towards the wall clock, at most ``max_steps`` steps. The stepping thread calls it in
+        chunks; a read or a goal calls it too, so that on a machine too busy to run that thread on time the
+        servos still answer with the arm as it is now, and goals take effect when they come."""
+        mj, model, data, dt = self._mj, self.model, self.data, self.model.opt.timestep
+        if self.error is not None:
+            return
+        behind = int((time.monotonic() - self._anchor - data.time) / dt)
+        if behind * dt > self.max_lag:  # cannot keep up: let simulated time slip
+            self._anchor += (behind - self.max_chunk) * dt
+            behind = self.max_chunk
+        steps = min(behind, max_steps)
+        if steps > 0 and self._drive:
+            for _ in range(steps):  # the feed-forward inputs at every step
+                mj.mj_step1(model, data)
+                self._drive_inputs(float(data.time) + 0.5 * dt)
+                mj.mj_step2(model, data)
+        elif steps > 0:
+            mj.mj_step(model, data, steps)
+        if steps > 0 and not np.all(np.isfinite(data.qpos)):
+            self.error = f"the twin of {self.arm.name} became unstable at t = {data.time:.3f} s"
 
     def _joint_q(self, c: Channel) -> float:
         return float(self.data.qpos[self._adr[c.index][1]])
