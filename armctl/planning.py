@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import PlanningError
 from .ik import IKResult, default_mask
-from .trajectory import LIMIT_TOLERANCE, Trajectory, retime_factor
+from .trajectory import Trajectory, retime_factor
 from .transforms import matrix_from_rotvec, pose, rotvec_from_matrix
 
 if TYPE_CHECKING:
@@ -24,6 +24,9 @@ if TYPE_CHECKING:
 __all__ = ["quintic", "joint_move", "line_move", "solve_goal", "relative_goal", "start_within_limits", "MIN_DURATION"]
 
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
+# A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
+# overshoots it a little (the twin: 0.3 deg after a stream clamped there). Farther out, something is wrong.
+START_TOLERANCE = math.radians(1.0)
 # A line sample whose IK solution jumps this far (rad) from the previous one has changed branch: no timing fixes that.
 _BRANCH_JUMP = math.radians(20.0)
 # A line whose joints need this many times their speed limits is hugging a singularity: refuse rather than crawl.
@@ -97,10 +100,10 @@ def relative_goal(arm: Arm, current: NDArray[np.float64], translation: ArrayLike
 
 def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
     """The measured joints (n,) rad as a plan's start: a joint a hair beyond a limit (a servo pressing on it,
-    up to ``LIMIT_TOLERANCE``) starts at the limit; one farther out is a PlanningError naming it."""
+    up to :data:`START_TOLERANCE`) starts at the limit; one farther out is a PlanningError naming it."""
     q = np.asarray(q_measured, dtype=float)
     beyond = np.maximum(arm.lower - q, q - arm.upper)
-    if np.any(beyond > LIMIT_TOLERANCE):
+    if np.any(beyond > START_TOLERANCE):
         j = int(np.argmax(beyond))
         raise PlanningError(f"{arm.joint_names[j]} is {math.degrees(beyond[j]):.1f} deg beyond its limit: "
                             f"bring it back within [{math.degrees(arm.lower[j]):.1f}, "

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import armctl
@@ -56,6 +56,7 @@ def _assert_commands_within_limits(arm: armctl.Arm, sent: list[GatedCommand], dt
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31), name=st.sampled_from(["wx250s", "open_manipulator_x"]))
+@example(seed=112, name="open_manipulator_x")  # the servo overshot a limit by 0.3 deg, and the replay refused
 def test_nothing_outside_the_limits_reaches_the_backend(seed: int, name: str) -> None:
     rng = np.random.default_rng(seed)
     arm = _narrowed(load(name), rng)
@@ -206,3 +207,15 @@ def test_a_stall_never_makes_the_arm_chase_or_overshoot_its_plan(tmp_path: Path,
         assert np.all(Q >= lo - 1e-12) and np.all(Q <= hi + 1e-12)  # a monotonic move stays monotonic
         assert np.all(np.diff(Q, axis=0) * np.sign(R[-1] - R[0]) >= -1e-12)
         _assert_commands_within_limits(backend.arm, backend.sent, 0.01)
+
+
+def test_a_joint_a_little_beyond_a_limit_starts_there_and_one_far_beyond_is_refused() -> None:
+    from armctl.planning import START_TOLERANCE, start_within_limits
+
+    arm = load("open_manipulator_x")
+    q = arm.home.copy()
+    q[1] = arm.upper[1] + 0.5 * START_TOLERANCE  # braked to a stop at the limit, overshot a little
+    assert start_within_limits(arm, q)[1] == arm.upper[1]
+    q[1] = arm.upper[1] + 2.0 * START_TOLERANCE
+    with pytest.raises(PlanningError, match=r"joint2 is 2\.0 deg beyond its limit"):
+        start_within_limits(arm, q)
