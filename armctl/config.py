@@ -8,7 +8,6 @@ file and the key path (``joints[2].upper``).
 from __future__ import annotations
 
 import math
-import tomllib
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from numpy.typing import NDArray
 from .arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from .errors import ConfigError
 from .servos import SERVO_MODELS
+from .toml_table import TomlTable, read_toml, type_name
 from .transforms import pose
 
 __all__ = ["load_arm", "parse_arm"]
@@ -26,67 +26,18 @@ __all__ = ["load_arm", "parse_arm"]
 
 def load_arm(path: str | Path) -> Arm:
     """Read and validate the arm description at ``path``. Raises :class:`ConfigError` naming file and key."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(path, None, "no such file") from None
-    except OSError as exc:
-        raise ConfigError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(path, None, f"not UTF-8 text (byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, None, f"TOML syntax error: {exc}") from None
-    return parse_arm(data, path)
+    return parse_arm(read_toml(path), path)
 
 
-class _Table:
-    """Reads one TOML table, tracking the key path for error messages and which keys were used."""
-
-    def __init__(self, data: Any, path: Path, key: str) -> None:
-        self.path, self.key = path, key
-        if not isinstance(data, dict):
-            raise ConfigError(path, key or None, f"must be a table, got {_type_name(data)}")
-        self.data = data
-        self.used: set[str] = set()
-
-    def sub(self, name: str) -> str:
-        return f"{self.key}.{name}" if self.key else name
-
-    def error(self, name: str | None, message: str) -> ConfigError:
-        return ConfigError(self.path, self.sub(name) if name else (self.key or None), message)
-
-    def has(self, name: str) -> bool:
-        return name in self.data
-
-    def get(self, name: str, required: bool) -> Any:
-        self.used.add(name)
-        if name not in self.data:
-            if required:
-                raise self.error(name, "missing required key")
-            return None
-        return self.data[name]
-
-    def number(self, name: str, default: float | None = None) -> float:
-        value = self.get(name, required=default is None)
-        if value is None:
-            return float(default)  # type: ignore[arg-type]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(name, f"must be a number, got {_type_name(value)}")
-        if not math.isfinite(value):
-            raise self.error(name, f"must be finite, got {value}")
-        return float(value)
+class _Table(TomlTable):
+    """A table of an arm description: :class:`~armctl.toml_table.TomlTable` plus the getters arms need."""
 
     def integer(self, name: str, default: int | None = None, *, lo: int, hi: int) -> int:
         value = self.get(name, required=default is None)
         if value is None:
             return int(default)  # type: ignore[arg-type]
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, f"must be an integer, got {_type_name(value)}")
+            raise self.error(name, f"must be an integer, got {type_name(value)}")
         if not lo <= value <= hi:
             raise self.error(name, f"must be in [{lo}, {hi}], got {value}")
         return value
@@ -99,7 +50,7 @@ class _Table:
         if value is None:
             return default  # type: ignore[return-value]
         if not isinstance(value, str):
-            raise self.error(name, f"must be a string, got {_type_name(value)}")
+            raise self.error(name, f"must be a string, got {type_name(value)}")
         if not value.strip() and default is None:
             raise self.error(name, "must not be empty")
         return value
@@ -118,26 +69,7 @@ class _Table:
             return np.zeros(3)
         if not isinstance(value, list) or len(value) != 3:
             raise self.error(name, "must be a list of 3 numbers")
-        for i, v in enumerate(value):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise self.error(f"{name}[{i}]", f"must be a number, got {_type_name(v)}")
-            if not math.isfinite(v):
-                raise self.error(f"{name}[{i}]", f"must be finite, got {v}")
-        return np.array(value, dtype=float)
-
-    def table(self, name: str) -> _Table | None:
-        value = self.get(name, required=False)
-        return None if value is None else _Table(value, self.path, self.sub(name))
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            raise self.error(unknown[0], f"unknown key (valid keys here: {', '.join(sorted(self.used))})")
-
-
-def _type_name(value: Any) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-            dict: "a table"}.get(type(value), type(value).__name__)
+        return self.numbers(value, name, (3,))
 
 
 def _deg(value: float) -> float:
