@@ -8,20 +8,22 @@ Units: rad, m, s.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import PlanningError
-from .ik import IKResult, default_mask
+from .ik import IKResult, IKStatus, default_mask
 from .trajectory import Trajectory, retime_factor
 from .transforms import matrix_from_rotvec, pose, rotvec_from_matrix
 
 if TYPE_CHECKING:
     from .arm import Arm
 
-__all__ = ["quintic", "joint_move", "line_move", "solve_goal", "relative_goal", "start_within_limits", "MIN_DURATION"]
+__all__ = ["quintic", "joint_move", "line_move", "solve_goal", "relative_goal", "start_within_limits", "track_poses",
+           "TrackFailure", "MIN_DURATION"]
 
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
 # A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
@@ -149,23 +151,21 @@ def line_move(arm: Arm, q_start: ArrayLike, goal: ArrayLike, *, dt: float, speed
     for _ in range(max_passes):
         t = _ticks(T, dt)
         s = quintic(t / t[-1])
-        Q = np.empty((len(t), arm.n))
-        Q[0] = q_start
+        targets = np.broadcast_to(np.eye(4), (len(t) - 1, 4, 4)).copy()
         for k in range(1, len(t)):
-            target = np.eye(4)
-            target[:3, :3] = R0 @ matrix_from_rotvec(s[k] * rotation)
-            target[:3, 3] = p0 + s[k] * (p1 - p0)
-            r = arm.ik(target, q0=Q[k - 1], mask=w, max_searches=1)
-            if not r.success:
+            targets[k - 1, :3, :3] = R0 @ matrix_from_rotvec(s[k] * rotation)
+            targets[k - 1, :3, 3] = p0 + s[k] * (p1 - p0)
+        solved, failures = track_poses(arm, targets, q_start, w, stop_at_first=True)
+        if failures:
+            f, k = failures[0], failures[0].index + 1
+            if f.status is not None:
                 raise PlanningError(f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
-                                    f"{_fmt_xyz(target[:3, 3])} ({r.status.value}); try --path joint")
-            jump = np.abs(r.q - Q[k - 1])
-            if np.any(jump > _BRANCH_JUMP):
-                j = int(np.argmax(jump))
-                raise PlanningError(f"the straight line passes a singularity at {s[k]:.0%} of the way: "
-                                    f"{arm.joint_names[j]} would jump {math.degrees(jump[j]):.0f} deg; try --path joint")
-            Q[k] = r.q
-        plan = Trajectory(t, Q)
+                                    f"{_fmt_xyz(f.target[:3, 3])} ({f.status.value}); try --path joint")
+            assert f.joint is not None
+            raise PlanningError(f"the straight line passes a singularity at {s[k]:.0%} of the way: "
+                                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg; "
+                                "try --path joint")
+        plan = Trajectory(t, np.vstack([q_start[None], solved]))
         factor = retime_factor(arm, plan.scaled(1.0 / speed))
         if factor <= 1.0:
             return plan
@@ -177,3 +177,98 @@ def line_move(arm: Arm, q_start: ArrayLike, goal: ArrayLike, *, dt: float, speed
                                 f"{factor:.0f}× their speed limits; try --path joint")
         T *= factor * 1.05
     raise PlanningError(f"line move: could not time the path within the joint limits in {max_passes} passes")
+
+
+# ------------------------------------------------------------------------------------- path tracking by IK
+
+
+@dataclass(frozen=True)
+class TrackFailure:
+    """One sample :func:`track_poses` could not follow.
+
+    ``status`` is the IK status when the sample was not reached (``pos_err`` m and ``rot_err`` rad: how far the
+    best pose found stays from the target, over the masked components); None when IK converged but the solution
+    jumped: then ``joint`` (index) moved ``jump`` rad from the prediction, more than the branch-jump threshold.
+    ``q`` (n,) rad is the best solution found (tracking continued from it); ``target`` the (4, 4) goal.
+    """
+
+    index: int
+    target: NDArray[np.float64]
+    q: NDArray[np.float64]
+    status: IKStatus | None
+    pos_err: float = 0.0
+    rot_err: float = 0.0
+    joint: int | None = None
+    jump: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        """``"unreachable"`` or ``"branch_jump"``."""
+        return "unreachable" if self.status is not None else "branch_jump"
+
+    def reason(self, arm: Arm) -> str:
+        """Why, in words: degrees and millimetres."""
+        if self.status is not None:
+            away = f"{self.pos_err * 1000:.1f} mm"
+            if self.rot_err > 0.0:
+                away += f" and {math.degrees(self.rot_err):.1f} deg"
+            return f"not reachable ({self.status.value}), the closest pose found is {away} away"
+        assert self.joint is not None
+        return (f"{arm.joint_names[self.joint]} would jump {math.degrees(self.jump):.0f} deg "
+                f"(a branch change or a singularity)")
+
+
+def track_poses(arm: Arm, targets: ArrayLike, q_start: ArrayLike, mask: ArrayLike | None = None, *,
+                reference: ArrayLike | None = None, retries: int = 0, stop_at_first: bool = False,
+                check_first: bool = True, branch_jump: float = _BRANCH_JUMP, pos_tol: float = 1e-6,
+                rot_tol: float = 1e-6) -> tuple[NDArray[np.float64], list[TrackFailure]]:
+    """Follow tool poses ``targets`` (N, 4, 4) by IK, sample by sample, from joints ``q_start`` (n,) rad.
+
+    Sample k is solved with one search seeded by its prediction: the solution of sample k − 1 (``q_start`` for
+    the first), plus — when ``reference`` (N, n) rad, the joints the targets were made from, is given — the
+    reference's own step ``reference[k] − reference[k−1]``. A solution more than ``branch_jump`` rad from the
+    prediction in any joint has jumped branch (or passed a singularity) and is refused; the first sample is
+    checked against ``q_start`` only with ``check_first`` (``q_start`` is then the sample before the targets,
+    not merely a seed). ``retries`` > 0 lets a sample that fails its one search try that many random restarts
+    too; a restart's solution is accepted only if it stays within ``branch_jump`` of the prediction, so
+    continuity holds either way.
+
+    Returns the joints (N, n) rad and every failing sample (:class:`TrackFailure`, in order). After a failure the
+    tracking continues from the best solution found, so one pass reports every failing sample (the sample after
+    an unreachable one is not checked for a jump: the path is already broken there); with ``stop_at_first`` it
+    stops at the first (the rows from there on are then unset). ``mask`` as in
+    :func:`armctl.ik.solve` (default: the full pose with 6+ joints, position only below); ``pos_tol`` m and
+    ``rot_tol`` rad the IK success thresholds.
+    """
+    T = np.asarray(targets, dtype=float)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ValueError(f"targets must have shape (N, 4, 4), got {T.shape}")
+    prev = np.array(q_start, dtype=float)
+    if prev.shape != (arm.n,):
+        raise ValueError(f"q_start must have shape ({arm.n},), got {prev.shape}")
+    ref = None if reference is None else np.asarray(reference, dtype=float)
+    if ref is not None and ref.shape != (len(T), arm.n):
+        raise ValueError(f"reference must have shape ({len(T)}, {arm.n}), got {ref.shape}")
+    w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
+    Q = np.empty((len(T), arm.n))
+    failures: list[TrackFailure] = []
+    continuous = check_first  # whether the previous sample was reached, so a jump from it means something
+    for k in range(len(T)):
+        predicted = prev if ref is None or k == 0 else prev + (ref[k] - ref[k - 1])
+        r = arm.ik(T[k], q0=predicted, mask=w, max_searches=1, pos_tol=pos_tol, rot_tol=rot_tol)
+        if not r.success and retries > 0:
+            again = arm.ik(T[k], q0=predicted, mask=w, max_searches=1 + retries, seed=k, pos_tol=pos_tol,
+                           rot_tol=rot_tol)
+            if again.success and np.max(np.abs(again.q - predicted)) <= branch_jump:
+                r = again
+        jump = np.abs(r.q - predicted)
+        if not r.success:
+            failures.append(TrackFailure(k, T[k].copy(), r.q, r.status, r.pos_err, r.rot_err))
+        elif continuous and np.any(jump > branch_jump):
+            j = int(np.argmax(jump))
+            failures.append(TrackFailure(k, T[k].copy(), r.q, None, joint=j, jump=float(jump[j])))
+        continuous = r.success
+        if failures and stop_at_first:
+            break
+        Q[k] = prev = r.q
+    return Q, failures
