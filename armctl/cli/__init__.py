@@ -11,13 +11,13 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import ArmctlError, ConfigError, TrajectoryError
-from . import bench_cmd, bus_cmds, kinematics_cmds, motion_cmds, plot_cmd, sim_cmds, teleop_cmd
+from . import bench_cmd, bus_cmds, deform_cmds, kinematics_cmds, motion_cmds, plot_cmd, sim_cmds, teleop_cmd
 from .common import UsageError
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
-_GROUPS = (kinematics_cmds, motion_cmds, teleop_cmd, plot_cmd, sim_cmds, bus_cmds, bench_cmd)
+_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, sim_cmds, bus_cmds, bench_cmd)
 
 
 class _Parser(argparse.ArgumentParser):

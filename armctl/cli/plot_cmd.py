@@ -1,8 +1,13 @@
-"""``armctl plot CONFIG FILE -o traj.png``: a trajectory file's joint angles over time and its tool path."""
+"""``armctl plot CONFIG FILE -o traj.png``: a trajectory file's joint angles over time and its tool path.
+
+``--compare OTHER.csv`` draws a second trajectory with it (e.g. the output of ``armctl warp`` or ``deform``);
+``--lattice FILE.toml`` draws a deformation file's control points (a grid is laid around FILE's tool path).
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from ..errors import ArmctlError
 from .common import add_config_argument, arm_from
@@ -17,6 +22,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_config_argument(p)
     p.add_argument("file", metavar="FILE", help="trajectory file (CSV)")
     p.add_argument("-o", "--out", default="traj.png", metavar="PNG", help="picture to write (default traj.png)")
+    p.add_argument("--compare", metavar="OTHER.csv",
+                   help="a second trajectory file to draw with it (its joints dashed), e.g. a warped copy")
+    p.add_argument("--lattice", action="append", default=[], metavar="FILE.toml",
+                   help="draw a deformation file's control points (repeatable)")
     p.set_defaults(run=run_plot)
 
 
@@ -25,11 +34,21 @@ def run_plot(args: argparse.Namespace) -> int:
 
     arm = arm_from(args)
     trajectory = read_trajectory(args.file, arm)
+    compare = read_trajectory(args.compare, arm) if args.compare else None
+    nets = []
+    if args.lattice:
+        from ..deform_file import load_deformation
+
+        points = arm.fk(trajectory.q)[:, :3, 3]
+        for name in args.lattice:
+            nets.extend(load_deformation(name).control_nets(points))
     try:
         import matplotlib  # noqa: F401
     except ImportError:
         raise MissingExtra("plotting needs matplotlib: pip install 'armctl[plot]'") from None
     from ..plot import plot_trajectory
 
-    print(plot_trajectory(arm, trajectory, args.out, title=f"{arm.name}: {args.file}"))
+    title = f"{arm.name}: {args.file}" + (f" vs {args.compare}" if compare is not None else "")
+    labels = (Path(args.file).name, Path(args.compare).name if args.compare else "compared")
+    print(plot_trajectory(arm, trajectory, args.out, title=title, compare=compare, labels=labels, nets=nets))
     return 0
