@@ -1,5 +1,5 @@
 """``armctl warp`` / ``armctl deform`` / ``armctl plot --compare``: the installed CLI in a subprocess, the deformation
-file format, and the end-to-end proof on the twin (warp a planned path, replay it, measure the tool)."""
+file format, and the end-to-end proof on the twin (warp a recorded or planned path, replay it, measure the tool)."""
 
 from __future__ import annotations
 
@@ -299,10 +299,23 @@ def _polyline_distance(points: np.ndarray, polyline: np.ndarray, per_segment: in
     return np.array([np.linalg.norm(dense - p, axis=1).min() for p in points])
 
 
+JOG_GOAL = {"wx250s": ["0.30", "0.10", "0.25"], "open_manipulator_x": ["0.20", "0.08", "0.15"]}
+
+
+def recorded(name: str, path: Path) -> tuple[armctl.Arm, Trajectory]:
+    """A straight-line jog on the twin from its home pose, recorded by ``armctl jog --record``."""
+    result = run("jog", config(name), "--to", *JOG_GOAL[name], "--path", "line", "--speed", "0.5",
+                 "--record", str(path))
+    assert result.returncode == 0, result.stderr
+    arm = load(name)
+    return arm, read_trajectory(path, arm)
+
+
+@pytest.mark.parametrize("source", ["recorded", "planned"])
 @pytest.mark.parametrize("name", ["wx250s", "open_manipulator_x"])
-def test_a_warped_path_replayed_on_the_twin_follows_the_warp(name: str, tmp_path: Path) -> None:
+def test_a_warped_path_replayed_on_the_twin_follows_the_warp(name: str, source: str, tmp_path: Path) -> None:
     src, warped_file, measured_file = tmp_path / "a.csv", tmp_path / "warped.csv", tmp_path / "b.csv"
-    arm, traj = planned(name, src)
+    arm, traj = (recorded if source == "recorded" else planned)(name, src)
     i = len(traj) // 2
     result = run("warp", config(name), str(src), "--sample", str(i), "--by", "0", "0", "20", "--neighbours", "30",
                  "--retime", "-o", str(warped_file), "--json")
@@ -316,7 +329,7 @@ def test_a_warped_path_replayed_on_the_twin_follows_the_warp(name: str, tmp_path
     ticks = json.loads(result.stdout)["ticks"]  # the replay proper; the rows before it are the approach
     measured = arm.fk(read_trajectory(measured_file, arm).q[-ticks:])[:, :3, 3]
     off_path = _polyline_distance(measured, warped_path)
-    print(f"{name}: measured tool within {off_path.max() * 1000:.3f} mm of the warped path "
+    print(f"{name}, {source}: measured tool within {off_path.max() * 1000:.3f} mm of the warped path "
           f"({len(measured)} ticks, {warped.duration:.2f} s)")
     assert off_path.max() < 1e-3
     # and it went all the way along it: through the warped sample and to the end
