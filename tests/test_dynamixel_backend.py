@@ -625,3 +625,18 @@ def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
     drive(backend, arm.home + 0.1, 0.5)  # the first of these goals is refused; the backend re-arms and resends
     assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
     assert np.abs(backend.read_positions() - (arm.home + 0.1)).max() < math.radians(1.0)
+
+
+def test_the_twin_behind_the_bus_answers_with_the_arm_as_it_is_now(rig, monkeypatch):
+    """A machine too busy to run the twin's stepping thread (here: it never steps): a read or a goal still brings
+    the simulation up to the wall clock, so the servos report where the arm is now, not where it last was."""
+    from armctl.twin_physics import TwinPhysics
+
+    monkeypatch.setattr(TwinPhysics, "_run", lambda self: None)
+    arm = load("open_manipulator_x")
+    physics = TwinPhysics(arm)
+    bus, backend = rig(arm, physics=physics)
+    goal = arm.home + np.radians([20, 0, 0, 0])
+    drive(backend, goal, 1.5)
+    assert physics.time > 1.4  # simulated time kept up with the wall clock through the reads and goals alone
+    assert np.abs(backend.read_positions() - goal).max() < math.radians(1.0)
