@@ -40,11 +40,8 @@ SI units: m, rad, s.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -55,8 +52,8 @@ from .deform.base import DeformError, as_float, as_int
 from .errors import PlanningError, TrajectoryError
 from .ik import default_mask
 from .limits import SafetyGate
-from .planning import TrackFailure, track_poses
-from .trajectory import Trajectory, check_limits, retime as retime_trajectory, write_trajectory
+from .planning import TrackFailure, fmt_xyz_mm, track_poses
+from .trajectory import Trajectory, check_limits, retime as retime_trajectory
 from .transforms import rotvec_from_matrix
 
 if TYPE_CHECKING:
@@ -64,7 +61,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Edit", "EditResult", "UnreachableError", "tool_poses", "track_poses", "TrackFailure", "edit_trajectory",
            "gate_dry_run", "control_period", "deformation_edit", "moving_edit", "warp_edit", "taper_edit",
-           "twist_edit", "sequence", "as_edit", "write_trajectory_atomic"]
+           "twist_edit", "sequence", "as_edit"]
 
 Edit = Callable[[NDArray[np.float64], NDArray[np.float64], str], NDArray[np.float64]]
 
@@ -252,12 +249,8 @@ def _as_written(trajectory: Trajectory) -> Trajectory:
     return Trajectory(t, trajectory.q, trajectory.gripper) if np.all(np.diff(t) > 0) else trajectory
 
 
-def _fmt_mm(p: NDArray[np.float64]) -> str:
-    return "(" + ", ".join(f"{v * 1000:.1f}" for v in p) + ") mm"
-
-
 def _unreachable(arm: Arm, trajectory: Trajectory, failures: list[TrackFailure]) -> UnreachableError:
-    listed = "; ".join(f"sample {f.index} at t = {trajectory.t[f.index]:.3f} s, {_fmt_mm(f.target[:3, 3])}: "
+    listed = "; ".join(f"sample {f.index} at t = {trajectory.t[f.index]:.3f} s, {fmt_xyz_mm(f.target[:3, 3])}: "
                        f"{f.reason(arm)}" for f in failures[:_LISTED])
     more = f"; and {len(failures) - _LISTED} more" if len(failures) > _LISTED else ""
     return UnreachableError(f"the arm cannot follow the edited path at {len(failures)} of {len(trajectory)} "
@@ -328,38 +321,3 @@ def edit_trajectory(arm: Arm, trajectory: Trajectory, edit: object, *, orientati
 
 
 # --------------------------------------------------------------------------------------------- writing
-
-
-def _rate_hz(trajectory: Trajectory) -> float | None:
-    if len(trajectory) < 2:
-        return None
-    steps = np.diff(trajectory.t)
-    median = float(np.median(steps))
-    return round(1.0 / median, 6) if np.allclose(steps, median, rtol=1e-3, atol=1e-6) else None
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def write_trajectory_atomic(path: str | Path, arm: Arm, trajectory: Trajectory) -> Path:
-    """Write ``trajectory`` to ``path`` through a temporary file in the same directory, renamed over ``path``
-    once complete: a failure never leaves a partial file, and an existing ``path`` stays as it was."""
-    path = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    os.close(fd)
-    try:
-        write_trajectory(tmp, arm, trajectory, rate_hz=_rate_hz(trajectory))
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; give it the permissions open() would
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path

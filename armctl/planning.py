@@ -120,12 +120,13 @@ def solve_goal(arm: Arm, goal: NDArray[np.float64], q_seed: NDArray[np.float64],
     if not r.success:
         closest = arm.fk(r.q)[:3, 3]
         raise PlanningError(
-            f"goal {_fmt_xyz(goal[:3, 3])} is not reachable ({r.status.value}): the closest pose found is "
-            f"{r.pos_err * 1000:.1f} mm and {math.degrees(r.rot_err):.1f} deg away, at {_fmt_xyz(closest)}")
+            f"goal {fmt_xyz_mm(goal[:3, 3])} is not reachable ({r.status.value}): the closest pose found is "
+            f"{r.pos_err * 1000:.1f} mm and {math.degrees(r.rot_err):.1f} deg away, at {fmt_xyz_mm(closest)}")
     return r
 
 
-def _fmt_xyz(p: NDArray[np.float64]) -> str:
+def fmt_xyz_mm(p: NDArray[np.float64]) -> str:
+    """A point (3,) m as "(x, y, z) mm" for messages."""
     return "(" + ", ".join(f"{v * 1000:.1f}" for v in p) + ") mm"
 
 
@@ -160,7 +161,7 @@ def line_move(arm: Arm, q_start: ArrayLike, goal: ArrayLike, *, dt: float, speed
             f, k = failures[0], failures[0].index + 1
             if f.status is not None:
                 raise PlanningError(f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
-                                    f"{_fmt_xyz(f.target[:3, 3])} ({f.status.value}); try --path joint")
+                                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value}); try --path joint")
             assert f.joint is not None
             raise PlanningError(f"the straight line passes a singularity at {s[k]:.0%} of the way: "
                                 f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg; "

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
@@ -36,7 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Trajectory", "TrajectoryWriter", "read_trajectory", "write_trajectory", "check_limits", "retime",
            "limit_usage",
-           "retime_factor", "ACCEL_WINDOW", "LIMIT_TOLERANCE"]
+           "retime_factor", "write_trajectory_atomic", "ACCEL_WINDOW", "LIMIT_TOLERANCE"]
 
 # A recorded sample this far (rad) beyond a limit — about 3 encoder ticks, a servo or the twin pressing on its
 # limit — is clamped to the limit; farther is refused.
@@ -175,6 +177,41 @@ def write_trajectory(path: str | Path, arm: Arm, trajectory: Trajectory, rate_hz
     with TrajectoryWriter(path, arm, rate_hz=rate_hz, with_gripper=trajectory.gripper is not None) as writer:
         for i, (t, q) in enumerate(zip(trajectory.t, trajectory.q)):
             writer.write(t, q, None if trajectory.gripper is None else trajectory.gripper[i])
+
+
+def _rate_hz(trajectory: Trajectory) -> float | None:
+    if len(trajectory) < 2:
+        return None
+    steps = np.diff(trajectory.t)
+    median = float(np.median(steps))
+    return round(1.0 / median, 6) if np.allclose(steps, median, rtol=1e-3, atol=1e-6) else None
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def write_trajectory_atomic(path: str | Path, arm: Arm, trajectory: Trajectory) -> Path:
+    """Write ``trajectory`` to ``path`` through a temporary file in the same directory, renamed over ``path``
+    once complete: a failure never leaves a partial file, and an existing ``path`` stays as it was."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise TrajectoryError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    os.close(fd)
+    try:
+        write_trajectory(tmp, arm, trajectory, rate_hz=_rate_hz(trajectory))
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; give it the permissions open() would
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise TrajectoryError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
 
 
 # ------------------------------------------------------------------------------------------------- reading

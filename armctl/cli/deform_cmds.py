@@ -145,7 +145,8 @@ def run_deform(args: argparse.Namespace) -> int:
 def _finish(args: argparse.Namespace, arm: Arm, trajectory: Any, edit: Any, orientation: str, what: str,
             extra: dict[str, Any]) -> int:
     from ..deform import DeformError
-    from ..path_edit import edit_trajectory, write_trajectory_atomic
+    from ..path_edit import edit_trajectory
+    from ..trajectory import write_trajectory_atomic
 
     try:
         result = edit_trajectory(arm, trajectory, edit, orientation=orientation, retime=args.retime,
