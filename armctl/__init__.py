@@ -5,10 +5,10 @@
 
 from __future__ import annotations
 
-from .arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
-from .config import load_arm, parse_arm
-from .errors import ArmctlError, BackendError, ConfigError, TrajectoryError
-from .transforms import pose, rpy_from_matrix, rpy_to_matrix
+from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
+from armctl.model.arm_file import load_arm, parse_arm
+from armctl.errors import ArmctlError, BackendError, ConfigError, TrajectoryError
+from armctl.transforms import pose, rpy_from_matrix, rpy_to_matrix
 
 __version__ = "0.1.0"
 

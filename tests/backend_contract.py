@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 
 import armctl
-from armctl.backends.base import Backend
+from armctl.motion.backend import Backend
 from armctl.errors import BackendError
-from armctl.limits import SafetyGate
+from armctl.motion.gate import SafetyGate
 
-from .conftest import load
+from tests.conftest import load
 
 CONTROL_DT = 0.01  # s
 CONTRACT_ARMS = ("open_manipulator_x", "wx250s")

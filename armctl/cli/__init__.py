@@ -10,14 +10,21 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from ..errors import ArmctlError, ConfigError, TrajectoryError
-from . import bench_cmd, bus_cmds, deform_cmds, kinematics_cmds, motion_cmds, plot_cmd, sim_cmds, teleop_cmd
-from .common import UsageError
+from armctl.errors import ArmctlError, ConfigError, TrajectoryError
+from armctl.cli import bench_cmd
+from armctl.cli import bus_cmds
+from armctl.cli import deform_cmds
+from armctl.cli import kinematics_cmds
+from armctl.cli import motion_cmds
+from armctl.cli import plot_cmd
+from armctl.cli import twin_cmds
+from armctl.cli import teleop_cmd
+from armctl.cli.common import UsageError
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
-_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, sim_cmds, bus_cmds, bench_cmd)
+_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, bench_cmd)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,7 +34,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="armctl", description="Control serial-servo robot arms described by a DH table.")
-    from .. import __version__
+    from armctl import __version__
 
     parser.add_argument("--version", action="version", version=f"armctl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

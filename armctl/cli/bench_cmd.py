@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import UsageError, print_json, table
+from armctl.cli.common import UsageError, print_json, table
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -35,7 +35,7 @@ def _configs(args: argparse.Namespace) -> list[Path]:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    from ..config import load_arm
+    from armctl.model.arm_file import load_arm
 
     configs = _configs(args)
     arms = [load_arm(c) for c in configs]  # every config is validated before anything is timed
@@ -45,13 +45,13 @@ def run_bench(args: argparse.Namespace) -> int:
     report: dict[str, object] = {}
     text: list[str] = []
     if kinematics:
-        from ..bench import format_report, run_kinematics_bench
+        from armctl.bench.kinematics import format_report, run_kinematics_bench
 
         report["kinematics"] = run_kinematics_bench([str(c) for c in configs], n_targets=args.targets,
                                                     seed=args.seed, peer=not args.no_peer)
         text.append(format_report(report["kinematics"]))  # type: ignore[arg-type]
     if args.sim:
-        from ..twin_bench import benchmark_sim
+        from armctl.bench.twin import benchmark_sim
 
         rows = [benchmark_sim(arm, seed=args.seed) for arm in arms]
         report["sim"] = rows
@@ -60,14 +60,14 @@ def run_bench(args: argparse.Namespace) -> int:
             [[r["arm"], r["dofs"], r["timestep"], r["real_time_factor"], r["tick_us"], r["tick_p90_us"],
               r["loop_real_time_factor"]] for r in rows]))
     if args.bus:
-        from ..bus_bench import benchmark_bus, format_bus
+        from armctl.bench.bus import benchmark_bus, format_bus
 
         # the reference case first: six XM430-W350 on one bus (154 bytes per cycle, 1.54 ms at 1 Mbps)
         rows = [benchmark_bus(None)] + [benchmark_bus(arm) for arm in arms if any(j.servo for j in arm.joints)]
         report["bus"] = rows
         text.append(format_bus(rows))
     if args.loop:
-        from ..loop_bench import benchmark_loop, loop_backends
+        from armctl.bench.loop import benchmark_loop, loop_backends
 
         rows = [benchmark_loop(arm, factory, label=label) for arm in arms for label, factory in loop_backends(arm)]
         report["loop"] = rows

@@ -5,7 +5,7 @@
 * ``reboot CONFIG [--id N]`` or ``reboot --port P --id N``: reboot servos, which clears a latched hardware error
   (and turns their torque off: a servo holding the arm is refused without ``--force``).
 * ``calibrate CONFIG``: torque off, the user poses the arm at its zero pose, each servo's position is recorded as its
-  zero tick in the calibration file next to the config (:mod:`armctl.calibration`).
+  zero tick in the calibration file next to the config (:mod:`armctl.dynamixel.calibration`).
 * ``sim-bus CONFIG [--physics twin|profile]``: a virtual bus with the arm's servos; prints its port (the first
   line of stdout, to use with ``--port``) and serves until Ctrl-C (or SIGTERM), then exits 0.
 """
@@ -18,7 +18,7 @@ import sys
 import time
 from enum import Enum
 
-from .common import UsageError, add_config_argument, add_json_flag, arm_from, print_json, table
+from armctl.cli.common import UsageError, add_config_argument, add_json_flag, arm_from, print_json, table
 
 
 class SimPhysics(Enum):
@@ -67,9 +67,9 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def run_scan(args: argparse.Namespace) -> int:
-    from ..backends.dynamixel_link import STANDARD_BAUD_RATES, Link
-    from ..errors import BackendError
-    from ..servos import model_by_number
+    from armctl.dynamixel.link import STANDARD_BAUD_RATES, Link
+    from armctl.errors import BackendError
+    from armctl.model.servos import model_by_number
 
     rates = [args.baud] if args.baud else list(STANDARD_BAUD_RATES)
     rows, skipped = [], []
@@ -102,11 +102,11 @@ def run_scan(args: argparse.Namespace) -> int:
 
 
 def run_reboot(args: argparse.Namespace) -> int:
-    from ..backends.dynamixel_link import Link, describe_status
-    from ..backends.dynamixel_setup import Item, Registers
-    from ..errors import BackendError
-    from ..servos import model_by_number
-    from ..ticks import ServoMap
+    from armctl.dynamixel.link import Link, describe_status
+    from armctl.dynamixel.preflight import Item, Registers
+    from armctl.errors import BackendError
+    from armctl.model.servos import model_by_number
+    from armctl.dynamixel.servo_map import ServoMap
 
     names: dict[int, str] = {}
     if args.config:
@@ -174,11 +174,11 @@ def _answers_again(link, servo_id: int, timeout: float = 3.0) -> bool:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from ..backends.dynamixel_link import Link
-    from ..backends.dynamixel_setup import Item, Registers, identify
-    from ..calibration import Calibration, calibration_path
-    from ..errors import BackendError
-    from ..ticks import Role, ServoMap
+    from armctl.dynamixel.link import Link
+    from armctl.dynamixel.preflight import Item, Registers, identify
+    from armctl.dynamixel.calibration import Calibration, calibration_path
+    from armctl.errors import BackendError
+    from armctl.dynamixel.servo_map import Role, ServoMap
 
     arm = arm_from(args)
     smap = ServoMap.from_arm(arm)
@@ -228,12 +228,12 @@ def _prompt(args: argparse.Namespace, text: str) -> None:
 
 
 def run_sim_bus(args: argparse.Namespace) -> int:
-    from ..virtual_bus import VirtualBus
+    from armctl.dynamixel.virtual_bus import VirtualBus
 
     arm = arm_from(args)
     physics = None
     if SimPhysics(args.physics) is SimPhysics.TWIN:
-        from ..twin_physics import TwinPhysics
+        from armctl.twin.bus_physics import TwinPhysics
 
         physics = TwinPhysics(arm)
     bus = VirtualBus.from_arm(arm, physics=physics, emulate_byte_timing=args.byte_timing,

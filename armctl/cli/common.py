@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..arm import Arm
-from ..config import load_arm
+from armctl.model.arm import Arm
+from armctl.model.arm_file import load_arm
 
 
 class UsageError(Exception):

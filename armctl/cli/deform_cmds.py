@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ..arm import Arm
-from .common import UsageError, add_config_argument, add_json_flag, arm_from, print_json
+from armctl.model.arm import Arm
+from armctl.cli.common import UsageError, add_config_argument, add_json_flag, arm_from, print_json
 
 
 class _Step(argparse.Action):
@@ -77,7 +77,7 @@ def _add_output_options(p: argparse.ArgumentParser, *, orientation: bool) -> Non
 
 
 def _load(args: argparse.Namespace) -> tuple[Arm, Any]:
-    from ..trajectory import check_limits, read_trajectory
+    from armctl.motion.trajectory import check_limits, read_trajectory
 
     arm = arm_from(args)
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
@@ -89,7 +89,7 @@ def _load(args: argparse.Namespace) -> tuple[Arm, Any]:
 
 
 def run_warp(args: argparse.Namespace) -> int:
-    from ..path_edit import warp_edit
+    from armctl.edit.path_edit import warp_edit
 
     arm, trajectory = _load(args)
     if args.sample is not None:
@@ -117,8 +117,8 @@ def run_warp(args: argparse.Namespace) -> int:
 
 
 def run_deform(args: argparse.Namespace) -> int:
-    from ..deform_file import load_deformation
-    from ..path_edit import sequence, taper_edit, twist_edit
+    from armctl.edit.deformation_file import load_deformation
+    from armctl.edit.path_edit import sequence, taper_edit, twist_edit
 
     if not args.steps:
         raise UsageError("give at least one --lattice FILE.toml, --taper FACTOR or --twist DEG_PER_M")
@@ -144,9 +144,9 @@ def run_deform(args: argparse.Namespace) -> int:
 
 def _finish(args: argparse.Namespace, arm: Arm, trajectory: Any, edit: Any, orientation: str, what: str,
             extra: dict[str, Any]) -> int:
-    from ..deform import DeformError
-    from ..path_edit import edit_trajectory
-    from ..trajectory import write_trajectory_atomic
+    from armctl.deform import DeformError
+    from armctl.edit.path_edit import edit_trajectory
+    from armctl.motion.trajectory import write_trajectory_atomic
 
     try:
         result = edit_trajectory(arm, trajectory, edit, orientation=orientation, retime=args.retime,

@@ -7,8 +7,17 @@ import math
 
 import numpy as np
 
-from ..transforms import pose, rpy_from_matrix
-from .common import UsageError, add_config_argument, add_json_flag, arm_from, fmt_deg, joint_angles_deg, print_json, table
+from armctl.transforms import pose, rpy_from_matrix
+from armctl.cli.common import (
+    UsageError,
+    add_config_argument,
+    add_json_flag,
+    arm_from,
+    fmt_deg,
+    joint_angles_deg,
+    print_json,
+    table,
+)
 
 
 def register(commands: argparse._SubParsersAction) -> None:

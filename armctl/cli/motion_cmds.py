@@ -1,6 +1,6 @@
 """``armctl jog``, ``record``, ``replay``, ``gripper``: the user's jobs, on the twin (default) or on servos.
 
-Every motion goes through :class:`armctl.controller.Controller` and so through the safety gate. Human output is
+Every motion goes through :class:`armctl.motion.controller.Controller` and so through the safety gate. Human output is
 in degrees and millimetres; ``--json`` prints one object. ``--backend sim`` runs a fresh twin inside the
 command, starting at the home pose; for one simulated arm that persists across commands, run
 ``armctl sim-bus CONFIG`` and point the commands at its port with ``--backend dynamixel --port``.
@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..arm import Arm
-from ..transforms import pose, rpy_from_matrix
-from .common import UsageError, add_config_argument, add_json_flag, arm_from, print_json
+from armctl.model.arm import Arm
+from armctl.transforms import pose, rpy_from_matrix
+from armctl.cli.common import UsageError, add_config_argument, add_json_flag, arm_from, print_json
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
@@ -94,9 +94,9 @@ def _add_motion_options(p: argparse.ArgumentParser, *, record: bool = True, spee
 def _session(args: argparse.Namespace, arm: Arm, *, record_to: str | None = None,
              controller_speed: float | None = None) -> Iterator[object]:
     """Connect the chosen backend, build a controller (recording if asked), and always close both."""
-    from ..backends import make_backend
-    from ..controller import Controller
-    from ..trajectory import TrajectoryWriter
+    from armctl.motion.backend import make_backend
+    from armctl.motion.controller import Controller
+    from armctl.motion.trajectory import TrajectoryWriter
 
     if not args.rate > 0:
         raise UsageError(f"--rate must be positive, got {args.rate}")
@@ -172,7 +172,7 @@ def _describe(arm: Arm, q: NDArray[np.float64]) -> str:
 
 def _jog_goal(args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The goal pose (4, 4) and task mask of a jog, from the flags and the measured tool pose."""
-    from ..planning import relative_goal
+    from armctl.motion.planning import relative_goal
 
     deltas = (args.dx, args.dy, args.dz, args.droll, args.dpitch, args.dyaw)
     relative = any(v != 0.0 for v in deltas)
@@ -191,7 +191,7 @@ def _jog_goal(args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]) 
 
 
 def run_jog(args: argparse.Namespace) -> int:
-    from ..ik import pose_error
+    from armctl.kinematics.ik import pose_error
 
     arm = arm_from(args)
     speed = _check_speed(args)
@@ -236,7 +236,7 @@ def run_record(args: argparse.Namespace) -> int:
         bar.done()
         dt = controller.dt
     # count what the file holds: a Ctrl-C can land between a row reaching the file and any counter
-    from ..trajectory import count_samples
+    from armctl.motion.trajectory import count_samples
 
     count = count_samples(out)
     interrupted = args.duration is not None and count * dt < args.duration - 1e-9
@@ -248,8 +248,8 @@ def run_record(args: argparse.Namespace) -> int:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from ..controller import Interrupted
-    from ..trajectory import check_limits, read_trajectory, retime
+    from armctl.motion.controller import Interrupted
+    from armctl.motion.trajectory import check_limits, read_trajectory, retime
 
     arm = arm_from(args)
     speed = _check_speed(args)

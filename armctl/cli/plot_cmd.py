@@ -9,8 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..errors import ArmctlError
-from .common import add_config_argument, arm_from
+from armctl.errors import ArmctlError
+from armctl.cli.common import add_config_argument, arm_from
 
 
 class MissingExtra(ArmctlError):
@@ -30,14 +30,14 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from ..trajectory import read_trajectory
+    from armctl.motion.trajectory import read_trajectory
 
     arm = arm_from(args)
     trajectory = read_trajectory(args.file, arm)
     compare = read_trajectory(args.compare, arm) if args.compare else None
     nets = []
     if args.lattice:
-        from ..deform_file import load_deformation
+        from armctl.edit.deformation_file import load_deformation
 
         points = arm.fk(trajectory.q)[:, :3, 3]
         for name in args.lattice:
@@ -46,7 +46,7 @@ def run_plot(args: argparse.Namespace) -> int:
         import matplotlib  # noqa: F401
     except ImportError:
         raise MissingExtra("plotting needs matplotlib: pip install 'armctl[plot]'") from None
-    from ..plot import plot_trajectory
+    from armctl.motion.plot import plot_trajectory
 
     title = f"{arm.name}: {args.file}" + (f" vs {args.compare}" if compare is not None else "")
     labels = (Path(args.file).name, Path(args.compare).name if args.compare else "compared")

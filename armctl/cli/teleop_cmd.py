@@ -4,7 +4,7 @@ The terminal is put in cbreak mode (keys arrive one by one, unechoed; Ctrl-C sti
 disabled) and the readout is drawn in place on the alternate screen with ANSI escapes; both are undone on every
 way out (q, Ctrl-C, SIGTERM, an error). Keys are read with ``select`` between control ticks, so the controller
 keeps ticking (holding, or streaming a step) at ``--rate`` on the wall clock whatever the keyboard does. The logic
-(what a key does) is :class:`armctl.teleop.Teleop`; this module is only the terminal.
+(what a key does) is :class:`armctl.motion.teleop.Teleop`; this module is only the terminal.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ import tty
 from collections.abc import Iterator
 from typing import TextIO
 
-from ..teleop import HELP, Status, Teleop
-from .common import UsageError, add_config_argument, arm_from, print_json
-from .motion_cmds import _add_motion_options, _check_speed, _describe, _pose_json, _session
+from armctl.motion.teleop import HELP, Status, Teleop
+from armctl.cli.common import UsageError, add_config_argument, arm_from, print_json
+from armctl.cli.motion_cmds import _add_motion_options, _check_speed, _describe, _pose_json, _session
 
 __all__ = ["register", "run_teleop", "readout", "decode_keys"]
 

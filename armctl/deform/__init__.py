@@ -17,15 +17,23 @@ Bad input raises :class:`DeformError` (an :class:`~armctl.errors.ArmctlError`).
 
 from __future__ import annotations
 
-from .base import (AffineDeformation, Composed, Deformation, DeformError, FunctionDeformation,
-                   TimeVaryingDeformation, compose, finite_difference_jacobian)
-from .ffd import Lattice, bernstein, bernstein_derivative
-from .global_ import Taper, Twist, taper, taper_matrix, taper_scale, twist, twist_matrix
-from .grid import Grid2D, plane_frame
-from .hierarchy import HierarchicalFFD, child_lattice
-from .moving import MovingLattice, apply_timed, jacobian_timed
-from .orientation import deform_poses, polar_rotation
-from .warp import attenuated_warp, attenuated_warp_poses, attenuation
+from armctl.deform.base import (
+    AffineDeformation,
+    Composed,
+    Deformation,
+    DeformError,
+    FunctionDeformation,
+    TimeVaryingDeformation,
+    compose,
+    finite_difference_jacobian,
+)
+from armctl.deform.ffd import Lattice, bernstein, bernstein_derivative
+from armctl.deform.taper_twist import Taper, Twist, taper, taper_matrix, taper_scale, twist, twist_matrix
+from armctl.deform.grid import Grid2D, plane_frame
+from armctl.deform.hierarchy import HierarchicalFFD, child_lattice
+from armctl.deform.moving import MovingLattice, apply_timed, jacobian_timed
+from armctl.deform.orientation import deform_poses, polar_rotation
+from armctl.deform.warp import attenuated_warp, attenuated_warp_poses, attenuation
 
 __all__ = [
     "DeformError", "Deformation", "TimeVaryingDeformation", "Composed", "compose", "AffineDeformation",

@@ -11,7 +11,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ArmctlError
+from armctl.errors import ArmctlError
 
 __all__ = ["DeformError", "Deformation", "TimeVaryingDeformation", "Composed", "compose", "AffineDeformation",
            "FunctionDeformation", "finite_difference_jacobian"]

@@ -17,7 +17,7 @@ from math import comb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import DeformError, as_array, as_float, as_ints, as_points, read_only
+from armctl.deform.base import DeformError, as_array, as_float, as_ints, as_points, read_only
 
 __all__ = ["Lattice", "bernstein", "bernstein_derivative"]
 

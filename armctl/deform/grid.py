@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import DeformError, as_array, as_float, as_frame, as_ints, as_points, read_only
+from armctl.deform.base import DeformError, as_array, as_float, as_frame, as_ints, as_points, read_only
 
 __all__ = ["Grid2D", "plane_frame"]
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Composed, Deformation, DeformError, check_deformation
-from .ffd import Lattice
+from armctl.deform.base import Composed, Deformation, DeformError, check_deformation
+from armctl.deform.ffd import Lattice
 
 __all__ = ["HierarchicalFFD", "child_lattice"]
 

@@ -12,8 +12,15 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Deformation, DeformError, TimeVaryingDeformation, as_array, as_points, check_deformation
-from .ffd import Lattice
+from armctl.deform.base import (
+    Deformation,
+    DeformError,
+    TimeVaryingDeformation,
+    as_array,
+    as_points,
+    check_deformation,
+)
+from armctl.deform.ffd import Lattice
 
 __all__ = ["MovingLattice", "apply_timed", "jacobian_timed"]
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Deformation, DeformError, TimeVaryingDeformation, as_array, check_deformation
-from .moving import apply_timed, jacobian_timed
+from armctl.deform.base import Deformation, DeformError, TimeVaryingDeformation, as_array, check_deformation
+from armctl.deform.moving import apply_timed, jacobian_timed
 
 __all__ = ["polar_rotation", "deform_poses"]
 

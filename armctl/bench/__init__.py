@@ -1,0 +1,1 @@
+"""Measurements behind ``armctl bench``: kinematics, the twin, the control loop, the bus."""

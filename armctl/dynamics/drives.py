@@ -1,0 +1,153 @@
+"""How the twin drives each joint: a Dynamixel-like position servo expressed as MuJoCo ``pid`` parameters.
+
+A Dynamixel in position mode is a DC motor behind a gearbox, run by a PID on the position error. The twin models
+each joint as (SI units, joint side):
+
+* ``kp`` = stall torque / e_sat, where e_sat is the error at which the firmware's default Position P Gain (800,
+  i.e. 800/128 PWM units per tick) reaches the PWM limit (885): 0.217 rad for a 4096-tick servo. This is the
+  stiffness of a stock servo (≈ 18.9 N·m/rad for an XM430-W350; the identified OP3 model in MuJoCo Menagerie,
+  ``robotis_op3/op3.xml``, uses 21.1).
+* ``force`` = stall torque (``forcerange``); ``damping`` (actuator, active only with torque on) = stall torque /
+  no-load speed, the back-EMF line of a voltage-driven DC motor, so a saturated servo cannot exceed its no-load
+  speed.
+* ``armature`` = reflected rotor inertia, 0.045 kg·m² for the XM430-W350 (Menagerie OP3 identification) and
+  scaled with the back-EMF constant for other models (both go as gear ratio²). ``friction`` (joint damping, also
+  with torque off) = gearbox viscous loss, 0.1 N·m·s/rad for the XM430 (ROBOTIS' own ``robotis_omx/omx.xml``).
+* ``ki``: integral action (the firmware's Position I Gain, 0 by default on a real servo) for what the model's
+  gravity compensation (:mod:`armctl.twin.mjcf`) leaves, with anti-windup ``imax``; ``kv``: velocity feedback (Position
+  D Gain) topping the damping up to ``DAMPING_RATIO`` at the joint's worst-case inertia.
+
+Joints with two servos (a shadow servo) get twice the torque, stiffness, damping and armature. Arms without
+servos (the textbook chains) get the :data:`DEFAULT_SERVO` behind a gearbox of ratio G ≥ 1, chosen so the joint
+holds twice its worst-case gravity torque and reaches a small-signal bandwidth of :data:`BANDWIDTH` rad/s with
+its worst-case inertia: torque × G, speed ÷ G, stiffness, damping and armature × G².
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from armctl.model.servos import SERVO_MODELS, ServoModel
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = ["Drive", "derive_drives", "derive_gripper_drive", "servo_mass", "link_radius", "DEFAULT_SERVO"]
+
+DEFAULT_SERVO = "XM430-W350"
+P_GAIN_DEFAULT, PWM_LIMIT = 800, 885  # Dynamixel X firmware defaults (Position P Gain, PWM Limit)
+ARMATURE_REF, FRICTION_REF = 0.045, 0.1  # XM430-W350: kg·m², N·m·s/rad (see module docstring)
+DAMPING_RATIO = 0.8  # target small-signal damping ratio at the worst-case inertia
+INTEGRAL_TIME = 0.25  # s: ki = kp / INTEGRAL_TIME
+BANDWIDTH = 12.0  # rad/s: small-signal natural frequency a gearbox should reach (servo-less arms)
+SPEED_MARGIN = 1.0  # ... while its no-load speed stays at least this many times the joint's max_velocity
+GRAVITY = 9.81  # m/s²
+HOLD_MARGIN, IMAX_FLOOR = 1.25, 0.05  # integral authority: 1.25 × gravity bound + 5 % of the force range
+# e-Manual masses (kg) of the models in armctl.model.servos.
+SERVO_MASSES = {"XM430-W350": 0.082, "XM430-W210": 0.082, "XH430-W350": 0.082, "XL430-W250": 0.057,
+                "XM540-W270": 0.165, "XM540-W150": 0.165, "XL330-M288": 0.018}
+
+
+@dataclass(frozen=True)
+class Drive:
+    """One joint's actuator in the twin (joint side, SI).
+
+    kp N·m/rad, kv N·m·s/rad, ki N·m/(rad·s), imax rad·s, force N·m, damping (back-EMF, actuator) and friction
+    (gearbox, joint) N·m·s/rad, armature kg·m², mass kg (servo housing); ``gear`` is 1 for a real servo.
+    """
+
+    servo: str
+    count: int
+    gear: int
+    kp: float
+    kv: float
+    ki: float
+    imax: float
+    force: float
+    damping: float
+    armature: float
+    friction: float
+    mass: float
+
+    @property
+    def max_speed(self) -> float:
+        """No-load speed at the joint, rad/s."""
+        return self.force / self.damping
+
+
+def link_radius(arm: Arm) -> float:
+    """Capsule radius (m) of the twin's links: a tenth of the median link segment, within [1, 4] cm."""
+    lengths = [abs(v) for j in arm.joints for v in (j.a, j.d) if abs(v) > 1e-9]
+    median = sorted(lengths)[len(lengths) // 2] if lengths else 0.1
+    return min(max(0.1 * median, 0.01), 0.04)
+
+
+def _servo(arm: Arm, i: int) -> tuple[ServoModel, int]:
+    servo = arm.joints[i].servo
+    if servo is None:
+        return SERVO_MODELS[DEFAULT_SERVO], 1
+    return servo.model, len(servo.ids)
+
+
+def servo_mass(arm: Arm, i: int) -> float:
+    """Mass (kg) of the servo(s) at joint i."""
+    model, count = _servo(arm, i)
+    return count * SERVO_MASSES.get(model.name, 0.082)
+
+
+def _e_sat(model: ServoModel) -> float:
+    return PWM_LIMIT / (P_GAIN_DEFAULT / 128.0) / model.ticks_per_rad
+
+
+def _drive(model: ServoModel, count: int, gear: int, inertia: float, gravity_torque: float) -> Drive:
+    """``inertia``: the load about the axis (kg·m², at home) that sets ``kv``."""
+    b_ref = SERVO_MODELS[DEFAULT_SERVO].stall_torque / SERVO_MODELS[DEFAULT_SERVO].no_load_speed
+    emf = model.stall_torque / model.no_load_speed
+    scale = count * gear * gear
+    kp = scale * model.stall_torque / _e_sat(model)
+    damping = scale * emf
+    armature = scale * ARMATURE_REF * emf / b_ref
+    friction = scale * FRICTION_REF * emf / b_ref
+    kv = max(0.0, 2.0 * DAMPING_RATIO * math.sqrt(kp * (inertia + armature)) - damping - friction)
+    force = count * gear * model.stall_torque
+    ki = kp / INTEGRAL_TIME
+    # anti-windup: the integral may supply what gravity needs (and a little for friction), no more
+    imax = (HOLD_MARGIN * gravity_torque + IMAX_FLOOR * force) / ki
+    return Drive(model.name, count, gear, kp, kv, ki, imax, force, damping, armature, friction,
+                 count * SERVO_MASSES.get(model.name, 0.082))
+
+
+def _gear(model: ServoModel, gravity_torque: float, inertia: float, max_velocity: float) -> int:
+    """Gearbox for a servo-less joint: the smallest that reaches BANDWIDTH at ``inertia``, but no larger than
+    still lets the joint run at ``max_velocity`` (rad/s) — and in any case large enough to hold 2× gravity."""
+    b_ref = SERVO_MODELS[DEFAULT_SERVO].stall_torque / SERVO_MODELS[DEFAULT_SERVO].no_load_speed
+    kp1 = model.stall_torque / _e_sat(model)
+    armature1 = ARMATURE_REF * (model.stall_torque / model.no_load_speed) / b_ref
+    g_hold = 2.0 * gravity_torque / model.stall_torque
+    denominator = kp1 - BANDWIDTH**2 * armature1
+    g_band = math.sqrt(BANDWIDTH**2 * inertia / denominator) if denominator > 0 else 1.0
+    g_speed = max(1, math.floor(model.no_load_speed / (SPEED_MARGIN * max_velocity)))
+    return max(1, math.ceil(g_hold - 1e-9), min(math.ceil(g_band - 1e-9), g_speed))
+
+
+def derive_drives(arm: Arm, gravity_torque: list[float], inertia: list[float],
+                  home_inertia: list[float]) -> tuple[Drive, ...]:
+    """Every joint's :class:`Drive`, from per-joint bounds over all configurations on the gravity torque (N·m)
+    and on the load inertia about the joint axis (kg·m², without armature; sizes a gearbox), and the load inertia
+    at the home pose (kg·m²; sets the velocity feedback)."""
+    out = []
+    for i in range(arm.n):
+        model, count = _servo(arm, i)
+        gear = 1 if arm.joints[i].servo is not None else _gear(model, gravity_torque[i], inertia[i],
+                                                                   arm.joints[i].max_velocity)
+        out.append(_drive(model, count, gear, home_inertia[i], gravity_torque[i]))
+    return tuple(out)
+
+
+def derive_gripper_drive(arm: Arm, inertia: float = 1e-4) -> Drive:
+    """The gripper servo's :class:`Drive` (its load: the horn and two fingers)."""
+    g = arm.gripper
+    model = g.servo.model if g is not None and g.servo is not None else SERVO_MODELS[DEFAULT_SERVO]
+    return _drive(model, 1, 1, inertia, 0.0)

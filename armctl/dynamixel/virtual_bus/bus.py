@@ -1,0 +1,417 @@
+"""``VirtualBus``: the pty, the answering thread and its timing, fault injection and the packet log.
+
+See :mod:`armctl.dynamixel.virtual_bus` for what the emulated servos do; the instructions are answered in
+:mod:`armctl.dynamixel.virtual_bus.instructions`.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import selectors
+import threading
+import time
+import tty
+from collections import deque
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from armctl.dynamixel import control_table_data as ctd
+from armctl.dynamixel import protocol2 as p2
+from armctl.dynamixel.protocol2 import BROADCAST_ID, ErrorCode, Instruction
+from armctl.dynamixel.virtual_bus.instructions import _HANDLERS, _instruction_error, _Reply, _status
+from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord, _write_spans
+from armctl.dynamixel.virtual_bus.profile import PhysicsHook
+from armctl.dynamixel.virtual_bus.servo import VirtualServo, VirtualServoSpec
+
+
+class VirtualBus:
+    """An emulated bus of X-series servos on a pty; see :mod:`armctl.dynamixel.virtual_bus` for what is emulated.
+
+    ``servos`` is a list of :class:`VirtualServoSpec`. The pty is created at construction (:attr:`port` is known
+    at once); :meth:`start` launches the answering thread (done by ``with VirtualBus(...) as bus``).
+    ``emulate_byte_timing`` delays each reply by its wire time, 10 bits per byte at ``baudrate``, and the
+    processing of each instruction by the instruction's wire time. ``physics`` replaces the kinematic profile
+    model (see :class:`PhysicsHook`). The packet log keeps the last ``max_log`` instructions.
+    """
+
+    def __init__(
+        self,
+        servos: Iterable[VirtualServoSpec],
+        *,
+        baudrate: int = 1_000_000,
+        emulate_byte_timing: bool = False,
+        physics: PhysicsHook | None = None,
+        max_log: int = 200_000,
+    ):
+        self.baudrate = baudrate
+        self.emulate_byte_timing = emulate_byte_timing
+        self._physics = physics
+        self._lock = threading.RLock()
+        self._servos: list[VirtualServo] = []
+        now = time.monotonic()
+        baud_index = next((k for k, v in ctd.BAUD_RATES.items() if v == baudrate), None)
+        for spec in servos:
+            if any(s.spec.id == spec.id for s in self._servos):
+                raise ValueError(f"duplicate servo ID {spec.id}")
+            overrides = dict(spec.overrides)
+            overrides.setdefault("ID", spec.id)
+            if baud_index is not None:
+                overrides.setdefault("Baud Rate", baud_index)
+            self._servos.append(
+                VirtualServo(
+                    self, VirtualServoSpec(spec.id, spec.model_name, spec.initial_position_tick, overrides), now
+                )
+            )
+        self._log: deque[LoggedPacket] = deque(maxlen=max_log)
+        self._drop: dict[int | None, int] = {}
+        self._corrupt: dict[int | None, int] = {}
+        self._parser = p2.PacketStreamParser()
+        self.corrupt_instructions = 0  # instruction frames with a bad CRC seen on the bus
+        self._master_fd, self._slave_fd = os.openpty()
+        tty.setraw(self._master_fd)
+        tty.setraw(self._slave_fd)
+        self.port: str = os.ttyname(self._slave_fd)
+        self._wake_r, self._wake_w = os.pipe()
+        self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()
+        self._closed = False
+        self.port_closed = False
+        self.thread_error: BaseException | None = None  # first exception raised while serving, if any
+        # While an instruction is processed: the time up to which the answering thread saw the port silent.
+        # The instruction arrived after it, but exactly when is unknown if the thread was not scheduled for a
+        # while; a Bus Watchdog fires only on a silence that was seen (see VirtualServo.update).
+        self.silence_seen_until: float | None = None
+
+    # ----- construction from an arm description -------------------------------------------------------
+    # >>> from_arm: the attribute names used here (joints[i].servo.id/.model/.zero_tick/.direction/
+    # >>> .secondary_id/.secondary_zero_tick, gripper.servo) are a fixed contract with armctl.model.arm.
+    @classmethod
+    def from_arm(cls, arm: Any, **kwargs: Any) -> VirtualBus:
+        """A bus holding every servo of ``arm`` (an :class:`armctl.model.arm.Arm` or anything shaped like it).
+
+        Reads ``arm.joints[i].servo`` (None = a joint without servo) with ``.id``, ``.model`` (a ``ServoModel``
+        or a model name), ``.zero_tick``, ``.direction``, ``.secondary_id`` (None, or the ID of a second servo on
+        the same joint) and ``.secondary_zero_tick``, and ``arm.gripper`` (None, or with ``.servo``, possibly
+        None). Each servo starts at its zero tick, i.e. the arm powers up at q = 0. ``.direction`` is applied by
+        the controller, not inside the servo, so it is not used. Optional extras, used when present: a servo's
+        ``.operating_mode`` (``value == "extended_position"`` presets Operating Mode 4) and
+        ``arm.bus.baudrate`` (the default ``baudrate``). Other keyword arguments go to the constructor.
+        """
+        specs: list[VirtualServoSpec] = []
+
+        def model_name(servo: Any) -> str:
+            model = servo.model
+            return model if isinstance(model, str) else model.name
+
+        servos = [joint.servo for joint in arm.joints]
+        gripper = getattr(arm, "gripper", None)
+        if gripper is not None:
+            servos.append(gripper.servo)
+        for servo in servos:
+            if servo is None:
+                continue
+            mode = getattr(getattr(servo, "operating_mode", None), "value", None)
+            overrides = {"Operating Mode": 4} if mode == "extended_position" else {}
+            specs.append(VirtualServoSpec(int(servo.id), model_name(servo), int(servo.zero_tick), overrides))
+            secondary = getattr(servo, "secondary_id", None)
+            if secondary is not None:
+                zero = getattr(servo, "secondary_zero_tick", None)
+                start = int(servo.zero_tick if zero is None else zero)
+                specs.append(VirtualServoSpec(int(secondary), model_name(servo), start, dict(overrides)))
+        bus_info = getattr(arm, "bus", None)
+        if "baudrate" not in kwargs and getattr(bus_info, "baudrate", None):
+            kwargs["baudrate"] = int(bus_info.baudrate)
+        return cls(specs, **kwargs)
+
+    # ----- lifecycle
+
+    def start(self) -> VirtualBus:
+        """Start answering (idempotent)."""
+        if self._closed:
+            raise RuntimeError("this VirtualBus has been stopped")
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name=f"VirtualBus({self.port})", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and close every file descriptor (idempotent)."""
+        self._shutdown()
+
+    def close_port(self) -> None:
+        """Fault: the master end goes away (like unplugging the adapter). Reads on the port then fail."""
+        self.port_closed = True
+        self._shutdown()
+
+    def _shutdown(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._stopping.set()
+        try:
+            os.write(self._wake_w, b"x")
+        except OSError:
+            pass
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+        for fd in (self._master_fd, self._slave_fd, self._wake_r, self._wake_w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def __enter__(self) -> VirtualBus:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # ----- direct state access
+
+    def servo(self, servo_id: int) -> VirtualServo:
+        """The servo whose ID register is ``servo_id`` (removed servos included)."""
+        with self._lock:
+            for s in self._servos:
+                if s.id == servo_id:
+                    return s
+        raise KeyError(f"no virtual servo with ID {servo_id}")
+
+    @property
+    def servos(self) -> list[VirtualServo]:
+        with self._lock:
+            return list(self._servos)
+
+    @property
+    def ids(self) -> list[int]:
+        with self._lock:
+            return sorted(s.id for s in self._servos)
+
+    def set_present_position_tick(self, servo_id: int, tick: int) -> None:
+        """Move the shaft to ``tick`` (Present Position units), e.g. by hand with torque off."""
+        self.servo(servo_id).write("Present Position", tick)
+
+    # ----- fault injection
+
+    def drop_replies(self, n: int = 1, servo_id: int | None = None) -> None:
+        """The next ``n`` status packets (of ``servo_id``, or of any servo) are not sent."""
+        with self._lock:
+            self._drop[servo_id] = self._drop.get(servo_id, 0) + n
+
+    def corrupt_replies(self, n: int = 1, servo_id: int | None = None) -> None:
+        """The next ``n`` status packets (of ``servo_id``, or of any servo) are sent with a wrong CRC."""
+        with self._lock:
+            self._corrupt[servo_id] = self._corrupt.get(servo_id, 0) + n
+
+    def raise_hardware_error(self, servo_id: int, bits: int, *, respect_shutdown: bool = True) -> int:
+        """Latch Hardware Error Status ``bits`` (e.g. ``HardwareError.OVERLOAD``) on a servo: torque off, alert
+        bit on every status until Reboot. Bits not enabled in Shutdown are ignored unless
+        ``respect_shutdown=False``. Returns the bits latched."""
+        with self._lock:
+            return self.servo(servo_id).raise_hardware_error(
+                int(bits), time.monotonic(), respect_shutdown=respect_shutdown
+            )
+
+    def remove_servo(self, servo_id: int) -> None:
+        """The servo drops off the bus: it neither answers nor executes instructions (it keeps its state)."""
+        with self._lock:
+            self.servo(servo_id).attached = False
+
+    def restore_servo(self, servo_id: int) -> None:
+        with self._lock:
+            self.servo(servo_id).attached = True
+
+    # ----- log
+
+    @property
+    def log(self) -> list[LoggedPacket]:
+        """Copy of every valid instruction packet received, in order."""
+        with self._lock:
+            return list(self._log)
+
+    def clear_log(self) -> None:
+        with self._lock:
+            self._log.clear()
+
+    def writes_to(
+        self, address: int | str, servo_id: int | None = None, *, since: float | None = None
+    ) -> list[WriteRecord]:
+        """Writes (Write, Reg Write, Sync Write, Bulk Write) whose data covers ``address`` (an int, or an item
+        name resolved with the first servo's control table), optionally only for ``servo_id`` and after ``since``."""
+        if isinstance(address, str):
+            with self._lock:
+                address = self._servos[0]._item(address).address
+        out: list[WriteRecord] = []
+        for pkt in self.log:
+            if since is not None and pkt.time < since:
+                continue
+            for sid, start, data in _write_spans(pkt):
+                if start <= address < start + len(data) and (servo_id is None or sid == servo_id):
+                    out.append(WriteRecord(pkt.time, sid, pkt.instruction, start, data))
+        return out
+
+    # ----- the answering thread
+
+    def _run(self) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(self._master_fd, selectors.EVENT_READ)
+        sel.register(self._wake_r, selectors.EVENT_READ)
+        try:
+            looked = time.monotonic()
+            while not self._stopping.is_set():
+                # with nothing waiting in the port, the bus has seen silence up to here, and no further,
+                # whatever comes in while this thread waits (or is not scheduled, on a busy machine)
+                if not self._input_pending():
+                    looked = time.monotonic()
+                events = sel.select(self._next_timeout())
+                for key, _ in events:
+                    if key.fd == self._wake_r:
+                        continue
+                    try:
+                        chunk = os.read(self._master_fd, 65536)
+                    except OSError:
+                        time.sleep(0.005)
+                        continue
+                    t_rx = time.monotonic()
+                    for packet in self._parser.feed(chunk):
+                        self.silence_seen_until = looked
+                        try:
+                            replies = self._process(packet, t_rx)
+                        except Exception as exc:  # an emulator bug: keep serving, report it
+                            self.thread_error = self.thread_error or exc
+                            replies = []
+                        finally:
+                            self.silence_seen_until = None
+                        if replies:
+                            self._send(replies, t_rx, len(packet.raw))
+                        if self._stopping.is_set():
+                            break
+                self._tick()
+        except BaseException as exc:  # pragma: no cover - surfaced through thread_error
+            self.thread_error = self.thread_error or exc
+        finally:
+            sel.close()
+
+    def _next_timeout(self) -> float:
+        with self._lock:
+            deadlines = [d for s in self._servos if (d := s._watchdog_deadline()) is not None]
+        if not deadlines:
+            return 0.25
+        return max(0.0, min(0.25, min(deadlines) - time.monotonic() + 0.0005))
+
+    def _tick(self) -> None:
+        """Fire due Bus Watchdogs even when nobody looks at those servos — unless an instruction is waiting
+        unread: after the process was not scheduled for a while, a wait can end "timed out" with data pending,
+        which came in before now and is to be taken first."""
+        now = time.monotonic()
+        with self._lock:
+            due = [s for s in self._servos if (d := s._watchdog_deadline()) is not None and d <= now]
+        if not due or self._input_pending():
+            return
+        with self._lock:
+            for s in due:
+                s.update(now)
+
+    def _input_pending(self) -> bool:
+        try:
+            return bool(select.select([self._master_fd], [], [], 0.0)[0])
+        except (OSError, ValueError):
+            return False
+
+    def _byte_time(self) -> float:
+        return 10.0 / self.baudrate
+
+    def _send(self, replies: list[_Reply], t_rx: float, instruction_len: int) -> None:
+        due = t_rx + (instruction_len * self._byte_time() if self.emulate_byte_timing else 0.0)
+        for reply in replies:
+            due += reply.delay
+            if self.emulate_byte_timing:
+                due += len(reply.data) * self._byte_time()
+            wait = due - time.monotonic()
+            if wait > 0:
+                if self._stopping.wait(wait):
+                    return
+            if not reply.data:
+                continue
+            try:
+                os.write(self._master_fd, reply.data)
+            except OSError:
+                return
+
+    # ----- instruction processing (returns the replies to send)
+
+    def _process(self, packet: p2.RawPacket | p2.CorruptPacket, now: float) -> list[_Reply]:
+        with self._lock:
+            if isinstance(packet, p2.CorruptPacket):
+                self.corrupt_instructions += 1
+                servo = self._attached(packet.id)
+                if servo is None or packet.id == BROADCAST_ID:
+                    return []
+                servo.update(now)
+                if not servo.may_answer("write"):
+                    return []
+                return self._finish([_status(servo, ErrorCode.CRC)])
+            if packet.instruction == Instruction.STATUS:
+                return []  # another device's answer
+            self._log.append(LoggedPacket(now, packet.id, packet.instruction, packet.params))
+            handler = _HANDLERS.get(packet.instruction)
+            if handler is None:
+                return self._finish(_instruction_error(self, packet.id, now))
+            return self._finish(handler(self, packet, now))
+
+    def _attached(self, servo_id: int) -> VirtualServo | None:
+        for s in self._servos:
+            if s.attached and s.id == servo_id:
+                return s
+        return None
+
+    def _secondaries(self, servo_id: int) -> list[VirtualServo]:
+        if servo_id > p2.MAX_ID:
+            return []
+        return [
+            s for s in self._servos if s.attached and s.id != servo_id and s._raw("Secondary(Shadow) ID") == servo_id
+        ]
+
+    def _targets(self, packet_id: int) -> tuple[VirtualServo | None, list[VirtualServo]]:
+        """``(answering servo, silent servos)`` for an instruction sent to ``packet_id``."""
+        if packet_id == BROADCAST_ID:
+            return None, sorted((s for s in self._servos if s.attached), key=lambda s: s.id)
+        return self._attached(packet_id), self._secondaries(packet_id)
+
+    def _touch(self, servos: Iterable[VirtualServo], now: float) -> None:
+        for s in servos:
+            s.update(now)
+            s._last_rx = now
+
+    # ----- reply faults
+
+    def _take(self, table: dict[int | None, int], servo_ids: Sequence[int]) -> bool:
+        for sid in servo_ids:
+            if table.get(sid, 0) > 0:
+                table[sid] -= 1
+                return True
+        if table.get(None, 0) > 0:
+            table[None] -= 1
+            return True
+        return False
+
+    def _finish(self, replies: list[_Reply]) -> list[_Reply]:
+        """Apply the drop/corrupt faults to the replies about to be sent."""
+        out = []
+        for reply in replies:
+            ids = reply.servo_ids or ((reply.servo_id,) if reply.servo_id is not None else ())
+            if self._take(self._drop, ids):
+                out.append(_Reply(reply.servo_id, b"", reply.delay))  # the time still passes
+                continue
+            if self._take(self._corrupt, ids) and len(reply.data) >= 2:
+                data = bytearray(reply.data)
+                data[-1] ^= 0xA5
+                data[-2] ^= 0x5A
+                reply = _Reply(reply.servo_id, bytes(data), reply.delay)
+            out.append(reply)
+        return out

@@ -1,0 +1,1 @@
+"""Trajectory editing: a trajectory's tool path through a deformation (:mod:`.path_edit`) and deformation files."""

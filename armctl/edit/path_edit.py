@@ -1,0 +1,323 @@
+"""Edit a joint trajectory by deforming its tool path: FK → deform → IK sample by sample → validate.
+
+The pipeline of :func:`edit_trajectory`:
+
+1. the tool path of the trajectory, :func:`tool_poses` (batched FK, (N, 4, 4));
+2. an *edit* maps those poses (and the sample times) to new target poses — see the adapters below;
+3. :func:`armctl.motion.planning.track_poses` re-solves IK sample by sample, each seeded by the previous solution plus
+   the original trajectory's own joint step, refusing branch jumps (> the planning module's threshold, 20 deg)
+   between consecutive samples (the first sample is seeded by the original's first, not checked against it);
+   every sample that cannot be followed is collected, and any failure raises :class:`UnreachableError` (a
+   :class:`~armctl.errors.PlanningError`) listing them — nothing is returned, so nothing gets written;
+4. the replay validation: :func:`~armctl.motion.trajectory.check_limits` (speeds and accelerations; with
+   ``retime=True`` the trajectory is slowed uniformly instead, as ``armctl replay --retime`` does) and a
+   dry run of the :class:`~armctl.motion.gate.SafetyGate` (:func:`gate_dry_run`): streamed as
+   :meth:`armctl.motion.controller.Controller.follow` would stream it, the gate must pass every command unchanged,
+   or the replayed path would not be the edited one.
+
+An *edit* is any callable ``edit(poses (N, 4, 4), times (N,) s, orientation) -> poses (N, 4, 4)``:
+
+* :func:`deformation_edit` — a deformation of space (:class:`~armctl.deform.Lattice`, ``HierarchicalFFD``,
+  ``Taper``, ``compose(...)``, ...) through :func:`~armctl.deform.deform_poses`;
+* :func:`moving_edit` — a time-varying one (:class:`~armctl.deform.MovingLattice`), sample n deformed by the
+  deformation in force at ``times[n] − times[0]`` (time from the trajectory's first sample, as recorded; a
+  later re-timing does not move the deformation);
+* :func:`warp_edit` — the index-based :func:`~armctl.deform.attenuated_warp` (orientations are kept whatever
+  ``orientation`` says: an index-based warp defines no rotation);
+* :func:`taper_edit`, :func:`twist_edit` — Barr's taper and twist about a vertical axis through the path;
+* :func:`sequence` — edits one after the other. :func:`as_edit` turns a deformation object into an edit, and
+  the deformation files of :mod:`armctl.edit.deformation_file` are edits already.
+
+``orientation="rotate"`` turns each tool pose with the rotation of the deformation's Jacobian at the tool point
+(the tool turns the way the space around it turned); ``"keep"`` leaves every tool orientation as recorded.
+**Arms with fewer than 6 joints** are solved position-only by default (:func:`armctl.kinematics.ik.default_mask`): their
+tool orientation cannot be imposed, so ``orientation`` has no effect there — the orientation that results is
+whatever the arm reaches nearest the original joints. Pass ``mask`` to choose otherwise.
+
+SI units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armctl.deform import Taper, Twist, attenuated_warp_poses, deform_poses
+from armctl.deform.base import DeformError, as_float, as_int
+from armctl.errors import PlanningError, TrajectoryError
+from armctl.kinematics.ik import default_mask
+from armctl.motion.gate import SafetyGate
+from armctl.motion.planning import TrackFailure, fmt_xyz_mm, track_poses
+from armctl.motion.trajectory import Trajectory, check_limits, retime as retime_trajectory
+from armctl.transforms import rotvec_from_matrix
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = ["Edit", "EditResult", "UnreachableError", "tool_poses", "track_poses", "TrackFailure", "edit_trajectory",
+           "gate_dry_run", "control_period", "deformation_edit", "moving_edit", "warp_edit", "taper_edit",
+           "twist_edit", "sequence", "as_edit"]
+
+Edit = Callable[[NDArray[np.float64], NDArray[np.float64], str], NDArray[np.float64]]
+
+# IK success thresholds for re-solved samples (m, rad): well below anything a servo resolves.
+_POS_TOL, _ROT_TOL = 1e-8, 1e-8
+# A sample that fails its one warm-started IK search may try this many random restarts (kept only if continuous).
+_RETRIES = 4
+# The gate may change a command by this much (rad) and still count as passing it unchanged (rounding).
+_GATE_TOLERANCE = 1e-9
+# With retime=True, a trajectory the gate would still limit is slowed by this factor, at most this many times.
+_GATE_SLOWDOWN, _GATE_PASSES = 1.25, 25
+# Failing samples listed by name in an UnreachableError message.
+_LISTED = 5
+
+
+class UnreachableError(PlanningError):
+    """Samples of an edited path the arm cannot follow; ``failures`` lists every one (:class:`TrackFailure`)."""
+
+    def __init__(self, message: str, failures: Sequence[TrackFailure]) -> None:
+        super().__init__(message)
+        self.failures = tuple(failures)
+
+
+@dataclass(frozen=True)
+class EditResult:
+    """The outcome of :func:`edit_trajectory`.
+
+    ``trajectory``: the new joint trajectory (the original times, or re-timed ``retime_factor`` × slower).
+    ``original_poses``, ``target_poses``, ``achieved_poses`` (N, 4, 4): the tool before, as asked, and as the
+    solution reaches it (FK). ``max_change_m``: the largest tool displacement, achieved vs original, at sample
+    ``max_change_index``, time ``max_change_time`` s (of ``trajectory``). ``max_residual_m``: the largest
+    position error achieved vs target; ``max_rotation_residual_rad`` the largest orientation error, or None when
+    the IK mask leaves the orientation free.
+    """
+
+    trajectory: Trajectory
+    original_poses: NDArray[np.float64]
+    target_poses: NDArray[np.float64]
+    achieved_poses: NDArray[np.float64]
+    max_change_m: float
+    max_change_index: int
+    max_change_time: float
+    max_residual_m: float
+    max_rotation_residual_rad: float | None
+    retime_factor: float = 1.0
+
+    @property
+    def changes_m(self) -> NDArray[np.float64]:
+        """Tool displacement per sample (N,) m, achieved vs original."""
+        return np.linalg.norm(self.achieved_poses[:, :3, 3] - self.original_poses[:, :3, 3], axis=1)
+
+
+# ------------------------------------------------------------------------------------------------ edits
+
+
+def tool_poses(arm: Arm, trajectory: Trajectory) -> NDArray[np.float64]:
+    """The tool pose at every sample, (N, 4, 4) (batched FK)."""
+    return arm.fk(np.asarray(trajectory.q, dtype=float).reshape(len(trajectory), arm.n))
+
+
+def deformation_edit(deformation: object) -> Edit:
+    """An edit applying a deformation of space (``apply`` and ``jacobian``) to the tool poses."""
+    def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
+        return deform_poses(poses, deformation, orientation)  # type: ignore[arg-type]
+    return edit
+
+
+def moving_edit(moving: object) -> Edit:
+    """An edit applying a time-varying deformation (``at(t)``): sample n sees it at ``times[n] − times[0]`` s."""
+    def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
+        t = np.asarray(times, dtype=float)
+        return deform_poses(poses, moving, orientation, times=t - t[0])  # type: ignore[arg-type]
+    return edit
+
+
+def warp_edit(index: int, delta: ArrayLike, neighbours: int = 10, falloff: float = 0.0) -> Edit:
+    """An edit dragging sample ``index`` by ``delta`` (3,) m, the ``neighbours`` samples on each side following
+    with :func:`~armctl.deform.attenuation` of shape ``falloff``. Orientations are kept (either ``orientation``)."""
+    i, n, k = as_int(index, "index", 0), as_int(neighbours, "neighbours", 0), as_float(falloff, "falloff")
+    d = np.array(delta, dtype=float)
+
+    def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
+        return attenuated_warp_poses(poses, i, d, n, k)
+    return edit
+
+
+def _path_axis(poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], float, float]:
+    """A frame (4, 4) at (centroid x, centroid y, lowest z) of the tool path, base axes; lowest and highest z."""
+    p = np.asarray(poses, dtype=float)[:, :3, 3]
+    frame = np.eye(4)
+    frame[:3, 3] = (*p[:, :2].mean(axis=0), p[:, 2].min())
+    return frame, float(p[:, 2].min()), float(p[:, 2].max())
+
+
+def taper_edit(factor: float) -> Edit:
+    """Taper about the vertical axis through the path's centroid: x, y about the axis scaled from 1 at the
+    path's lowest point to ``factor`` at its highest, linearly in z (the path needs some height)."""
+    f = as_float(factor, "factor")
+
+    def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
+        frame, z0, z1 = _path_axis(poses)
+        if not z1 - z0 > 1e-6:
+            raise DeformError("a taper needs a path with some height (it runs from the lowest point to the highest)")
+        return deform_poses(poses, Taper(0.0, z1 - z0, f, frame=frame), orientation)
+    return edit
+
+
+def twist_edit(rate: float) -> Edit:
+    """Twist about the vertical axis through the path's centroid: a point ``h`` m above the path's lowest point
+    turns by ``rate·h`` rad about the axis (``rate`` in rad/m)."""
+    k = as_float(rate, "rate")
+
+    def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
+        frame, _, _ = _path_axis(poses)
+        return deform_poses(poses, Twist(k, frame=frame), orientation)
+    return edit
+
+
+def sequence(*edits: object) -> Edit:
+    """The edits applied one after the other, the first one first (each sees the poses the previous made)."""
+    steps = [as_edit(e) for e in edits]
+
+    def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
+        for step in steps:
+            poses = _checked(step(poses, times, orientation), len(poses))
+        return poses
+    return edit
+
+
+def as_edit(edit: object) -> Edit:
+    """An edit from a time-varying deformation (``at``), a deformation (``apply`` + ``jacobian``) or an edit."""
+    if callable(getattr(edit, "at", None)):
+        return moving_edit(edit)
+    if callable(getattr(edit, "apply", None)) and callable(getattr(edit, "jacobian", None)):
+        return deformation_edit(edit)
+    if callable(edit):
+        return edit  # type: ignore[return-value]
+    raise TypeError(f"not an edit, a deformation or a time-varying deformation: {edit!r}")
+
+
+def _checked(poses: object, count: int) -> NDArray[np.float64]:
+    P = np.asarray(poses, dtype=float)
+    if P.shape != (count, 4, 4) or not np.all(np.isfinite(P)):
+        raise DeformError(f"an edit must return {count} finite (4, 4) poses, got shape {P.shape}")
+    return P
+
+
+# ------------------------------------------------------------------------------------------- validation
+
+
+def control_period(trajectory: Trajectory) -> float:
+    """The trajectory's control period (s): its median sample spacing (0.01 s for one sample)."""
+    return float(np.median(np.diff(trajectory.t))) if len(trajectory) > 1 else 0.01
+
+
+def gate_dry_run(arm: Arm, trajectory: Trajectory, *, dt: float | None = None, source: str = "trajectory") -> None:
+    """Stream ``trajectory`` through a fresh :class:`SafetyGate` at period ``dt`` s (default
+    :func:`control_period`) from rest at its first sample, exactly as a replay does (and hold its last sample,
+    as the replay's settling does); PlanningError naming the first time and joint where the gate would change
+    the command (so the arm would leave the path)."""
+    period = control_period(trajectory) if dt is None else float(dt)
+    gate = SafetyGate(arm, period)
+    gate.reset(trajectory.q[0])
+    t0 = float(trajectory.t[0])
+    steps = max(1, int(math.ceil(trajectory.duration / period - 1e-9)))
+    # every sample as follow() streams it, then one tick of its settle (holding the last sample: passed
+    # unchanged, the gate is at rest there and stays so)
+    for k in range(1, steps + 2):
+        q, _ = trajectory.sample(t0 + k * period)
+        sent = gate(q).q
+        off = np.abs(sent - q)
+        if off.max() > _GATE_TOLERANCE:
+            j = int(np.argmax(off))
+            t = t0 + k * period
+            i = int(np.argmin(np.abs(trajectory.t - t)))
+            raise PlanningError(f"{source}: the safety gate would limit {arm.joint_names[j]} at t = {t:.3f} s "
+                                f"(near sample {i}): commanded {math.degrees(q[j]):.3f} deg, sent "
+                                f"{math.degrees(sent[j]):.3f} deg (too abrupt for its speed and acceleration "
+                                f"limits)")
+
+
+def _as_written(trajectory: Trajectory) -> Trajectory:
+    """Times rounded to the µs a trajectory file holds, so what is checked is what gets written."""
+    t = np.round(trajectory.t, 6)
+    return Trajectory(t, trajectory.q, trajectory.gripper) if np.all(np.diff(t) > 0) else trajectory
+
+
+def _unreachable(arm: Arm, trajectory: Trajectory, failures: list[TrackFailure]) -> UnreachableError:
+    listed = "; ".join(f"sample {f.index} at t = {trajectory.t[f.index]:.3f} s, {fmt_xyz_mm(f.target[:3, 3])}: "
+                       f"{f.reason(arm)}" for f in failures[:_LISTED])
+    more = f"; and {len(failures) - _LISTED} more" if len(failures) > _LISTED else ""
+    return UnreachableError(f"the arm cannot follow the edited path at {len(failures)} of {len(trajectory)} "
+                            f"samples: {listed}{more}", failures)
+
+
+def edit_trajectory(arm: Arm, trajectory: Trajectory, edit: object, *, orientation: str = "rotate",
+                    mask: ArrayLike | None = None, retime: bool = False, dt: float | None = None,
+                    source: str = "edited trajectory") -> EditResult:
+    """Deform the tool path of ``trajectory`` with ``edit`` and re-solve it into a new joint trajectory.
+
+    ``edit``: an edit callable or a deformation object (see the module docstring, :func:`as_edit`).
+    ``orientation``: "rotate" or "keep" (no effect where the mask leaves the orientation free: arms with fewer
+    than 6 joints by default). ``mask``: IK task weights (default :func:`armctl.kinematics.ik.default_mask`). ``retime``:
+    slow a result that is too fast for the joint limits (or that the gate would limit) instead of refusing it.
+    ``dt``: the control period the result will be replayed at (default: the trajectory's sample spacing).
+
+    Raises :class:`UnreachableError` listing every sample the arm cannot follow, or :class:`PlanningError` when
+    the result is too fast (without ``retime``) or the safety gate would change it. The gripper column, if
+    any, is carried over unchanged.
+    """
+    if orientation not in ("rotate", "keep"):
+        raise ValueError(f"orientation must be 'rotate' or 'keep', got {orientation!r}")
+    period = control_period(trajectory) if dt is None else float(dt)
+    w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
+    original = tool_poses(arm, trajectory)
+    targets = _checked(as_edit(edit)(original.copy(), trajectory.t.copy(), orientation), len(trajectory))
+    Q, failures = track_poses(arm, targets, trajectory.q[0], w, reference=trajectory.q, retries=_RETRIES,
+                              check_first=False, pos_tol=_POS_TOL, rot_tol=_ROT_TOL)
+    if failures:
+        raise _unreachable(arm, trajectory, failures)
+    result = Trajectory(trajectory.t, Q, trajectory.gripper)
+    if retime:
+        result = _as_written(retime_trajectory(arm, result))
+        for _ in range(_GATE_PASSES):
+            try:
+                gate_dry_run(arm, result, dt=period, source=source)
+                break
+            except PlanningError:
+                result = _as_written(result.scaled(_GATE_SLOWDOWN))
+        else:
+            try:
+                gate_dry_run(arm, result, dt=period, source=source)
+            except PlanningError as exc:
+                raise PlanningError(f"{exc}, even slowed {_GATE_SLOWDOWN ** _GATE_PASSES:.0f}× more than the "
+                                    "limits need") from None
+    else:
+        try:
+            check_limits(arm, result, source=source)
+        except TrajectoryError as exc:
+            raise PlanningError(str(exc)) from None
+        try:
+            gate_dry_run(arm, result, dt=period, source=source)
+        except PlanningError as exc:
+            raise PlanningError(f"{exc}; --retime would slow it until the gate passes it") from None
+
+    achieved = arm.fk(Q)
+    change = np.linalg.norm(achieved[:, :3, 3] - original[:, :3, 3], axis=1)
+    residual = np.linalg.norm(achieved[:, :3, 3] - targets[:, :3, 3], axis=1)
+    rot_residual = None
+    if np.any(w[3:] > 0):
+        R_err = targets[:, :3, :3] @ np.swapaxes(achieved[:, :3, :3], -1, -2)
+        rot_residual = float(np.max(np.linalg.norm(rotvec_from_matrix(R_err), axis=-1)))
+    i = int(np.argmax(change))
+    factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
+    return EditResult(result, original, targets, achieved, float(change[i]), i, float(result.t[i]),
+                      float(residual.max()), rot_residual, float(factor))
+
+
+# --------------------------------------------------------------------------------------------- writing

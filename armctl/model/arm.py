@@ -1,0 +1,218 @@
+"""The arm description as immutable data: :class:`Arm` and its parts, in SI units (rad, m, s).
+
+An ``Arm`` comes from a TOML file through :func:`armctl.model.arm_file.load_arm`, which validates it; the ``Arm`` then
+answers kinematic questions by delegating to :mod:`armctl.kinematics.chain` and :mod:`armctl.kinematics.ik`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armctl.kinematics import chain as kinematics
+from armctl.model.servos import ServoModel
+
+if TYPE_CHECKING:
+    from armctl.kinematics.ik import IKBatchResult, IKResult
+
+__all__ = [
+    "Arm",
+    "Joint",
+    "Servo",
+    "Gripper",
+    "Bus",
+    "DHConvention",
+    "OperatingMode",
+]
+
+
+class DHConvention(Enum):
+    """Which Denavit–Hartenberg convention a table is written in."""
+
+    STANDARD = "standard"  # A_i = Rz(θ_i)·Tz(d_i)·Tx(a_i)·Rx(α_i)
+    MODIFIED = "modified"  # A_i = Rx(α_{i-1})·Tx(a_{i-1})·Rz(θ_i)·Tz(d_i)  (Craig)
+
+
+class OperatingMode(Enum):
+    """Dynamixel operating mode armctl will put a servo in."""
+
+    POSITION = "position"
+    EXTENDED_POSITION = "extended_position"
+
+
+@dataclass(frozen=True)
+class Servo:
+    """The Dynamixel behind a joint. ``zero_tick`` is the reading at q = 0; ``direction`` the sign of ticks vs q.
+
+    A ``secondary_id`` names a second servo on the same joint, mounted mirrored (it turns the other way).
+    """
+
+    id: int
+    model: ServoModel
+    zero_tick: int
+    direction: int
+    secondary_id: int | None = None
+    secondary_zero_tick: int | None = None
+    operating_mode: OperatingMode = OperatingMode.POSITION
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Every bus id this joint drives: primary first."""
+        return (self.id,) if self.secondary_id is None else (self.id, self.secondary_id)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One revolute joint: its DH row and limits. Lengths in m, angles in rad, rates in rad/s and rad/s²."""
+
+    name: str
+    a: float
+    alpha: float
+    d: float
+    theta_offset: float
+    lower: float
+    upper: float
+    max_velocity: float
+    max_acceleration: float
+    home: float
+    servo: Servo | None = None
+
+
+@dataclass(frozen=True)
+class Gripper:
+    """A gripper driven by one servo; ``open``/``closed`` are servo angles in rad, ``max_velocity`` in rad/s."""
+
+    name: str
+    open: float
+    closed: float
+    max_velocity: float
+    servo: Servo | None = None
+
+    @property
+    def lower(self) -> float:
+        return min(self.open, self.closed)
+
+    @property
+    def upper(self) -> float:
+        return max(self.open, self.closed)
+
+
+@dataclass(frozen=True)
+class Bus:
+    """Where the servos are: serial port (None = not configured), baud rate, protocol version."""
+
+    port: str | None = None
+    baudrate: int = 1_000_000
+    protocol: float = 2.0
+
+
+def _frozen(values: ArrayLike) -> NDArray[np.float64]:
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Arm:
+    """An arm description in SI units: DH chain, limits, servo map, tool, base, gripper and bus.
+
+    Joint order is the order of ``q`` everywhere. ``tool`` is the fixed transform from the last DH frame to the
+    tool point, ``base`` from the world to DH frame 0, both (4, 4).
+    """
+
+    name: str
+    convention: DHConvention
+    joints: tuple[Joint, ...]
+    tool: NDArray[np.float64]
+    base: NDArray[np.float64]
+    gripper: Gripper | None = None
+    bus: Bus = Bus()
+    description: str = ""
+    source: str = ""
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tool", _frozen(self.tool))
+        object.__setattr__(self, "base", _frozen(self.base))
+        for name, values in (
+            ("dh_a", [j.a for j in self.joints]),
+            ("dh_alpha", [j.alpha for j in self.joints]),
+            ("dh_d", [j.d for j in self.joints]),
+            ("dh_theta_offset", [j.theta_offset for j in self.joints]),
+            ("lower", [j.lower for j in self.joints]),
+            ("upper", [j.upper for j in self.joints]),
+            ("max_velocity", [j.max_velocity for j in self.joints]),
+            ("max_acceleration", [j.max_acceleration for j in self.joints]),
+            ("home", [j.home for j in self.joints]),
+        ):
+            object.__setattr__(self, name, _frozen(values))
+        object.__setattr__(self, "chain_constants", _frozen(kinematics.chain_constants(self)))
+
+    # Per-joint arrays, (n,), read-only, derived from ``joints`` in __post_init__.
+    dh_a: NDArray[np.float64] = field(init=False, repr=False)
+    dh_alpha: NDArray[np.float64] = field(init=False, repr=False)
+    dh_d: NDArray[np.float64] = field(init=False, repr=False)
+    dh_theta_offset: NDArray[np.float64] = field(init=False, repr=False)
+    lower: NDArray[np.float64] = field(init=False, repr=False)
+    upper: NDArray[np.float64] = field(init=False, repr=False)
+    max_velocity: NDArray[np.float64] = field(init=False, repr=False)
+    max_acceleration: NDArray[np.float64] = field(init=False, repr=False)
+    home: NDArray[np.float64] = field(init=False, repr=False)
+    # (n + 1, 4, 4): the constant factors of the chain, see kinematics.chain_constants.
+    chain_constants: NDArray[np.float64] = field(init=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.joints)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def within_limits(self, q: ArrayLike, tol: float = 1e-12) -> bool | NDArray[np.bool_]:
+        """True where every joint of ``q`` ((n,) or (N, n), rad) lies within [lower, upper] (± ``tol``)."""
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=-1)
+
+    @property
+    def reach(self) -> float:
+        """An upper bound (m) on the distance from the base frame's origin to the tool point: Σ|a| + Σ|d| + |tool|."""
+        return float(np.sum(np.abs(self.dh_a)) + np.sum(np.abs(self.dh_d)) + np.linalg.norm(self.tool[:3, 3]))
+
+    def random_q(self, rng: np.random.Generator, size: int | None = None) -> NDArray[np.float64]:
+        """Uniform random in-limit configurations: (n,) or (size, n), rad."""
+        shape = (self.n,) if size is None else (size, self.n)
+        return rng.uniform(self.lower, self.upper, size=shape)
+
+    # Kinematics: thin delegations so ``arm.fk(q)`` reads like the maths.
+    def fk(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Tool pose in the world: q (n,) → (4, 4); Q (N, n) → (N, 4, 4). Radians in, metres out."""
+        return kinematics.fk(self, q)
+
+    def fk_all(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Every frame in the world: (n + 2, 4, 4) = base frame, the n link frames, the tool frame."""
+        return kinematics.fk_all(self, q)
+
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Geometric Jacobian at the tool point in the world frame, rows [v; ω]: (6, n), or (N, 6, n)."""
+        return kinematics.jacobian(self, q)
+
+    def ik(self, T_goal: ArrayLike, q0: ArrayLike | None = None, mask: ArrayLike | None = None,
+           seed: int | None = None, **options: Any) -> IKResult:
+        """Damped least-squares IK to a (4, 4) goal; see :func:`armctl.kinematics.ik.solve`."""
+        from armctl.kinematics.ik import solve
+
+        return solve(self, T_goal, q0=q0, mask=mask, seed=seed, **options)
+
+    def ik_batch(self, T_goals: ArrayLike, q0: ArrayLike | None = None, mask: ArrayLike | None = None,
+                 seed: int | None = None, **options: Any) -> IKBatchResult:
+        """Batched IK to (N, 4, 4) goals; see :func:`armctl.kinematics.ik.solve_batch`."""
+        from armctl.kinematics.ik import solve_batch
+
+        return solve_batch(self, T_goals, q0=q0, mask=mask, seed=seed, **options)

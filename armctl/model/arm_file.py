@@ -1,0 +1,202 @@
+"""Read and validate an arm description (TOML) into an :class:`~armctl.model.arm.Arm`.
+
+The file speaks degrees and metres (see README, "Arm description schema"); the ``Arm`` speaks radians, metres
+and seconds. A malformed file never produces an ``Arm``: every problem raises :class:`ConfigError` naming the
+file and the key path (``joints[2].upper``).
+"""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
+from armctl.errors import ConfigError
+from armctl.model.servos import SERVO_MODELS
+from armctl.model.toml_table import TomlTable, read_toml, type_name
+from armctl.transforms import pose
+
+__all__ = ["load_arm", "parse_arm"]
+
+
+def load_arm(path: str | Path) -> Arm:
+    """Read and validate the arm description at ``path``. Raises :class:`ConfigError` naming file and key."""
+    return parse_arm(read_toml(path), path)
+
+
+class _Table(TomlTable):
+    """A table of an arm description: :class:`~armctl.model.toml_table.TomlTable` plus the getters arms need."""
+
+    def integer(self, name: str, default: int | None = None, *, lo: int, hi: int) -> int:
+        value = self.get(name, required=default is None)
+        if value is None:
+            return int(default)  # type: ignore[arg-type]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"must be an integer, got {type_name(value)}")
+        if not lo <= value <= hi:
+            raise self.error(name, f"must be in [{lo}, {hi}], got {value}")
+        return value
+
+    def optional_integer(self, name: str, *, lo: int, hi: int) -> int | None:
+        return self.integer(name, 0, lo=lo, hi=hi) if self.has(name) else self.get(name, required=False)
+
+    def string(self, name: str, default: str | None = None) -> str:
+        value = self.get(name, required=default is None)
+        if value is None:
+            return default  # type: ignore[return-value]
+        if not isinstance(value, str):
+            raise self.error(name, f"must be a string, got {type_name(value)}")
+        if not value.strip() and default is None:
+            raise self.error(name, "must not be empty")
+        return value
+
+    def choice(self, name: str, enum: type[Enum], default: Enum | None = None) -> Any:
+        value = self.string(name, None if default is None else default.value)
+        try:
+            return enum(value)
+        except ValueError:
+            valid = ", ".join(repr(e.value) for e in enum)
+            raise self.error(name, f"unknown value {value!r}; valid: {valid}") from None
+
+    def vector3(self, name: str) -> NDArray[np.float64]:
+        value = self.get(name, required=False)
+        if value is None:
+            return np.zeros(3)
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.error(name, "must be a list of 3 numbers")
+        return self.numbers(value, name, (3,))
+
+
+def _deg(value: float) -> float:
+    return math.radians(value)
+
+
+def _parse_servo(t: _Table) -> Servo:
+    model_name = t.string("model")
+    if model_name not in SERVO_MODELS:
+        raise t.error("model", f"unknown servo model {model_name!r}; known: {', '.join(sorted(SERVO_MODELS))}")
+    model = SERVO_MODELS[model_name]
+    servo_id = t.integer("id", lo=0, hi=252)
+    zero_tick = t.integer("zero_tick", model.center_tick, lo=-(2**31), hi=2**31 - 1)
+    direction = t.integer("direction", 1, lo=-1, hi=1)
+    if direction == 0:
+        raise t.error("direction", "must be 1 or -1")
+    secondary_id = t.optional_integer("secondary_id", lo=0, hi=252)
+    if secondary_id is not None and secondary_id == servo_id:
+        raise t.error("secondary_id", f"must differ from id ({servo_id})")
+    secondary_zero_tick = t.integer("secondary_zero_tick", model.center_tick, lo=-(2**31), hi=2**31 - 1)
+    if secondary_id is None and t.has("secondary_zero_tick"):
+        raise t.error("secondary_zero_tick", "given without secondary_id")
+    mode = t.choice("operating_mode", OperatingMode, OperatingMode.POSITION)
+    t.finish()
+    return Servo(servo_id, model, zero_tick, direction, secondary_id,
+                 secondary_zero_tick if secondary_id is not None else None, mode)
+
+
+def _parse_joint(t: _Table) -> Joint:
+    name = t.string("name")
+    a, d = t.number("a"), t.number("d")
+    alpha, offset = t.number("alpha"), t.number("theta_offset", 0.0)
+    lower, upper = t.number("lower"), t.number("upper")
+    if lower >= upper:
+        raise t.error("upper", f"must be greater than lower ({lower} ≥ {upper} deg)")
+    if upper - lower > 720.0:
+        raise t.error("upper", f"range {upper - lower} deg exceeds two turns")
+    max_velocity = t.number("max_velocity")
+    if max_velocity <= 0:
+        raise t.error("max_velocity", f"must be positive, got {max_velocity} deg/s")
+    max_acceleration = t.number("max_acceleration", 4.0 * max_velocity)
+    if max_acceleration <= 0:
+        raise t.error("max_acceleration", f"must be positive, got {max_acceleration} deg/s²")
+    home = t.number("home", min(max(0.0, lower), upper))
+    if not lower <= home <= upper:
+        raise t.error("home", f"{home} deg is outside [{lower}, {upper}] deg")
+    servo_table = t.table("servo")
+    servo = _parse_servo(servo_table) if servo_table is not None else None
+    t.finish()
+    return Joint(name, a, _deg(alpha), d, _deg(offset), _deg(lower), _deg(upper), _deg(max_velocity),
+                 _deg(max_acceleration), _deg(home), servo)
+
+
+def _parse_gripper(t: _Table) -> Gripper:
+    name = t.string("name", "gripper")
+    open_, closed = t.number("open"), t.number("closed")
+    if open_ == closed:
+        raise t.error("closed", "must differ from open")
+    max_velocity = t.number("max_velocity", 90.0)
+    if max_velocity <= 0:
+        raise t.error("max_velocity", f"must be positive, got {max_velocity} deg/s")
+    servo_table = t.table("servo")
+    servo = _parse_servo(servo_table) if servo_table is not None else None
+    t.finish()
+    return Gripper(name, _deg(open_), _deg(closed), _deg(max_velocity), servo)
+
+
+def _parse_transform(t: _Table | None) -> NDArray[np.float64]:
+    if t is None:
+        return np.eye(4)
+    xyz, rpy = t.vector3("xyz"), t.vector3("rpy")
+    t.finish()
+    return pose(xyz, np.radians(rpy))
+
+
+def _parse_bus(t: _Table | None) -> Bus:
+    if t is None:
+        return Bus()
+    port = t.string("port", "") or None
+    baudrate = t.integer("baudrate", 1_000_000, lo=9600, hi=10_500_000)
+    protocol = t.number("protocol", 2.0)
+    if protocol != 2.0:
+        raise t.error("protocol", f"only Dynamixel Protocol 2.0 is supported, got {protocol}")
+    t.finish()
+    return Bus(port, baudrate, protocol)
+
+
+def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
+    """Validate parsed TOML ``data`` (from the file at ``path``, for messages) into an :class:`Arm`."""
+    path = Path(path)
+    top = _Table(data, path, "")
+    name = top.string("name")
+    description = top.string("description", "")
+    source = top.string("source", "")
+    convention = top.choice("dh", DHConvention)
+    raw_joints = top.get("joints", required=True)
+    if not isinstance(raw_joints, list) or not raw_joints:
+        raise top.error("joints", "must be a non-empty array of tables ([[joints]])")
+    joints = tuple(_parse_joint(_Table(j, path, f"joints[{i}]")) for i, j in enumerate(raw_joints))
+    tool = _parse_transform(top.table("tool"))
+    base = _parse_transform(top.table("base"))
+    gripper_table = top.table("gripper")
+    gripper = _parse_gripper(gripper_table) if gripper_table is not None else None
+    bus = _parse_bus(top.table("bus"))
+    top.finish()
+
+    seen_names: dict[str, int] = {}
+    for i, joint in enumerate(joints):
+        if joint.name in seen_names:
+            raise ConfigError(path, f"joints[{i}].name", f"duplicate joint name {joint.name!r} "
+                                                         f"(also joints[{seen_names[joint.name]}])")
+        seen_names[joint.name] = i
+    if gripper is not None and gripper.name in seen_names:
+        raise ConfigError(path, "gripper.name", f"duplicate name {gripper.name!r} (also a joint)")
+
+    seen_ids: dict[int, str] = {}
+    owners = [(f"joints[{i}].servo", j.servo) for i, j in enumerate(joints)]
+    owners.append(("gripper.servo", gripper.servo if gripper else None))
+    for key, servo in owners:
+        if servo is None:
+            continue
+        for field, servo_id in (("id", servo.id), ("secondary_id", servo.secondary_id)):
+            if servo_id is None:
+                continue
+            if servo_id in seen_ids:
+                raise ConfigError(path, f"{key}.{field}", f"duplicate servo id {servo_id} (also {seen_ids[servo_id]})")
+            seen_ids[servo_id] = f"{key}.{field}"
+
+    return Arm(name=name, convention=convention, joints=joints, tool=tool, base=base, gripper=gripper, bus=bus,
+               description=description, source=source, path=path)

@@ -1,0 +1,255 @@
+"""The control loop: plan → safety gate → backend, at a fixed rate; move, jog, replay, record, hold.
+
+Every joint command in armctl goes through :meth:`Controller.tick`, which passes it through the
+:class:`~armctl.motion.gate.SafetyGate` and sends exactly what the gate returns; the measured joints are read back
+after each tick and recorded when a recorder is attached. Plans are made and checked in full before the first
+command. Ctrl-C or a backend fault stops the stream; on Ctrl-C the arm is brought to a stop within its limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armctl.motion.gate import GatedCommand, SafetyGate
+from armctl.motion.planning import joint_move, line_move, solve_goal
+from armctl.motion.trajectory import Trajectory, TrajectoryWriter, check_limits, limit_usage
+
+from armctl.model.arm import Arm
+
+if TYPE_CHECKING:
+    from armctl.motion.backend import Backend
+
+__all__ = ["Controller", "RunReport", "Interrupted", "APPROACH_SPEED"]
+
+APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's first sample
+# After a late tick a stream catches up with its own clock by playing faster — at most this many times as fast,
+# and only as far as the plan's speed and acceleration leave room under the limits — its rate changing by at
+# most CATCH_UP_RAMP per tick (so the change of rate adds little acceleration of its own).
+MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
+Progress = Callable[[float], None]
+
+
+class Interrupted(Exception):
+    """Ctrl-C stopped a motion; the arm was brought to rest. ``report`` holds what was done."""
+
+    def __init__(self, report: RunReport) -> None:
+        super().__init__("interrupted")
+        self.report = report
+
+
+@dataclass
+class RunReport:
+    """What one streamed motion did: the commands the gate sent and the joints measured after each tick."""
+
+    t: list[float]
+    commanded: list[NDArray[np.float64]]
+    measured: list[NDArray[np.float64]]
+    limited_ticks: int = 0
+
+    def as_arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(t (N,), commanded (N, n), measured (N, n))."""
+        return np.array(self.t), np.array(self.commanded), np.array(self.measured)
+
+
+class Controller:
+    """Drives one connected backend at ``rate_hz``.
+
+    ``margin`` (rad) keeps commands inside the joint limits; ``speed`` (0, 1] scales every planned motion's
+    speed and acceleration. ``recorder``: measured joints are written to it at every tick.
+    """
+
+    def __init__(self, backend: Backend, *, rate_hz: float = 100.0, margin: float = 0.0, speed: float = 1.0,
+                 recorder: TrajectoryWriter | None = None) -> None:
+        if not rate_hz > 0:
+            raise ValueError(f"rate must be positive, got {rate_hz} Hz")
+        if not 0 < speed <= 1:
+            raise ValueError(f"speed must be in (0, 1], got {speed}")
+        self.backend = backend
+        self.arm: Arm = backend.arm
+        self.dt = 1.0 / rate_hz
+        self.speed = speed
+        self.gate = SafetyGate(self.arm, self.dt, margin=margin)
+        # plans (IK included) keep to the limits less the margin too, so the gate passes them unchanged
+        self.plan_arm: Arm = self.arm if margin == 0 else _narrowed(self.arm, margin)
+        self.recorder = recorder
+        # settled when every joint is this close (rad): 0.05°, or less on a long arm, so that the tool ends
+        # within ~0.2 mm of the plan
+        self.settle_tolerance = min(math.radians(0.05), 2e-4 / max(self.arm.reach, 1e-3))
+        self._t0: float | None = None
+        self._q = self.backend.read_positions()
+        self.gate.reset(self._q, gripper=self.backend.read_gripper())
+
+    # ------------------------------------------------------------------------------------- measurement
+
+    @property
+    def q(self) -> NDArray[np.float64]:
+        """The joints (n,) rad measured after the last tick."""
+        return self._q.copy()
+
+    def pose(self) -> NDArray[np.float64]:
+        """The measured tool pose (4, 4)."""
+        return self.arm.fk(self._q)
+
+    def resync(self) -> None:
+        """Re-read the arm and restart the gate from it at rest (after hand-guiding, a torque change...)."""
+        self._q = self.backend.read_positions()
+        self.gate.reset(self._q, gripper=self.backend.read_gripper())
+
+    # ------------------------------------------------------------------------------------------- ticks
+
+    def tick(self, q_desired: ArrayLike, gripper: float | None = None) -> GatedCommand:
+        """One control period: gate the desired joints (n,) rad, send what the gate returns, wait ``dt``, read
+        the arm back (and record it)."""
+        command = self.gate(q_desired, gripper)
+        self.backend.command_positions(command)
+        self.backend.wait(self.dt)
+        self._q = self.backend.read_positions()
+        if self.recorder is not None:
+            if self._t0 is None:
+                self._t0 = self.backend.measured_at
+            self.recorder.write(self.backend.measured_at - self._t0, self._q, self.backend.read_gripper())
+        return command
+
+    def follow(self, trajectory: Trajectory, *, progress: Progress | None = None,
+               settle: bool = True) -> RunReport:
+        """Stream ``trajectory`` (times relative to its first sample) through the gate, one sample per tick of
+        ``dt``, on its own clock. A tick that comes late (a busy machine) sends the next sample, not the one then
+        due — skipping ahead would make the arm chase a plan ahead of it, overshooting one that already brakes at
+        the limits — and the stream then catches up by playing faster, within the room the plan leaves under the
+        speed and acceleration limits (see :data:`MAX_CATCH_UP`); with no room it stays late, on the same path.
+
+        Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
+        once (the backend sends nothing more after a fault).
+        """
+        report = RunReport([], [], [])
+        t0, duration, dt = trajectory.t[0], trajectory.duration, self.dt
+        usage = limit_usage(self.plan_arm, trajectory) if len(trajectory) > 2 else 1.0
+        fastest = min(MAX_CATCH_UP, 1.0 / usage) if usage > 0 else MAX_CATCH_UP
+        fastest = max(1.0, fastest - CATCH_UP_RAMP)  # the rate's own ramp adds a little acceleration
+        tau, rate, origin = 0.0, 1.0, self.backend.now()  # plan time (s) sent, its rate, the stream's start
+        on_time = 0.0  # how far behind the plan a tick normally starts (the read-back's time): not lateness
+        try:
+            while True:
+                # the sample for plan time tau is due at origin + tau - dt (one tick ahead of the arm)
+                behind = (self.backend.now() - origin) - tau
+                if rate == 1.0:
+                    on_time = min(on_time, behind) if report.t else behind
+                # keep playing faster while more is left to make up than slowing back down will still gain
+                lag, surplus = behind - on_time, rate - 1.0
+                late = lag > 0.5 * dt and lag > (surplus * surplus / (2.0 * CATCH_UP_RAMP) + surplus) * dt
+                rate += min(max((fastest if late else 1.0) - rate, -CATCH_UP_RAMP), CATCH_UP_RAMP)
+                if abs(rate - 1.0) < 1e-9:
+                    rate = 1.0
+                tau = min(tau + rate * dt, duration)
+                q, g = trajectory.sample(t0 + tau)
+                self._log(report, self.tick(q, g), tau)
+                if progress is not None:
+                    progress(tau / duration if duration > 0 else 1.0)
+                if tau >= duration:
+                    break
+            if settle:
+                self._settle(trajectory.q[-1], report, tau)
+        except KeyboardInterrupt:
+            self.stop()
+            raise Interrupted(report) from None
+        return report
+
+    def _log(self, report: RunReport, command: GatedCommand, t: float) -> None:
+        report.t.append(t)
+        report.commanded.append(command.q)
+        report.measured.append(self._q.copy())
+        report.limited_ticks += command.limited
+
+    def _settle(self, q_final: NDArray[np.float64], report: RunReport, t: float, *, timeout: float = 2.0) -> None:
+        """Hold the final command until every measured joint is within ``settle_tolerance`` rad of it (or
+        ``timeout`` s)."""
+        tolerance = self.settle_tolerance
+        for k in range(int(timeout / self.dt)):
+            if np.max(np.abs(self._q - q_final)) <= tolerance:
+                return
+            self._log(report, self.tick(q_final), t + (k + 1) * self.dt)
+
+    def stop(self) -> None:
+        """Bring the arm to rest as fast as the acceleration limits allow, then hold there."""
+        rest = self.gate.stopping_point()
+        for _ in range(int(5.0 / self.dt)):
+            command = self.tick(rest)
+            if np.all(self.gate.velocity == 0.0) and np.array_equal(command.q, rest):
+                return
+
+    # ------------------------------------------------------------------------------------------ motions
+
+    def plan_move(self, goal: ArrayLike, *, path: str = "line", duration: float | None = None,
+                  mask: ArrayLike | None = None) -> Trajectory:
+        """Plan (not run) a move of the tool to ``goal`` (4, 4) from the measured joints; PlanningError if not
+        possible. ``path``: "line" (straight Cartesian line) or "joint" (one IK, then a joint-space quintic)."""
+        goal = np.asarray(goal, dtype=float)
+        if path == "line":
+            return line_move(self.plan_arm, self._q, goal, dt=self.dt, speed=self.speed, mask=mask, duration=duration)
+        if path == "joint":
+            q_goal = solve_goal(self.plan_arm, goal, self._q, mask).q
+            return joint_move(self.plan_arm, self._q, q_goal, dt=self.dt, speed=self.speed, duration=duration)
+        raise ValueError(f"path must be 'line' or 'joint', got {path!r}")
+
+    def move_to(self, goal: ArrayLike, *, path: str = "line", duration: float | None = None,
+                mask: ArrayLike | None = None, progress: Progress | None = None) -> RunReport:
+        """Plan, check, then run a move of the tool to ``goal`` (4, 4). Nothing moves if planning fails."""
+        return self.follow(self.plan_move(goal, path=path, duration=duration, mask=mask), progress=progress)
+
+    def move_joints(self, q_goal: ArrayLike, *, speed: float | None = None, progress: Progress | None = None,
+                    gripper: float | None = None) -> RunReport:
+        """A joint-space quintic to ``q_goal`` (n,) rad from the measured joints at ``speed`` (default the
+        controller's), the gripper moving to ``gripper`` rad alongside."""
+        plan = joint_move(self.plan_arm, self._q, np.asarray(q_goal, dtype=float), dt=self.dt,
+                          speed=self.speed if speed is None else speed)
+        if gripper is not None:
+            plan = Trajectory(plan.t, plan.q, np.full(len(plan), gripper))
+        return self.follow(plan, progress=progress)
+
+    def replay(self, trajectory: Trajectory, *, speed: float = 1.0, source: str = "trajectory",
+               progress: Progress | None = None) -> RunReport:
+        """Approach the first sample slowly from wherever the arm is, then stream ``trajectory`` at its recorded
+        timing played ``speed`` times as fast. Checked against the limits before anything moves."""
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        check_limits(self.arm, trajectory, source=source, speed=speed)
+        first = trajectory.q[0]
+        g0 = None if trajectory.gripper is None else float(trajectory.gripper[0])
+        self.move_joints(first, speed=APPROACH_SPEED * self.speed, gripper=g0)
+        return self.follow(trajectory.scaled(1.0 / speed), progress=progress)
+
+    def record(self, duration: float | None, *, progress: Progress | None = None) -> int:
+        """Sample the measured joints every ``dt`` for ``duration`` s (None: until Ctrl-C) into the recorder,
+        sending no commands (torque off for hand-guiding is the caller's choice). Returns the samples taken;
+        Ctrl-C ends it cleanly, every sample written."""
+        if self.recorder is None:
+            raise ValueError("record needs a recorder")
+        start = self.backend.now()
+        self._t0 = start
+        recorder, first = self.recorder, self.recorder.count
+        try:
+            # the recorder's own row count: a Ctrl-C between writing a row and counting it cannot lose one
+            while duration is None or (recorder.count - first) * self.dt <= duration + 1e-9:
+                self._q = self.backend.read_positions()
+                recorder.write(self.backend.measured_at - start, self._q, self.backend.read_gripper())
+                if progress is not None and duration:
+                    progress(min(1.0, (recorder.count - first) * self.dt / duration))
+                self.backend.wait(self.dt)
+        except KeyboardInterrupt:
+            pass
+        self.gate.reset(self._q, gripper=self.backend.read_gripper())
+        return recorder.count - first
+
+
+def _narrowed(arm: Arm, margin: float) -> Arm:
+    """``arm`` with every joint's limits (and home) pulled ``margin`` rad inwards."""
+    joints = tuple(dataclasses.replace(j, lower=j.lower + margin, upper=j.upper - margin,
+                                       home=min(max(j.home, j.lower + margin), j.upper - margin)) for j in arm.joints)
+    return dataclasses.replace(arm, joints=joints)

@@ -1,0 +1,85 @@
+"""Plots of a trajectory: joint angles over time, and the tool path in 3-D (matplotlib, the ``plot`` extra)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+    from armctl.motion.trajectory import Trajectory
+
+__all__ = ["plot_trajectory"]
+
+
+def plot_trajectory(arm: Arm, trajectory: Trajectory, path: str | Path, *, title: str | None = None,
+                    compare: Trajectory | None = None, labels: tuple[str, str] = ("path", "compared"),
+                    nets: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]] = ()) -> Path:
+    """Write a PNG with the joint angles (deg) against time (s) and the tool path (mm) in 3-D; returns its path.
+
+    ``compare``: a second trajectory of the same arm (e.g. an edited copy), drawn with it: its joints dashed,
+    its tool path in a second colour; ``labels`` name the two. ``nets``: control nets ``(rest, moved)``, each
+    (a, b, c, 3) m (a lattice's or grid's control points), drawn in the 3-D panel: rest dotted, moved solid.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, never a window
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    tool = arm.fk(trajectory.q)[:, :3, 3] * 1000.0
+    other = None if compare is None else arm.fk(compare.q)[:, :3, 3] * 1000.0
+    fig = plt.figure(figsize=(12, 5), dpi=100)
+    ax = fig.add_subplot(1, 2, 1)
+    for j, name in enumerate(arm.joint_names):
+        line, = ax.plot(trajectory.t, np.degrees(trajectory.q[:, j]), label=name)
+        if compare is not None:
+            ax.plot(compare.t, np.degrees(compare.q[:, j]), "--", color=line.get_color())
+    if trajectory.gripper is not None and arm.gripper is not None:
+        ax.plot(trajectory.t, np.degrees(trajectory.gripper), ":", label=arm.gripper.name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("joint angle [deg]" + (f" (dashed: {labels[1]})" if compare is not None else ""))
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small", loc="best")
+    ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+    ax3.plot(tool[:, 0], tool[:, 1], tool[:, 2], color="tab:orange", linewidth=2,
+              label=labels[0] if compare is not None else None)
+    if other is not None:
+        ax3.plot(other[:, 0], other[:, 1], other[:, 2], color="tab:blue", linewidth=2, label=labels[1])
+    extent = [tool] + ([other] if other is not None else [])
+    for n, (rest, moved) in enumerate(nets):
+        _draw_net(ax3, np.asarray(rest) * 1000.0, ":", "0.6", None)
+        _draw_net(ax3, np.asarray(moved) * 1000.0, "-", "tab:purple", "control points" if n == 0 else None)
+        extent.append(np.asarray(moved).reshape(-1, 3) * 1000.0)
+    ax3.scatter(*tool[0], color="tab:green", label="start")
+    ax3.scatter(*tool[-1], color="tab:red", label="end")
+    ax3.set_xlabel("x [mm]")
+    ax3.set_ylabel("y [mm]")
+    ax3.set_zlabel("z [mm]")
+    ax3.legend(fontsize="small")
+    every = np.vstack(extent)
+    span = max(float(np.ptp(every, axis=0).max()), 1.0) / 2
+    centre = (every.max(axis=0) + every.min(axis=0)) / 2
+    for setter, c in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), centre):
+        setter(c - span, c + span)  # equal scale on every axis: a straight line looks straight
+    fig.suptitle(title or f"{arm.name}: {len(trajectory)} samples, {trajectory.duration:.2f} s")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _draw_net(ax: object, P: NDArray[np.float64], style: str, color: str, label: str | None) -> None:
+    """A control net (a, b, c, 3) mm: its points, and the lines joining neighbours along each index."""
+    for axis in range(3):
+        lines = np.moveaxis(P, axis, 2).reshape(-1, P.shape[axis], 3)
+        if lines.shape[1] < 2:
+            continue
+        for line in lines:
+            ax.plot(line[:, 0], line[:, 1], line[:, 2], style, color=color, linewidth=0.8)  # type: ignore[attr-defined]
+    flat = P.reshape(-1, 3)
+    ax.scatter(flat[:, 0], flat[:, 1], flat[:, 2], color=color, s=8, label=label)  # type: ignore[attr-defined]

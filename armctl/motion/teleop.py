@@ -1,0 +1,300 @@
+"""Keyboard teleoperation logic: key names → actions on a :class:`~armctl.motion.controller.Controller`, no terminal I/O.
+
+A :class:`Teleop` turns one key at a time into a step of the tool (±x/y/z in m, ±roll/pitch/yaw in rad, in the
+base or the tool frame), a step-size change, a gripper command, a joint move home, a stop or quit. Each tool step
+is planned in full as a short straight Cartesian line (:meth:`Controller.plan_move`, ``path="line"``) before
+anything moves; a step that cannot be planned leaves the arm holding and says why in :attr:`Status.message`.
+Motions are streamed one sample per :meth:`Teleop.update` through :meth:`Controller.tick`, so every command passes
+the safety gate, and the caller stays free to read keys between ticks; while idle, ``update`` holds the last
+target. Motion keys that arrive while a motion runs are ignored (a held key then repeats one step at a time,
+with no backlog once it is released). Units: SI in the API; mm and degrees in :class:`Status`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.errors import PlanningError
+from armctl.kinematics.ik import pose_error
+from armctl.motion.planning import joint_move, relative_goal
+from armctl.transforms import rpy_from_matrix
+
+if TYPE_CHECKING:
+    from armctl.motion.controller import Controller
+    from armctl.motion.trajectory import Trajectory
+
+__all__ = ["Action", "Binding", "Frame", "KEYMAP", "STEP_LADDER", "DEFAULT_STEP", "SETTLE_TIMEOUT", "Status",
+           "Teleop"]
+
+
+class Action(Enum):
+    STEP = "step"  # move the tool by one step along/about an axis
+    STEP_UP = "step size up"
+    STEP_DOWN = "step size down"
+    FRAME = "toggle frame"
+    GRIPPER_OPEN = "open gripper"
+    GRIPPER_CLOSE = "close gripper"
+    HOME = "home"
+    STOP = "stop"
+    QUIT = "quit"
+    NONE = "unbound key"
+
+
+class Frame(Enum):
+    BASE = "base"  # steps along/about the base axes, turning about the tool point
+    TOOL = "tool"  # steps along/about the tool's own axes
+
+
+class Binding(NamedTuple):
+    action: Action
+    axis: int | None = None  # 0..5 = x, y, z, roll, pitch, yaw
+    sign: int = 0
+
+
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+# Top row +, home row −, column by column: w/s x, r/f z, u/j roll, i/k pitch, o/l yaw; a/d y (a = +y, to the left
+# of +x). Arrow keys and page up/down alias x, y and z.
+KEYMAP: dict[str, Binding] = {
+    **{key: Binding(Action.STEP, axis, sign) for key, axis, sign in (
+        ("w", 0, 1), ("s", 0, -1), ("a", 1, 1), ("d", 1, -1), ("r", 2, 1), ("f", 2, -1),
+        ("u", 3, 1), ("j", 3, -1), ("i", 4, 1), ("k", 4, -1), ("o", 5, 1), ("l", 5, -1),
+        ("up", 0, 1), ("down", 0, -1), ("left", 1, 1), ("right", 1, -1), ("pageup", 2, 1), ("pagedown", 2, -1))},
+    "+": Binding(Action.STEP_UP), "=": Binding(Action.STEP_UP),
+    "-": Binding(Action.STEP_DOWN), "_": Binding(Action.STEP_DOWN),
+    "t": Binding(Action.FRAME),
+    "v": Binding(Action.GRIPPER_OPEN), "c": Binding(Action.GRIPPER_CLOSE),
+    "h": Binding(Action.HOME),
+    "space": Binding(Action.STOP),
+    "q": Binding(Action.QUIT), "ctrl-c": Binding(Action.QUIT),
+}
+HELP = ("w/s ±x  a/d ±y  r/f ±z  u/j ±roll  i/k ±pitch  o/l ±yaw  arrows, PgUp/PgDn: xyz",
+        "t frame  -/+ step  v/c gripper open/close  h home  space stop  q quit")
+
+# (translation mm, rotation deg) per step-size level, smallest first
+STEP_LADDER: tuple[tuple[float, float], ...] = ((1.0, 0.5), (2.0, 1.0), (5.0, 2.0), (10.0, 5.0), (20.0, 10.0),
+                                                 (50.0, 15.0))
+DEFAULT_STEP = 3  # 10 mm / 5 deg
+SETTLE_TIMEOUT = 1.0  # s: a finished motion holds its last sample this long at most, waiting for the arm to settle
+# the last goal stands in for the measured pose as the next step's start when the arm is this close to it (m,
+# rad), so that settling errors do not add up over many steps
+_SNAP_POSITION, _SNAP_ROTATION = 1e-3, math.radians(0.5)
+
+
+@dataclass(frozen=True)
+class Status:
+    """What the readout shows: the measured tool pose in mm and deg, the joints in deg, the gripper servo angle in
+    deg (None without one), the step frame and size, the motion running (None when idle) and the last message."""
+
+    xyz_mm: tuple[float, float, float]
+    rpy_deg: tuple[float, float, float]
+    joints_deg: tuple[tuple[str, float], ...]
+    gripper_deg: float | None
+    frame: Frame
+    step_mm: float
+    step_deg: float
+    moving: str | None
+    message: str
+
+
+@dataclass
+class _Motion:
+    label: str
+    plan: Trajectory
+    goal: NDArray[np.float64] | None  # the tool pose (4, 4) aimed at, for a Cartesian step
+    mask: NDArray[np.float64] | None
+    k: int = 0  # samples sent so far
+    settle_ticks: int = 0
+
+
+class Teleop:
+    """Keyboard teleoperation of the arm behind ``controller``; start at step level ``step`` of ``ladder``."""
+
+    def __init__(self, controller: Controller, *, ladder: tuple[tuple[float, float], ...] = STEP_LADDER,
+                 step: int = DEFAULT_STEP) -> None:
+        if not ladder or not 0 <= step < len(ladder):
+            raise ValueError(f"step level must index the ladder (0..{len(ladder) - 1}), got {step}")
+        self.controller = controller
+        self.arm = controller.arm
+        self.ladder = ladder
+        self.level = step
+        self.frame = Frame.BASE
+        self.message = "ready"
+        self.done = False
+        self._motion: _Motion | None = None
+        self._hold = controller.q
+        self._gripper = controller.backend.read_gripper()  # the gripper target (rad); read, never commanded here
+        self._last_goal: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (goal, mask)
+
+    # ------------------------------------------------------------------------------------------ state
+
+    @property
+    def step_m(self) -> float:
+        return self.ladder[self.level][0] / 1000.0
+
+    @property
+    def step_rad(self) -> float:
+        return math.radians(self.ladder[self.level][1])
+
+    @property
+    def busy(self) -> bool:
+        """True while a motion is streaming or settling."""
+        return self._motion is not None
+
+    def status(self) -> Status:
+        q = self.controller.q
+        T = self.arm.fk(q)
+        gripper = self.controller.backend.read_gripper()
+        mm, deg = self.ladder[self.level]
+        return Status(tuple(float(v) * 1000.0 for v in T[:3, 3]),
+                      tuple(math.degrees(float(v)) for v in rpy_from_matrix(T[:3, :3])),
+                      tuple((name, math.degrees(float(v))) for name, v in zip(self.arm.joint_names, q)),
+                      None if gripper is None else math.degrees(gripper), self.frame, mm, deg,
+                      None if self._motion is None else self._motion.label, self.message)
+
+    # ------------------------------------------------------------------------------------------- keys
+
+    def press(self, key: str) -> Action:
+        """Act on one key name ('w', 'up', 'space', ...; see :data:`KEYMAP`); returns the action taken."""
+        binding = KEYMAP.get(key, Binding(Action.NONE))
+        action = binding.action
+        if action is Action.STEP:
+            assert binding.axis is not None
+            self._step(binding.axis, binding.sign)
+        elif action in (Action.STEP_UP, Action.STEP_DOWN):
+            level = self.level + (1 if action is Action.STEP_UP else -1)
+            if 0 <= level < len(self.ladder):
+                self.level = level
+                self.message = f"step {self._step_text()}"
+            else:
+                self.message = f"step {self._step_text()} is the {'largest' if level > 0 else 'smallest'}"
+        elif action is Action.FRAME:
+            self.frame = Frame.TOOL if self.frame is Frame.BASE else Frame.BASE
+            self.message = f"steps in the {self.frame.value} frame"
+        elif action in (Action.GRIPPER_OPEN, Action.GRIPPER_CLOSE):
+            self._set_gripper(action is Action.GRIPPER_OPEN)
+        elif action is Action.HOME:
+            self._home()
+        elif action is Action.STOP:
+            if self._motion is None:
+                self.message = "nothing to stop: holding"
+            self.stop()
+        elif action is Action.QUIT:
+            self.stop()
+            self.done = True
+            self.message = "quit"
+        else:
+            self.message = f"key {key!r} does nothing"
+        return action
+
+    def _step_text(self) -> str:
+        mm, deg = self.ladder[self.level]
+        return f"{mm:g} mm / {deg:g} deg"
+
+    def _step(self, axis: int, sign: int) -> None:
+        label = (f"{'+' if sign > 0 else '-'}{AXES[axis]} "
+                 + (f"{self.ladder[self.level][0]:g} mm" if axis < 3 else f"{self.ladder[self.level][1]:g} deg")
+                 + f" ({self.frame.value})")
+        if self._motion is not None:
+            self.message = f"{label} ignored: busy with {self._motion.label} (space stops)"
+            return
+        values = np.zeros(6)
+        values[axis] = sign * (self.step_m if axis < 3 else self.step_rad)
+        goal, mask = relative_goal(self.arm, self._reference(), values[:3], values[3:], self.frame.value)
+        try:
+            plan = self.controller.plan_move(goal, path="line", mask=mask)
+        except PlanningError as exc:
+            self.message = f"{label} refused, not moving: {str(exc).removesuffix('; try --path joint')}"
+            return
+        self._start(_Motion(label, plan, goal, mask))
+
+    def _reference(self) -> NDArray[np.float64]:
+        """The pose a step starts from: the measured tool pose, or the last goal when the arm stands on it."""
+        T = self.controller.pose()
+        if self._last_goal is None:
+            return T
+        goal, mask = self._last_goal
+        e = pose_error(goal, T)
+        if np.linalg.norm(e[:3]) > _SNAP_POSITION:
+            return T
+        reference = T.copy()
+        reference[:3, 3] = goal[:3, 3]
+        if np.all(mask[3:] > 0) and np.linalg.norm(e[3:]) <= _SNAP_ROTATION:
+            reference[:3, :3] = goal[:3, :3]
+        return reference
+
+    def _home(self) -> None:
+        if self._motion is not None:
+            self.message = f"home ignored: busy with {self._motion.label} (space stops)"
+            return
+        c = self.controller
+        try:
+            plan = joint_move(self.arm, c.q, self.arm.home, dt=c.dt, speed=c.speed)
+        except PlanningError as exc:
+            self.message = f"home refused, not moving: {exc}"
+            return
+        self._last_goal = None
+        self._start(_Motion("home", plan, None, None))
+
+    def _set_gripper(self, open_: bool) -> None:
+        g = self.arm.gripper
+        if g is None:
+            self.message = f"{self.arm.name} has no gripper"
+            return
+        self._gripper = g.open if open_ else g.closed
+        self.message = f"gripper {'opening' if open_ else 'closing'} to {math.degrees(self._gripper):.1f} deg"
+
+    # ------------------------------------------------------------------------------------------ ticks
+
+    def _start(self, motion: _Motion) -> None:
+        self._motion = motion
+        self.message = f"{motion.label}..."
+
+    def update(self) -> None:
+        """One control tick: the next sample of the running motion, else hold the last target."""
+        motion = self._motion
+        c = self.controller
+        if motion is None:
+            c.tick(self._hold, gripper=self._gripper)
+            return
+        plan = motion.plan
+        steps = max(1, int(math.ceil(plan.duration / c.dt - 1e-9)))
+        if motion.k < steps:
+            motion.k += 1
+            q, _ = plan.sample(plan.t[0] + motion.k * c.dt)
+            c.tick(q, gripper=self._gripper)
+            return
+        self._hold = plan.q[-1].copy()
+        c.tick(self._hold, gripper=self._gripper)
+        motion.settle_ticks += 1
+        settled = float(np.max(np.abs(c.q - self._hold))) <= c.settle_tolerance
+        if settled or motion.settle_ticks * c.dt >= SETTLE_TIMEOUT:
+            self._finish(motion, settled)
+
+    def _finish(self, motion: _Motion, settled: bool) -> None:
+        self._motion = None
+        note = "" if settled else " (still settling)"
+        if motion.goal is None or motion.mask is None:
+            self.message = f"{motion.label}: done{note}"
+            return
+        e = pose_error(motion.goal, self.controller.pose()) * (motion.mask > 0)
+        self._last_goal = (motion.goal, motion.mask)
+        turn = f", {math.degrees(float(np.linalg.norm(e[3:]))):.2f} deg" if np.any(motion.mask[3:] > 0) else ""
+        self.message = f"{motion.label}: done, {np.linalg.norm(e[:3]) * 1000:.2f} mm{turn} from the goal{note}"
+
+    def stop(self) -> None:
+        """Abandon the running motion (if any): brake within the limits, then hold where the arm came to rest."""
+        motion = self._motion
+        if motion is None:
+            return
+        self._motion = None
+        self.controller.stop()
+        last = self.controller.gate.last
+        self._hold = self.controller.q if last is None else last
+        self._last_goal = None
+        self.message = f"stopped {motion.label}"

@@ -1,0 +1,130 @@
+"""The user's jobs on servos: the installed CLI with ``--backend dynamixel`` against an arm that persists across
+commands — ``armctl sim-bus`` (the twin behind emulated Protocol 2.0 servos) in another process, or a
+VirtualBus in this one when the test needs to inject a fault."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armctl.dynamixel.protocol2 import HardwareError
+from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
+from armctl.dynamixel.virtual_bus import VirtualBus
+
+from tests.conftest import ROOT, load
+from tests.cli.test_bus_cli import _readline
+from tests.cli.test_cli import armctl as run, assert_clean_error, command_line
+from tests.cli.test_jobs import _align
+
+NAME = "open_manipulator_x"
+CONFIG = str(ROOT / "hardware_configs" / f"{NAME}.toml")
+
+
+@pytest.fixture(scope="module")
+def twin_bus():
+    """``armctl sim-bus CONFIG --physics twin`` for the whole module: one simulated arm, like hardware."""
+    process = subprocess.Popen([*command_line(), "sim-bus", CONFIG, "--physics", "twin"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    port = _readline(process.stdout)
+    assert port.startswith("/dev/"), port
+    yield port
+    process.terminate()
+    process.wait(timeout=20)
+
+
+def on_bus(port: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return run(*args, "--backend", "dynamixel", "--port", port)
+
+
+def measured_q(port: str, tmp_path: Path) -> np.ndarray:
+    """The arm's joints now, read through the servos (a 50 ms recording with torque held)."""
+    out = tmp_path / f"now{time.monotonic_ns()}.csv"
+    result = on_bus(port, "record", CONFIG, "--out", str(out), "--duration", "0.05", "--torque", "on")
+    assert result.returncode == 0, result.stderr
+    return read_trajectory(out, load(NAME)).q[-1]
+
+
+def test_jog_on_the_servos_reaches_the_goal(twin_bus: str) -> None:
+    result = on_bus(twin_bus, "jog", CONFIG, "--to", "0.20", "0.05", "0.15", "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["success"] and np.linalg.norm(np.array(data["xyz"]) - [0.20, 0.05, 0.15]) < 1e-3
+
+
+def test_unreachable_goal_exits_1_and_the_arm_does_not_move(twin_bus: str, tmp_path: Path) -> None:
+    before = measured_q(twin_bus, tmp_path)
+    assert_clean_error(on_bus(twin_bus, "jog", CONFIG, "--to", "0.9", "0", "0.1"), 1, "not reachable")
+    after = measured_q(twin_bus, tmp_path)
+    assert np.abs(after - before).max() < math.radians(0.2)
+
+
+def test_record_then_replay_round_trip_on_the_servos(twin_bus: str, tmp_path: Path) -> None:
+    arm = load(NAME)
+    assert on_bus(twin_bus, "jog", CONFIG, "--to", "0.20", "0.0", "0.20", "--path", "joint").returncode == 0
+    first, second = tmp_path / "jog.csv", tmp_path / "replay.csv"
+    result = on_bus(twin_bus, "jog", CONFIG, "--to", "0.15", "0.12", "0.12", "--path", "joint", "--speed", "0.5",
+                    "--record", str(first))
+    assert result.returncode == 0, result.stderr
+    # the arm is now at the end of the recording: replay approaches its first sample slowly, then streams it
+    result = on_bus(twin_bus, "replay", CONFIG, str(first), "--record", str(second))
+    assert result.returncode == 0, result.stderr
+    err = _align(read_trajectory(first, arm), read_trajectory(second, arm))
+    # the issue's bound; measured 0.18-0.35 deg with the X-series feed-forward in the twin behind the bus
+    assert math.degrees(err.max()) < 1.0
+
+
+def test_a_servo_fault_during_replay_stops_the_stream(tmp_path: Path) -> None:
+    arm = load(NAME)
+    t = np.arange(0, 20, 0.02)
+    q = np.clip(arm.home + 0.4 * np.sin(2 * np.pi * t / 10.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]),
+                arm.lower, arm.upper)
+    src = tmp_path / "slow.csv"
+    write_trajectory(src, arm, Trajectory(t, q), rate_hz=50)
+    with VirtualBus.from_arm(arm) as bus:
+        proc = subprocess.Popen([*command_line(), "replay", CONFIG, str(src), "--backend", "dynamixel", "--port",
+                                 bus.port], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        goal = arm.joints[1].servo.id
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(bus.writes_to("Goal Position", servo_id=goal)) < 150:
+            time.sleep(0.05)
+        bus.raise_hardware_error(goal, HardwareError.OVERLOAD)
+        fault_time = time.monotonic()
+        _, stderr = proc.communicate(timeout=60)
+        writes_after = [w for w in bus.writes_to("Goal Position") if w.time > fault_time + 0.05]
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr and "overload" in stderr.lower() and str(goal) in stderr
+    assert writes_after == []  # nothing more was sent to the arm once the fault was seen
+
+
+def test_a_replay_the_arm_did_not_follow_exits_1(tmp_path: Path) -> None:
+    """joint1 jammed (something holds it at its start; no servo error): the stream ran, the arm did not."""
+    arm = load(NAME)
+    t = np.arange(0, 1.5, 0.02)
+    q = np.clip(arm.home + 0.3 * np.sin(np.pi * t / 3.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]),
+                arm.lower, arm.upper)
+    src = tmp_path / "move.csv"
+    write_trajectory(src, arm, Trajectory(t, q), rate_hz=50)
+    with VirtualBus.from_arm(arm) as bus:
+        jammed = threading.Event()
+
+        def hold() -> None:
+            while not jammed.is_set():
+                bus.set_present_position_tick(arm.joints[0].servo.id, arm.joints[0].servo.zero_tick)
+                time.sleep(0.002)
+
+        holder = threading.Thread(target=hold, daemon=True)
+        holder.start()
+        try:
+            result = on_bus(bus.port, "replay", CONFIG, str(src))
+        finally:
+            jammed.set()
+            holder.join()
+    assert_clean_error(result, 1, "did not follow")
+    assert "joint1" in result.stderr

@@ -1,0 +1,642 @@
+"""DynamixelBackend through the real dynamixel_sdk and pyserial, over the virtual bus's pty.
+
+Timing: these machines sometimes stall a thread for 30-55 ms, longer than the SDK's 34 ms packet timeout. The
+backend retries, so no test here depends on an exact retry count or on slowness: timeouts come from the bus's
+fault injection only, and timing assertions leave room for one stall.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dynamixel_sdk")
+
+import armctl  # noqa: E402
+from armctl.dynamixel import control_table_data as ctd  # noqa: E402
+from armctl.model.arm import OperatingMode  # noqa: E402
+from armctl.dynamixel import backend as dxl  # noqa: E402
+from armctl.dynamixel.backend import CloseAction, DynamixelBackend, Feedback, LatencyTimerWarning  # noqa: E402
+from armctl.dynamixel.link import CommunicationError, Link, PortLost, usb_latency_timer  # noqa: E402
+from armctl.dynamixel.preflight import profile_units  # noqa: E402
+from armctl.dynamixel.calibration import Calibration, calibration_path, load_calibration  # noqa: E402
+from armctl.errors import BackendError, ConfigError  # noqa: E402
+from armctl.motion.gate import SafetyGate  # noqa: E402
+from armctl.dynamixel.protocol2 import HardwareError, Instruction  # noqa: E402
+from armctl.model.servos import SERVO_MODELS  # noqa: E402
+from armctl.dynamixel.servo_map import ServoMap  # noqa: E402
+from armctl.dynamixel.virtual_bus import VirtualBus  # noqa: E402
+
+from tests.backend_contract import CONTROL_DT, BackendContract  # noqa: E402
+from tests.conftest import ROOT, load  # noqa: E402
+
+TICKS_PER_RAD = 4096 / (2 * math.pi)
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+
+
+@pytest.fixture
+def rig():
+    """Factory: ``bus, backend = rig(arm, physics=None, connect=True, **backend_options)``; all closed after."""
+    made = []
+
+    def factory(arm, *, physics=None, connect=True, bus_arm=None, **options):
+        bus = VirtualBus.from_arm(bus_arm or arm, physics=physics).start()
+        options.setdefault("calibration_file", False)
+        backend = DynamixelBackend(arm, port=bus.port, **options)
+        made.append((bus, backend, physics))
+        if connect:
+            backend.connect()
+        return bus, backend
+
+    yield factory
+    for bus, backend, physics in made:
+        backend.close()
+        bus.stop()
+        if physics is not None:
+            physics.close()
+        assert bus.thread_error is None, repr(bus.thread_error)
+
+
+def drive(backend, target, seconds, gripper=None, dt=CONTROL_DT):
+    gate = SafetyGate(backend.arm, dt)
+    gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+    for _ in range(int(round(seconds / dt))):
+        backend.command_positions(gate(target, gripper))
+        backend.wait(dt)
+
+
+def silent_since(bus, t):
+    """The instruction packets the bus received after ``t`` (monotonic s)."""
+    return [p for p in bus.log if p.time > t]
+
+
+def first_write(bus, item, servo_id, data=None):
+    """Index in the bus log of the first packet that writes ``item`` (with ``data``) to ``servo_id``."""
+    records = bus.writes_to(item, servo_id)
+    assert records, f"nothing wrote {item} to servo {servo_id}"
+    record = next(r for r in records if data is None or r.data == data)
+    for k, packet in enumerate(bus.log):
+        if packet.time == record.time and packet.instruction == record.instruction and (
+                record.data in packet.params):
+            return k
+    raise AssertionError("record not in the log")
+
+
+def replace_servo(arm, index, **changes):
+    joints = list(arm.joints)
+    joints[index] = dataclasses.replace(joints[index], servo=dataclasses.replace(joints[index].servo, **changes))
+    return dataclasses.replace(arm, joints=tuple(joints))
+
+
+def assert_halted(backend, bus, t_fault):
+    """After a fault: every call refuses and nothing at all reaches the bus, close() included."""
+    gate = SafetyGate(backend.arm, CONTROL_DT)
+    gate.reset(backend.arm.home)
+    for call in (lambda: backend.command_positions(gate(backend.arm.home)), backend.read_positions,
+                 lambda: backend.set_torque(False), lambda: backend.wait(0.01), backend.read_gripper):
+        with pytest.raises(BackendError, match="halted after a fault"):
+            call()
+    backend.close()
+    backend.close()
+    time.sleep(0.02)
+    assert silent_since(bus, t_fault) == []
+    assert bus.writes_to("Goal Position", since=t_fault) == []
+
+
+# ----------------------------------------------------------------------------------------- the contract
+
+
+class TestDynamixelContract(BackendContract):
+    """The backend contract, on the MuJoCo twin behind the virtual bus (real time: 2 s to settle, where the
+    twin needs about 1.2 s)."""
+
+    settle_time = 2.0
+
+    @pytest.fixture(autouse=True)
+    def _buses(self):
+        self._made = []
+        yield
+        for bus, physics in self._made:
+            bus.stop()
+            physics.close()
+            assert bus.thread_error is None and physics.error is None
+
+    def make_backend(self, arm: armctl.Arm) -> DynamixelBackend:
+        from armctl.twin.bus_physics import TwinPhysics
+
+        physics = TwinPhysics(arm)
+        bus = VirtualBus.from_arm(arm, physics=physics).start()
+        self._made.append((bus, physics))
+        return DynamixelBackend(arm, port=bus.port, calibration_file=False)
+
+
+# --------------------------------------------------------------------------------------- connect / setup
+
+
+def test_connect_sets_up_every_servo(rig):
+    arm = load("wx250s")
+    bus, backend = rig(arm, connect=False)
+    t0 = time.monotonic()
+    backend.connect()
+    smap = backend.servo_map
+    assert backend.connected and backend.torque and backend.fault is None
+    for c in smap.channels:
+        s = bus.servo(c.servo_id)
+        assert s.read("Operating Mode") == 3 and s.read("Return Delay Time") == 0
+        assert (s.read("Min Position Limit"), s.read("Max Position Limit")) == c.tick_range
+        limits = (arm.max_velocity[c.index], arm.max_acceleration[c.index]) if c.index < arm.n else (
+            arm.gripper.max_velocity, 4 * arm.gripper.max_velocity)
+        assert (s.read("Profile Velocity"), s.read("Profile Acceleration")) == profile_units(*limits)
+        assert s.read("Bus Watchdog") == 5 and s.read("Torque Enable") == 1
+        # joint servos get the feed-forward gains (non-zero), the gripper keeps the factory 0
+        gains = (s.read("Feedforward 1st Gain"), s.read("Feedforward 2nd Gain"))
+        assert gains == (backend.feedforward_gains()[c.servo_id] if c.index < arm.n else (0, 0))
+        assert all(gains) == (c.index < arm.n)
+        # no jump: Goal Position was set to the present position before torque came on
+        goals = bus.writes_to("Goal Position", c.servo_id, since=t0)
+        torque = [w for w in bus.writes_to("Torque Enable", c.servo_id, since=t0) if w.data == b"\x01"]
+        assert goals and torque
+        assert first_write(bus, "Goal Position", c.servo_id) < first_write(bus, "Torque Enable", c.servo_id, b"\x01")
+        assert int.from_bytes(goals[0].data, "little", signed=True) == c.zero_tick == s.read("Present Position")
+    assert any("Min Position Limit" in change for change in backend.eeprom_changes)
+    # the secondary's limits are the mirror image of the primary's
+    lo2, hi2 = smap.channel(2).tick_range
+    assert smap.channel(3).tick_range == (4096 - hi2, 4096 - lo2)
+    np.testing.assert_allclose(backend.read_positions(), np.zeros(arm.n))
+    n = len(bus.log)
+    backend.connect()  # idempotent: nothing new on the bus
+    assert len(bus.log) == n
+
+
+def test_commanded_pose_arrives_in_ticks_as_the_servo_map_says(rig):
+    arm = load("wx250s")
+    arm = replace_servo(arm, 1, zero_tick=2200, secondary_zero_tick=1900)  # shoulder: primary 2, mirrored 3
+    arm = replace_servo(arm, 2, direction=-1)  # elbow turns the other way: primary 4, mirrored 5
+    bus, backend = rig(arm)
+    target = np.radians([20.0, 15.0, -25.0, 30.0, 10.0, -40.0])
+    grip = math.radians(30.0)
+    drive(backend, target, 1.2, gripper=grip)
+
+    def goal(i):
+        return bus.servo(i).read("Goal Position")
+
+    def ticks(q, zero, sign):
+        return round(zero + sign * q * TICKS_PER_RAD)
+
+    assert goal(1) == ticks(target[0], 2048, 1)
+    assert goal(2) == ticks(target[1], 2200, 1) and goal(3) == ticks(target[1], 1900, -1)
+    assert goal(4) == ticks(target[2], 2048, -1) and goal(5) == ticks(target[2], 2048, 1)
+    assert goal(6) == ticks(target[3], 2048, 1) and goal(8) == ticks(target[5], 2048, 1)
+    assert goal(9) == ticks(grip, 2048, 1)
+    # present positions converge and read back in radians
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline and np.abs(backend.read_positions() - target).max() > 1.5 / TICKS_PER_RAD:
+        backend.wait(0.02)
+    np.testing.assert_allclose(backend.read_positions(), target, atol=1.5 / TICKS_PER_RAD)
+    assert backend.read_gripper() == pytest.approx(grip, abs=1.5 / TICKS_PER_RAD)
+    # one Sync Write of Goal Position per command, one Sync Read per read
+    gate = SafetyGate(arm, CONTROL_DT)
+    gate.reset(backend.read_positions())
+    t = time.monotonic()  # after an answered read: everything sent before is in the log
+    backend.command_positions(gate(target))
+    backend.read_positions()
+    packets = silent_since(bus, t)
+    assert [p.instruction for p in packets] == [Instruction.SYNC_WRITE, Instruction.SYNC_READ]
+
+
+def test_wrong_model_and_missing_id_in_one_error(rig):
+    arm = load("open_manipulator_x")
+    on_bus = replace_servo(arm, 3, model=SERVO_MODELS["XL430-W250"])
+    bus, backend = rig(arm, bus_arm=on_bus, connect=False)
+    bus.remove_servo(13)
+    with pytest.raises(BackendError) as info:
+        backend.connect()
+    text = str(info.value)
+    assert "missing" in text and "servo 13 (joint3)" in text
+    assert "wrong model" in text and "servo 14 (joint4) is XL430-W250" in text and "XM430-W350" in text
+    assert not backend.connected
+    assert [p for p in bus.log if p.instruction != Instruction.PING] == []  # nothing but pings was sent
+    with Link(bus.port):  # the port was released
+        pass
+
+
+def test_eeprom_limits_that_disagree_are_written_with_torque_off(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, connect=False)
+    bus.servo(12).write("Max Position Limit", 3000)
+    backend.connect()
+    c = backend.servo_map.channel(12)
+    assert bus.servo(12).read("Max Position Limit") == c.tick_range[1] != 3000
+    assert f"servo 12 (joint2): Max Position Limit 3000 -> {c.tick_range[1]}" in backend.eeprom_changes
+
+
+def test_eeprom_limits_that_disagree_are_refused_when_not_allowed_or_torque_is_on(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, connect=False, write_eeprom=False)
+    bus.servo(12).write("Max Position Limit", 3000)
+    for s in bus.servos:
+        s.write("Return Delay Time", 0)  # only the limit disagrees
+    with pytest.raises(BackendError, match=r"not allowed.*servo 12 \(joint2\): Max Position Limit 3000"):
+        backend.connect()
+    assert bus.writes_to("Max Position Limit") == [] and bus.writes_to("Torque Enable") == []
+
+    bus, backend = rig(arm, connect=False)
+    bus.servo(12).write("Min Position Limit", 1500)
+    bus.servo(12).write("Torque Enable", 1)  # holding the arm: turning it off would drop it
+    with pytest.raises(BackendError, match=r"torque off.*drop the arm.*servo 12.*Min Position Limit 1500"):
+        backend.connect()
+    assert bus.servo(12).read("Torque Enable") == 1 and bus.servo(12).read("Min Position Limit") == 1500
+    assert bus.writes_to("Torque Enable") == [] and bus.writes_to("Goal Position") == []
+
+
+def test_operating_mode_position_unless_the_config_asks_for_extended(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, connect=False)
+    bus.servo(11).write("Operating Mode", 4)  # left in Extended Position by someone else
+    backend.connect()
+    assert bus.servo(11).read("Operating Mode") == 3
+    extended = replace_servo(arm, 0, operating_mode=OperatingMode.EXTENDED_POSITION)
+    bus, backend = rig(extended)  # from_arm presets mode 4 for it
+    assert bus.servo(11).read("Operating Mode") == 4 and bus.servo(12).read("Operating Mode") == 3
+    assert bus.servo(11).read("Max Position Limit") == 4095  # not used in that mode: left alone
+
+
+def test_a_second_armctl_on_the_same_bus_gets_a_clear_error(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    other = DynamixelBackend(arm, port=bus.port, calibration_file=False)
+    with pytest.raises(BackendError, match="in use by another program"):
+        other.connect()
+    backend.read_positions()  # the first one is undisturbed
+    backend.close()
+    other.connect()  # released on close
+    other.close()
+
+
+def test_missing_port_and_joint_limits_beyond_the_range():
+    arm = load("open_manipulator_x")
+    with pytest.raises(BackendError, match="no such port"):
+        DynamixelBackend(arm, port="/dev/does-not-exist", calibration_file=False).connect()
+    with pytest.raises(BackendError, match="no serial port"):
+        DynamixelBackend(dataclasses.replace(arm, bus=armctl.Bus()), calibration_file=False).connect()
+    with pytest.raises(BackendError, match="beyond Position mode"):
+        DynamixelBackend(replace_servo(arm, 0, zero_tick=2300), calibration_file=False)
+    with pytest.raises(BackendError, match="has no"):
+        DynamixelBackend(load("planar_2link"))
+
+
+# ----------------------------------------------------------------------------------------------- faults
+
+
+def test_an_isolated_timeout_or_corrupt_reply_is_absorbed(rig):
+    bus, backend = rig(load("open_manipulator_x"))
+    before = backend.link.retried
+    bus.drop_replies(1, servo_id=13)
+    q = backend.read_positions()
+    bus.corrupt_replies(1, servo_id=11)
+    np.testing.assert_allclose(backend.read_positions(), q, atol=1e-9)
+    assert backend.link.retried >= before + 2 and backend.fault is None
+
+
+@pytest.mark.parametrize("fault", ["timeout", "corrupt", "vanished"])
+def test_persistent_communication_faults_latch(rig, fault):
+    bus, backend = rig(load("open_manipulator_x"))
+    inject = {"timeout": lambda: bus.drop_replies(50, servo_id=13),
+              "corrupt": lambda: bus.corrupt_replies(50, servo_id=13),
+              "vanished": lambda: bus.remove_servo(13)}[fault]
+    inject()
+    with pytest.raises(CommunicationError) as info:
+        backend.read_positions()
+    t_fault = time.monotonic()
+    err = info.value
+    assert err.servo_id == 13 and err.joint == "joint3" and "3 attempts" in str(err)
+    assert str(err).startswith("servo 13 (joint3): Sync Read of Present Position failed")
+    assert ("corrupt" if fault == "corrupt" else "timeout") in str(err)
+    assert backend.fault is err
+    assert_halted(backend, bus, t_fault)
+
+
+def test_overload_is_decoded_named_and_latched_until_reboot(rig):
+    arm = load("wx250s")
+    bus, backend = rig(arm)
+    bus.raise_hardware_error(3, HardwareError.OVERLOAD)  # the shoulder's mirrored servo
+    with pytest.raises(BackendError) as info:
+        backend.read_positions()
+    t_fault = time.monotonic()
+    err = info.value
+    assert err.servo_id == 3 and err.joint == "shoulder"
+    assert "servo 3 (shoulder, secondary)" in str(err) and "overload error" in str(err)
+    assert "armctl reboot --id 3" in str(err)
+    assert_halted(backend, bus, t_fault)
+    with pytest.raises(BackendError, match=r"hardware error latched: servo 3 \(shoulder, secondary\).*overload"):
+        backend.connect()  # the servo still reports it
+    assert bus.writes_to("Goal Position", since=t_fault) == []
+    with Link(bus.port) as link:
+        link.reboot(3)
+    assert bus.servo(3).hardware_error == 0
+    backend.connect()
+    assert backend.fault is None and bus.servo(3).read("Torque Enable") == 1
+
+
+def test_a_closed_port_is_a_fault_not_a_crash(rig):
+    bus, backend = rig(load("open_manipulator_x"))
+    bus.close_port()
+    with pytest.raises(PortLost, match="lost the connection"):
+        backend.read_positions()
+    with pytest.raises(BackendError, match="halted"):
+        backend.read_positions()
+    backend.close()
+    backend.close()
+
+
+def test_a_servo_holding_in_another_mode_is_refused(rig):
+    bus, backend = rig(load("open_manipulator_x"), connect=False)
+    bus.servo(14).write("Operating Mode", 1, check=False)  # velocity mode...
+    bus.servo(14).write("Torque Enable", 1)  # ...holding: the mode cannot be changed
+    with pytest.raises(BackendError, match=r"servo 14 \(joint4\).*Operating Mode 1 -> 3"):
+        backend.connect()
+
+
+# -------------------------------------------------------------------------------------- watchdog, close
+
+
+def test_wait_feeds_the_watchdog_and_a_silence_at_rest_is_rearmed(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    backend.wait(0.4)
+    assert all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    time.sleep(0.3)  # armctl silent: every servo stops itself
+    assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)
+    drive(backend, arm.home + 0.1, 0.3)  # the arm was at rest: armed again, and it moves
+    assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert bus.servo(11).read("Goal Position") > 2048
+
+
+def test_a_watchdog_stop_while_moving_is_a_fault(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    gate = SafetyGate(arm, 1.0)  # one long step: the servos need a while to get there
+    gate.reset(backend.read_positions())
+    backend.command_positions(gate(arm.home + 0.8))
+    time.sleep(0.25)
+    assert bus.servo(11).read("Bus Watchdog") == -1
+    with pytest.raises(BackendError, match=r"stopped short of its goal by the Bus Watchdog"):
+        backend.command_positions(gate(arm.home + 0.8))
+    assert_halted(backend, bus, time.monotonic())
+
+
+def test_close_holds_by_default_or_turns_torque_off(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    drive(backend, arm.home + 0.05, 0.2)
+    backend.read_positions()
+    t = time.monotonic()
+    backend.close()
+    assert not backend.connected
+    time.sleep(0.25)  # no watchdog stop: it holds on its own, where it was
+    holds = bus.writes_to("Goal Position", since=t)  # one Sync Write, for every servo
+    assert {w.instruction for w in holds} == {Instruction.SYNC_WRITE} and len({w.time for w in holds}) == 1
+    assert sorted(w.servo_id for w in holds) == list(backend.servo_map.ids)
+    for s in bus.servos:
+        assert s.read("Torque Enable") == 1 and s.read("Bus Watchdog") == 0
+        assert abs(s.read("Goal Position") - s.read("Present Position")) <= 1
+    backend.close()
+    with pytest.raises(BackendError, match="not connected"):
+        backend.read_positions()
+    bus, backend = rig(arm, on_close=CloseAction.TORQUE_OFF)
+    backend.close()
+    assert all(s.read("Torque Enable") == 0 for s in bus.servos)
+
+
+def test_ctrl_c_mid_transaction_still_ends_in_a_clean_close(rig, monkeypatch):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, connect=False)
+    with pytest.raises(KeyboardInterrupt):
+        with backend:
+            ph = backend.link.ph
+            real = ph.rxPacket
+            calls = []
+
+            def interrupted(port, fast):
+                if not calls:
+                    calls.append(1)
+                    raise KeyboardInterrupt  # Ctrl-C inside the SDK's receive loop
+                return real(port, fast)
+
+            monkeypatch.setattr(ph, "rxPacket", interrupted)
+            t_interrupt = time.monotonic()
+            backend.read_positions()
+    assert not backend.connected and backend.fault is None
+    assert bus.writes_to("Bus Watchdog", since=t_interrupt)  # close() still reached the servos
+    assert all(s.read("Torque Enable") == 1 for s in bus.servos)
+    with Link(bus.port):  # and released the port
+        pass
+
+
+def test_torque_off_and_on_without_a_jump(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    backend.set_torque(False)
+    assert not backend.torque and all(s.read("Torque Enable") == 0 for s in bus.servos)
+    gate = SafetyGate(arm, CONTROL_DT)
+    gate.reset(backend.read_positions())
+    for _ in range(10):
+        backend.command_positions(gate(arm.home + 0.5))  # stored, not acted on
+    bus.set_present_position_tick(12, 2300)  # moved by hand while limp
+    backend.read_positions()
+    t = time.monotonic()
+    backend.set_torque(True)
+    assert [int.from_bytes(w.data, "little") for w in bus.writes_to("Goal Position", 12, since=t)] == [2300]
+    time.sleep(0.05)
+    assert bus.servo(12).read("Present Position") == 2300
+    assert backend.read_positions()[1] == pytest.approx((2300 - 2048) / TICKS_PER_RAD)
+
+
+# ------------------------------------------------------------------------------------------- clock, misc
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 1000.0
+        self.slept = []
+
+    def monotonic(self):
+        return self.t
+
+    def sleep(self, seconds):
+        self.slept.append(seconds)
+        self.t += seconds
+
+
+def test_wait_is_deadline_based(rig, monkeypatch):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, watchdog=None)
+    clock = FakeClock()
+    monkeypatch.setattr(dxl, "time", clock)
+    start = clock.t
+    for _ in range(20):
+        clock.t += 0.005  # the loop's own work is absorbed by the deadline
+        backend.wait(0.01)
+    assert clock.t - start == pytest.approx(0.005 + 20 * 0.01)  # not 20 × 0.015
+    before = clock.t
+    clock.t += 0.015  # a late tick: no sleep, no catch-up burst
+    backend.wait(0.01)
+    assert clock.t == before + 0.015 and backend.overruns == 1
+    clock.t += 0.05  # back after a pause: a full period
+    backend.wait(0.01)
+    assert clock.slept[-1] == pytest.approx(0.01)
+    with pytest.raises(ValueError):
+        backend.wait(-1.0)
+
+
+def test_wait_sleeps_in_real_time(rig):
+    bus, backend = rig(load("open_manipulator_x"))
+    t0, w0 = backend.now(), time.monotonic()
+    backend.wait(0.05)
+    assert backend.now() - t0 >= 0.05 and time.monotonic() - w0 >= 0.05
+
+
+def test_joints_and_gripper_of_one_tick_come_from_one_sync_read(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    backend.wait(0.01)
+    n = len(bus.log)
+    backend.read_positions()
+    assert backend.read_gripper() == pytest.approx(0.0)  # the bus powered up at the zero ticks
+    assert len(bus.log) == n + 1  # one Sync Read for both (answered, so logged)
+    backend.wait(0.01)
+    m = len(bus.log)
+    backend.read_gripper()  # a new tick: read again
+    assert len(bus.log) == m + 1 and bus.log[-1].instruction == Instruction.SYNC_READ
+
+
+def test_full_feedback_reads_velocity_in_the_same_sync_read(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, feedback=Feedback.FULL)
+    t = time.monotonic()
+    gate = SafetyGate(arm, 1.0)  # one long step: the servos accelerate along their profiles
+    gate.reset(backend.read_positions())
+    backend.command_positions(gate(arm.home + 0.8))
+    backend.wait(0.12)
+    backend.read_positions()
+    v = backend.read_velocities()
+    assert v.shape == (arm.n,) and np.all(v > 0.5), v
+    reads = [p for p in silent_since(bus, t) if p.instruction == Instruction.SYNC_READ]
+    assert reads and all(p.params[2:4] == (10).to_bytes(2, "little") for p in reads)
+    bus2, plain = rig(arm)
+    with pytest.raises(BackendError, match="Feedback.FULL"):
+        plain.read_velocities()
+
+
+def test_latency_timer_warning(tmp_path, rig, monkeypatch):
+    (tmp_path / "ttyUSB7").mkdir()
+    (tmp_path / "ttyUSB7" / "latency_timer").write_text("16\n")
+    assert usb_latency_timer("/dev/ttyUSB7", tmp_path) == 16
+    assert usb_latency_timer("/dev/pts/3", tmp_path) is None
+    monkeypatch.setattr(dxl, "usb_latency_timer", lambda port: 16)
+    with pytest.warns(LatencyTimerWarning, match="16 ms"):
+        rig(load("open_manipulator_x"))
+    monkeypatch.setattr(dxl, "usb_latency_timer", lambda port: 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LatencyTimerWarning)
+        rig(load("open_manipulator_x"))
+
+
+# ------------------------------------------------------------------------------------------- calibration
+
+
+def _calibrated(arm, zero_ticks, firmware=48):
+    smap = ServoMap.from_arm(arm)
+    identities = {c.servo_id: (c.model.model_number, firmware) for c in smap.channels}
+    return Calibration.record(arm, smap, zero_ticks, identities, port="/dev/ttyTEST")
+
+
+def test_calibration_overrides_zero_ticks_and_is_checked_at_connect(rig, tmp_path):
+    arm = load("open_manipulator_x")
+    calibration = _calibrated(arm, {12: 2100, 13: 2000})
+    bus, backend = rig(arm, calibration=calibration)
+    assert backend.servo_map.channel(12).zero_tick == 2100 and backend.servo_map.channel(11).zero_tick == 2048
+    q = backend.read_positions()  # the bus powered up at the config's zero ticks
+    assert q[1] == pytest.approx((2048 - 2100) / TICKS_PER_RAD) and q[2] == pytest.approx(48 / TICKS_PER_RAD)
+    assert bus.servo(12).read("Min Position Limit") == backend.servo_map.channel(12).tick_range[0]
+    stale = _calibrated(arm, {12: 2100}, firmware=41)
+    bus, backend = rig(arm, calibration=stale, connect=False)
+    with pytest.raises(BackendError, match=r"recalibrate.*servo 12 \(joint2\): firmware 48 on the bus, 41"):
+        backend.connect()
+
+
+def test_calibration_file_round_trip_and_errors(tmp_path):
+    arm = load("wx250s")
+    config = tmp_path / "wx250s.toml"
+    config.write_text((ROOT / "hardware_configs" / "wx250s.toml").read_text())
+    arm = armctl.load_arm(config)
+    assert load_calibration(arm) is None
+    path = calibration_path(config)
+    assert path.name == "wx250s.calibration.json" and calibration_path(config, "left").name == (
+        "wx250s.left.calibration.json")
+    calibration = _calibrated(arm, {2: 2051, 3: 2040})
+    calibration.save(path)
+    loaded, where = load_calibration(arm)
+    assert loaded == calibration and where == path
+    assert DynamixelBackend(arm).servo_map.channel(3).zero_tick == 2040  # found next to the config
+    assert DynamixelBackend(arm, calibration_file=False).servo_map.channel(3).zero_tick == 2048
+    data = json.loads(path.read_text())
+    data["servos"][0]["zero_tick"] = "2051"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ConfigError, match=r"servos\[0\]\.zero_tick: must be an integer"):
+        Calibration.load(path)
+    path.write_text("{not json")
+    with pytest.raises(ConfigError, match="not JSON"):
+        Calibration.load(path)
+    other = dataclasses.replace(calibration, arm="other")
+    problems = other.check(arm, ServoMap.from_arm(arm), {2: (1020, 48)})
+    assert any("recorded for arm 'other'" in p for p in problems)
+
+
+def test_profile_units_never_mean_unlimited():
+    assert profile_units(math.pi, 4 * math.pi) == (131, 34)  # 30 rpm / 0.229 rpm; 7200 rpm² / 214.577 rpm²
+    assert profile_units(1e-6, 1e-6) == (1, 1)
+    assert ctd.BUS_WATCHDOG_UNIT_MS == 20
+
+
+def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
+    """The process held up between its silence check and the Sync Write (a busy machine): the servos' watchdogs
+    fired and refused that goal. The backend must find out from the send time, not from the check before it."""
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    drive(backend, arm.home, 0.2)  # at rest, watchdogs fed
+    send = backend.link.sync_write
+    stalls = iter([0.25])
+
+    def late_send(writer):
+        delay = next(stalls, 0.0)
+        time.sleep(delay)
+        send(writer)
+
+    monkeypatch.setattr(backend.link, "sync_write", late_send)
+    drive(backend, arm.home + 0.1, 0.5)  # the first of these goals is refused; the backend re-arms and resends
+    assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert np.abs(backend.read_positions() - (arm.home + 0.1)).max() < math.radians(1.0)
+
+
+def test_the_twin_behind_the_bus_answers_with_the_arm_as_it_is_now(rig, monkeypatch):
+    """A machine too busy to run the twin's stepping thread (here: it never steps): a read or a goal still brings
+    the simulation up to the wall clock, so the servos report where the arm is now, not where it last was."""
+    from armctl.twin.bus_physics import TwinPhysics
+
+    monkeypatch.setattr(TwinPhysics, "_run", lambda self: None)
+    arm = load("open_manipulator_x")
+    physics = TwinPhysics(arm)
+    bus, backend = rig(arm, physics=physics)
+    goal = arm.home + np.radians([20, 0, 0, 0])
+    drive(backend, goal, 1.5)
+    assert physics.time > 1.4  # simulated time kept up with the wall clock through the reads and goals alone
+    assert np.abs(backend.read_positions() - goal).max() < math.radians(1.0)

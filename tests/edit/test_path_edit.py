@@ -1,0 +1,172 @@
+"""armctl.edit.path_edit: deform a trajectory's tool path, re-solve it by IK sample by sample, validate it for replay."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import armctl
+from armctl.motion import planning
+from armctl.deform import Lattice
+from armctl.errors import PlanningError
+from armctl.edit.path_edit import (
+    UnreachableError,
+    edit_trajectory,
+    gate_dry_run,
+    tool_poses,
+    track_poses,
+    warp_edit,
+)
+from armctl.motion.trajectory import Trajectory, check_limits, retime_factor
+from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
+
+from tests.conftest import load
+
+ARMS = ["wx250s", "open_manipulator_x"]
+# a start away from the wrist singularity of the wx250s home pose, and a line from it
+START = {"wx250s": [20, -10, 15, 10, 20, 5], "open_manipulator_x": [10, -10, 10, 20]}
+LINE = {"wx250s": [-0.05, 0.12, -0.04], "open_manipulator_x": [-0.04, 0.10, -0.03]}
+
+
+def plan(name: str, speed: float = 0.5) -> tuple[armctl.Arm, Trajectory]:
+    """A straight-line move planned by armctl.motion.planning, 100 Hz."""
+    arm = load(name)
+    q0 = np.clip(arm.home + np.radians(START[name]), arm.lower, arm.upper)
+    goal = arm.fk(q0)
+    goal[:3, 3] += LINE[name]
+    return arm, planning.line_move(arm, q0, goal, dt=0.01, speed=speed)
+
+
+def rotation_angles(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Angle (N,) rad between the rotations of poses A and B (N, 4, 4)."""
+    return np.linalg.norm(rotvec_from_matrix(A[:, :3, :3] @ np.swapaxes(B[:, :3, :3], -1, -2)), axis=-1)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_the_identity_edit_gives_back_the_original(name: str) -> None:
+    arm, traj = plan(name)
+    result = edit_trajectory(arm, traj, lambda poses, times, orientation: poses)
+    assert np.abs(result.trajectory.q - traj.q).max() < 1e-6
+    assert np.array_equal(result.trajectory.t, traj.t)
+    assert np.abs(result.achieved_poses - tool_poses(arm, traj)).max() < 1e-9
+    assert result.max_change_m < 1e-9 and result.max_residual_m < 1e-9 and result.retime_factor == 1.0
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_a_translation_lattice_moves_every_tool_point_by_the_shift(name: str) -> None:
+    arm, traj = plan(name)
+    before = tool_poses(arm, traj)
+    shift = np.array([0.0, 0.0, 0.02])
+    lattice = Lattice.around(before[:, :3, 3], (2, 2, 2), margin=0.03).affine(np.eye(3), shift)
+    result = edit_trajectory(arm, traj, lattice, orientation="keep")
+    moved = result.achieved_poses[:, :3, 3] - before[:, :3, 3]
+    assert np.abs(moved - shift).max() < 1e-6
+    assert result.max_change_m == pytest.approx(0.02, abs=1e-6)
+    if arm.n >= 6:  # the full pose is imposed: the orientation is kept too
+        assert rotation_angles(result.achieved_poses, before).max() < 1e-6
+        assert result.max_rotation_residual_rad is not None and result.max_rotation_residual_rad < 1e-6
+    else:  # position only (default_mask): no orientation residual to report
+        assert result.max_rotation_residual_rad is None
+    assert np.abs(result.target_poses[:, :3, 3] - (before[:, :3, 3] + shift)).max() < 1e-12
+
+
+def test_rotate_turns_the_tool_with_the_lattice_and_keep_does_not() -> None:
+    arm, traj = plan("wx250s")
+    before = tool_poses(arm, traj)
+    p = before[:, :3, 3]
+    centre = np.array([*p[:, :2].mean(axis=0), 0.0])  # a vertical axis through the path's centroid
+    Rz = matrix_from_rotvec([0.0, 0.0, math.radians(10.0)])
+    lattice = Lattice.around(p, (1, 1, 1), margin=0.03).affine(Rz, centre - Rz @ centre)
+    expected = (p - centre) @ Rz.T + centre
+    rotated = edit_trajectory(arm, traj, lattice, orientation="rotate", retime=True)
+    kept = edit_trajectory(arm, traj, lattice, orientation="keep", retime=True)
+    for result in (rotated, kept):
+        assert np.abs(result.achieved_poses[:, :3, 3] - expected).max() < 1e-6
+    turned = before.copy()
+    turned[:, :3, :3] = Rz @ before[:, :3, :3]
+    assert rotation_angles(rotated.achieved_poses, turned).max() < 1e-6
+    assert rotation_angles(kept.achieved_poses, before).max() < 1e-6
+    assert rotation_angles(rotated.achieved_poses, kept.achieved_poses) == pytest.approx(math.radians(10.0), abs=1e-6)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_an_attenuated_warp_moves_its_sample_by_delta_and_leaves_the_far_ones(name: str) -> None:
+    arm, traj = plan(name)
+    before = tool_poses(arm, traj)[:, :3, 3]
+    i, n, delta = len(traj) // 2, 12, np.array([0.0, 0.01, 0.015])
+    result = edit_trajectory(arm, traj, warp_edit(i, delta, n, 1.0), retime=True)
+    moved = result.achieved_poses[:, :3, 3] - before
+    assert np.abs(moved[i] - delta).max() < 1e-6
+    far = np.abs(np.arange(len(traj)) - i) > n
+    assert np.abs(moved[far]).max() < 1e-6
+    near = ~far
+    assert np.all(np.linalg.norm(moved[near], axis=1) > 0.0)
+    assert result.max_change_index == i and result.max_change_m == pytest.approx(np.linalg.norm(delta), abs=1e-6)
+    if arm.n >= 6:  # the warp keeps every orientation
+        assert rotation_angles(result.achieved_poses, tool_poses(arm, traj)).max() < 1e-6
+
+
+def test_samples_pushed_out_of_reach_are_all_listed() -> None:
+    arm, traj = plan("wx250s")
+    i, n = len(traj) // 2, 5
+    with pytest.raises(UnreachableError) as caught:
+        edit_trajectory(arm, traj, warp_edit(i, [1.0, 0.0, 0.0], n, 0.0), retime=True)
+    err = caught.value
+    assert isinstance(err, PlanningError)
+    indices = [f.index for f in err.failures]
+    unreachable = [f.index for f in err.failures if f.kind == "unreachable"]
+    assert i in unreachable and len(unreachable) >= 5 and set(unreachable) <= set(range(i - n, i + n + 1))
+    # the step into the warp and the step back out of it (each 1/6 m) are jumps, not just unreachable samples
+    assert indices == sorted(indices) and set(indices) <= set(range(i - n, i + n + 2))
+    message = str(err)
+    assert f"{len(indices)} of {len(traj)} samples" in message
+    first = err.failures[0]
+    assert f"sample {first.index} at t = {traj.t[first.index]:.3f} s" in message and "mm" in message
+
+
+def test_a_branch_jump_is_refused_and_every_one_is_reported() -> None:
+    arm = load("wx250s")
+    q = np.radians(START["wx250s"]) + np.linspace(0.0, 0.1, 10)[:, None]
+    targets = arm.fk(q)
+    targets[5, :3, :3] = targets[5, :3, :3] @ matrix_from_rotvec([0.0, 0.0, math.radians(45.0)])  # a sudden twist
+    solved, failures = track_poses(arm, targets, q[0], retries=4)
+    assert [(f.index, f.kind) for f in failures] == [(5, "branch_jump"), (6, "branch_jump")]  # in, and back out
+    assert all(f.jump > planning._BRANCH_JUMP and "would jump" in f.reason(arm) for f in failures)
+    assert np.abs(arm.fk(solved[7:])[:, :3, 3] - targets[7:, :3, 3]).max() < 1e-6  # tracking went on
+    # with no jump at all, tracking the FK of a path gives the path back
+    solved, failures = track_poses(arm, arm.fk(q), q[0])
+    assert failures == [] and np.abs(solved - q).max() < 1e-6
+
+
+def test_a_warp_that_is_too_fast_is_refused_unless_retimed() -> None:
+    arm, traj = plan("wx250s", speed=1.0)  # timed at the joint limits
+    edit = warp_edit(len(traj) // 2, [0.0, 0.0, 0.03], 8, 0.0)
+    with pytest.raises(PlanningError, match=r"too fast: .* \(limit .*--retime would slow it") as caught:
+        edit_trajectory(arm, traj, edit)
+    assert any(name in str(caught.value) for name in arm.joint_names)
+    result = edit_trajectory(arm, traj, edit, retime=True)
+    assert result.retime_factor > 1.0
+    assert result.trajectory.duration == pytest.approx(traj.duration * result.retime_factor)
+    check_limits(arm, result.trajectory)  # within the speed and acceleration limits
+    assert retime_factor(arm, result.trajectory) <= 1.0
+    gate_dry_run(arm, result.trajectory, dt=0.01)  # and the gate passes it unchanged at the replay rate
+    assert np.abs(result.achieved_poses[:, :3, 3] - result.target_poses[:, :3, 3]).max() < 1e-6
+
+
+def test_the_gate_dry_run_catches_a_step_that_check_limits_lets_through() -> None:
+    arm = load("wx250s")
+    t = np.arange(60) * 0.01
+    q = np.tile(np.radians(START["wx250s"]), (60, 1))
+    q[30:, 1] += 0.025  # one 1.4 deg step: within the speed limit and the windowed acceleration limit
+    bad = Trajectory(t, q)
+    check_limits(arm, bad)  # the replay check alone would let it through
+    with pytest.raises(PlanningError, match="safety gate") as caught:
+        gate_dry_run(arm, bad)
+    assert "shoulder" in str(caught.value) and "t = 0.300 s" in str(caught.value)
+    with pytest.raises(PlanningError, match="safety gate"):  # so an edit of it is refused too
+        edit_trajectory(arm, bad, lambda poses, times, orientation: poses)
+    result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses, retime=True)
+    gate_dry_run(arm, result.trajectory, dt=0.01)
+    assert result.retime_factor > 1.0
