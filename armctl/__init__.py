@@ -5,15 +5,28 @@
 
 from __future__ import annotations
 
+from armctl._version import __version__
+from armctl.errors import ArmctlError, BackendError, ConfigError, TrajectoryError
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from armctl.model.arm_file import load_arm, parse_arm
-from armctl.errors import ArmctlError, BackendError, ConfigError, TrajectoryError
 from armctl.transforms import pose, rpy_from_matrix, rpy_to_matrix
 
-__version__ = "0.1.0"
-
 __all__ = [
-    "Arm", "Bus", "DHConvention", "Gripper", "Joint", "OperatingMode", "Servo", "load_arm", "parse_arm",
-    "ArmctlError", "BackendError", "ConfigError", "TrajectoryError",
-    "pose", "rpy_from_matrix", "rpy_to_matrix", "__version__",
+    "Arm",
+    "Bus",
+    "DHConvention",
+    "Gripper",
+    "Joint",
+    "OperatingMode",
+    "Servo",
+    "load_arm",
+    "parse_arm",
+    "ArmctlError",
+    "BackendError",
+    "ConfigError",
+    "TrajectoryError",
+    "pose",
+    "rpy_from_matrix",
+    "rpy_to_matrix",
+    "__version__",
 ]

@@ -22,10 +22,9 @@ import numpy as np
 import pytest
 
 import armctl
-from armctl.motion.backend import Backend
 from armctl.errors import BackendError
+from armctl.motion.backend import Backend
 from armctl.motion.gate import SafetyGate
-
 from tests.conftest import load
 
 CONTROL_DT = 0.01  # s
@@ -75,8 +74,11 @@ class BackendContract:
     def inner_target(self, arm: armctl.Arm, fraction: float = 0.25) -> np.ndarray:
         """A pose away from home, well inside the limits."""
         span = arm.upper - arm.lower
-        return np.clip(arm.home + fraction * 0.5 * span * np.where(np.arange(arm.n) % 2 == 0, 1.0, -1.0),
-                       arm.lower + 0.1 * span, arm.upper - 0.1 * span)
+        return np.clip(
+            arm.home + fraction * 0.5 * span * np.where(np.arange(arm.n) % 2 == 0, 1.0, -1.0),
+            arm.lower + 0.1 * span,
+            arm.upper - 0.1 * span,
+        )
 
     # the contract
 

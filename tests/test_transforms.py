@@ -33,8 +33,9 @@ def test_rotvec_round_trip_over_the_whole_range() -> None:
     rng = np.random.default_rng(1)
     axes = rng.normal(size=(2000, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    angles = np.concatenate([rng.uniform(0, math.pi, 1500), np.pi - rng.uniform(0, 1e-3, 400),
-                             rng.uniform(0, 1e-7, 100)])
+    angles = np.concatenate(
+        [rng.uniform(0, math.pi, 1500), np.pi - rng.uniform(0, 1e-3, 400), rng.uniform(0, 1e-7, 100)]
+    )
     w = axes * angles[:, None]
     R = matrix_from_rotvec(w)
     w2 = rotvec_from_matrix(R)

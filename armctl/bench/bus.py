@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from armctl.cli.common import table
+from armctl.text import table
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -45,19 +45,40 @@ POSITION_BYTES = 4
 
 def wire_bytes(servos: int, data_bytes: int = POSITION_BYTES) -> int:
     """Bytes on the wire for one Sync Write of ``data_bytes`` per servo and one Sync Read of as many."""
-    return (SYNC_WRITE_OVERHEAD + servos * (1 + data_bytes) + SYNC_READ_OVERHEAD + servos
-            + servos * (STATUS_OVERHEAD + data_bytes))
+    return (
+        SYNC_WRITE_OVERHEAD
+        + servos * (1 + data_bytes)
+        + SYNC_READ_OVERHEAD
+        + servos
+        + servos * (STATUS_OVERHEAD + data_bytes)
+    )
 
 
 def reference_arm() -> Arm:
     """A 6-joint arm of six XM430-W350 on one bus (the benchmark's reference case: 154 bytes per cycle)."""
     from armctl.model.arm_file import parse_arm
 
-    joints = [{"name": f"j{i + 1}", "a": 0.1, "alpha": 90.0 if i % 2 else 0.0, "d": 0.0, "lower": -150.0,
-               "upper": 150.0, "max_velocity": 180.0, "servo": {"id": i + 1, "model": "XM430-W350"}}
-              for i in range(6)]
-    return parse_arm({"name": "bench_6xm430", "dh": "standard", "joints": joints,
-                      "description": "six XM430-W350 in a chain (bus benchmark)"})
+    joints = [
+        {
+            "name": f"j{i + 1}",
+            "a": 0.1,
+            "alpha": 90.0 if i % 2 else 0.0,
+            "d": 0.0,
+            "lower": -150.0,
+            "upper": 150.0,
+            "max_velocity": 180.0,
+            "servo": {"id": i + 1, "model": "XM430-W350"},
+        }
+        for i in range(6)
+    ]
+    return parse_arm(
+        {
+            "name": "bench_6xm430",
+            "dh": "standard",
+            "joints": joints,
+            "description": "six XM430-W350 in a chain (bus benchmark)",
+        }
+    )
 
 
 _SERVE = """
@@ -92,8 +113,9 @@ def bus_in_subprocess(arm: Arm, baudrate: int) -> Iterator[str]:
             child.kill()
 
 
-def benchmark_bus(arm: Arm | None = None, *, cycles: int = 2000, warmup: int = 200,
-                  baudrate: int = 1_000_000) -> dict[str, Any]:
+def benchmark_bus(
+    arm: Arm | None = None, *, cycles: int = 2000, warmup: int = 200, baudrate: int = 1_000_000
+) -> dict[str, Any]:
     """Time ``cycles`` control cycles of ``arm`` (default :func:`reference_arm`) on a virtual bus; see the module
     docstring for the keys of the returned (JSON-serialisable) dict."""
     from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite
@@ -145,12 +167,21 @@ def benchmark_bus(arm: Arm | None = None, *, cycles: int = 2000, warmup: int = 2
     cycle = float(np.median(times)) * 1000.0
     sdk_cycle = float(np.median(sdk_times)) * 1000.0
     return {
-        "arm": arm.name, "servos": k, "baudrate": baudrate, "cycles": cycles,
-        "wire_bytes": nbytes, "wire_ms": wire_ms,
-        "cycle_ms": cycle, "cycle_p99_ms": float(np.percentile(times, 99)) * 1000.0, "rate_hz": 1000.0 / cycle,
-        "sdk_cycle_ms": sdk_cycle, "overhead_ms": cycle - sdk_cycle,
-        "software_us": software * 1e6, "software_pct": 100.0 * software * 1000.0 / wire_ms,
-        "retries": retried, "sdk_failures": failures,
+        "arm": arm.name,
+        "servos": k,
+        "baudrate": baudrate,
+        "cycles": cycles,
+        "wire_bytes": nbytes,
+        "wire_ms": wire_ms,
+        "cycle_ms": cycle,
+        "cycle_p99_ms": float(np.percentile(times, 99)) * 1000.0,
+        "rate_hz": 1000.0 / cycle,
+        "sdk_cycle_ms": sdk_cycle,
+        "overhead_ms": cycle - sdk_cycle,
+        "software_us": software * 1e6,
+        "software_pct": 100.0 * software * 1000.0 / wire_ms,
+        "retries": retried,
+        "sdk_failures": failures,
     }
 
 
@@ -171,11 +202,43 @@ def _software_time(backend: Any, command: Any, cycles: int) -> float:
 
 def format_bus(rows: list[dict[str, Any]]) -> str:
     """The rows of :func:`benchmark_bus` as a text table with a one-line legend."""
-    head = ("bus (virtual, byte timing emulated, bus in its own process): one cycle = Sync Write of Goal "
-            "Position + Sync Read of Present Position; armctl's software time should stay under 10 % of the wire "
-            "time")
-    return head + "\n" + table(
-        ["arm", "servos", "baud", "wire [B]", "wire [ms]", "cycle [ms]", "p99 [ms]", "rate [Hz]", "bare SDK [ms]",
-         "armctl sw [us]", "sw / wire [%]"],
-        [[r["arm"], r["servos"], r["baudrate"], r["wire_bytes"], r["wire_ms"], r["cycle_ms"], r["cycle_p99_ms"],
-          r["rate_hz"], r["sdk_cycle_ms"], r["software_us"], r["software_pct"]] for r in rows])
+    head = (
+        "bus (virtual, byte timing emulated, bus in its own process): one cycle = Sync Write of Goal "
+        "Position + Sync Read of Present Position; armctl's software time should stay under 10 % of the wire "
+        "time"
+    )
+    return (
+        head
+        + "\n"
+        + table(
+            [
+                "arm",
+                "servos",
+                "baud",
+                "wire [B]",
+                "wire [ms]",
+                "cycle [ms]",
+                "p99 [ms]",
+                "rate [Hz]",
+                "bare SDK [ms]",
+                "armctl sw [us]",
+                "sw / wire [%]",
+            ],
+            [
+                [
+                    r["arm"],
+                    r["servos"],
+                    r["baudrate"],
+                    r["wire_bytes"],
+                    r["wire_ms"],
+                    r["cycle_ms"],
+                    r["cycle_p99_ms"],
+                    r["rate_hz"],
+                    r["sdk_cycle_ms"],
+                    r["software_us"],
+                    r["software_pct"],
+                ]
+                for r in rows
+            ],
+        )
+    )

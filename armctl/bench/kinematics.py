@@ -43,29 +43,40 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from armctl.errors import PeerMismatchError
+from armctl.kinematics.ik import default_mask
 from armctl.model.arm import Arm, DHConvention
 from armctl.model.arm_file import load_arm
-from armctl.errors import ArmctlError
-from armctl.kinematics.ik import default_mask
 
-__all__ = ["PeerMismatchError", "run_kinematics_bench", "bench_arm", "verify_solutions", "format_report",
-           "build_peer_robot"]
+__all__ = [
+    "PeerMismatchError",
+    "run_kinematics_bench",
+    "bench_arm",
+    "verify_solutions",
+    "format_report",
+    "build_peer_robot",
+]
 
 SCHEMA = "armctl.bench.kinematics/1"
 PEER_TOL = 1e-12  # ik_LM's tol: a bound on ½‖e‖²
 PEER_FK_AGREEMENT = 1e-9  # max |peer FK − arm.fk| (matrix entries) tolerated before timing
 
 
-class PeerMismatchError(ArmctlError):
-    """The peer toolbox's forward kinematics disagrees with armctl's for the same DH table."""
-
-
 # ------------------------------------------------------------------------------------------------ entry
 
 
-def run_kinematics_bench(config_paths: Sequence[str | Path], *, n_targets: int = 1000, seed: int = 0,
-                         peer: bool = True, fk_batch: int = 100_000, fk_calls: int = 2000, jog_deg: float = 1.0,
-                         pos_tol: float = 1e-5, rot_tol: float = 1e-4) -> dict[str, Any]:
+def run_kinematics_bench(
+    config_paths: Sequence[str | Path],
+    *,
+    n_targets: int = 1000,
+    seed: int = 0,
+    peer: bool = True,
+    fk_batch: int = 100_000,
+    fk_calls: int = 2000,
+    jog_deg: float = 1.0,
+    pos_tol: float = 1e-5,
+    rot_tol: float = 1e-4,
+) -> dict[str, Any]:
     """Benchmark every arm description in ``config_paths``; the report is JSON-serialisable.
 
     ``n_targets``: IK targets (and jog ticks) per arm; ``fk_batch``: configurations in the batched FK call;
@@ -77,14 +88,26 @@ def run_kinematics_bench(config_paths: Sequence[str | Path], *, n_targets: int =
         if value < 1:
             raise ValueError(f"{name} must be at least 1, got {value}")
     rtb = _import_peer() if peer else "disabled (peer=False)"
-    peer_info: dict[str, Any] = {"name": "roboticstoolbox-python", "available": not isinstance(rtb, str),
-                                 "version": None if isinstance(rtb, str) else rtb.__version__,
-                                 "reason": rtb if isinstance(rtb, str) else None,
-                                 "ik": f"ETS.ik_LM (C++), joint_limits=True, tol={PEER_TOL:g}, ilimit=30, slimit=100",
-                                 "fk": "ETS.eval (C++); DHRobot.fkine (Python, SE3)"}
+    peer_info: dict[str, Any] = {
+        "name": "roboticstoolbox-python",
+        "available": not isinstance(rtb, str),
+        "version": None if isinstance(rtb, str) else rtb.__version__,
+        "reason": rtb if isinstance(rtb, str) else None,
+        "ik": f"ETS.ik_LM (C++), joint_limits=True, tol={PEER_TOL:g}, ilimit=30, slimit=100",
+        "fk": "ETS.eval (C++); DHRobot.fkine (Python, SE3)",
+    }
     sizes = {"n_targets": n_targets, "seed": seed, "fk_batch": fk_batch, "fk_calls": fk_calls, "jog_deg": jog_deg}
-    arms = [bench_arm(load_arm(p), rtb=None if isinstance(rtb, str) else rtb, config=str(p), pos_tol=pos_tol,
-                      rot_tol=rot_tol, **sizes) for p in config_paths]
+    arms = [
+        bench_arm(
+            load_arm(p),
+            rtb=None if isinstance(rtb, str) else rtb,
+            config=str(p),
+            pos_tol=pos_tol,
+            rot_tol=rot_tol,
+            **sizes,
+        )
+        for p in config_paths
+    ]
     settings = {**sizes, "pos_tol_m": pos_tol, "rot_tol_rad": rot_tol}
     return {"schema": SCHEMA, "settings": settings, "machine": _machine(), "peer": peer_info, "arms": arms}
 
@@ -99,8 +122,13 @@ def _import_peer() -> Any:
 
 
 def _machine() -> dict[str, Any]:
-    return {"python": platform.python_version(), "numpy": np.__version__, "platform": platform.platform(),
-            "cpu_count": os.cpu_count(), "executable": sys.executable}
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "executable": sys.executable,
+    }
 
 
 # ----------------------------------------------------------------------------------------------- one arm
@@ -120,9 +148,19 @@ class _Workload:
     check: Callable[[NDArray[np.float64]], NDArray[np.bool_]]  # verify_solutions against ``targets``
 
 
-def bench_arm(arm: Arm, *, rtb: Any = None, config: str | None = None, n_targets: int = 1000, seed: int = 0,
-              fk_batch: int = 100_000, fk_calls: int = 2000, jog_deg: float = 1.0, pos_tol: float = 1e-5,
-              rot_tol: float = 1e-4) -> dict[str, Any]:
+def bench_arm(
+    arm: Arm,
+    *,
+    rtb: Any = None,
+    config: str | None = None,
+    n_targets: int = 1000,
+    seed: int = 0,
+    fk_batch: int = 100_000,
+    fk_calls: int = 2000,
+    jog_deg: float = 1.0,
+    pos_tol: float = 1e-5,
+    rot_tol: float = 1e-4,
+) -> dict[str, Any]:
     """One arm's section of the report (see :func:`run_kinematics_bench`); ``rtb`` the peer module or None."""
     rng = np.random.default_rng(seed)  # per arm: an arm's numbers do not depend on which others are benched
     mask = default_mask(arm)
@@ -130,10 +168,15 @@ def bench_arm(arm: Arm, *, rtb: Any = None, config: str | None = None, n_targets
     targets = arm.fk(q_true)
     jog = rng.uniform(-1.0, 1.0, q_true.shape) * math.radians(jog_deg)
     work = _Workload(
-        mask=mask, targets=targets, starts=arm.random_q(rng, n_targets),
-        jog_starts=np.clip(q_true + jog, arm.lower, arm.upper), fk_q=arm.random_q(rng, max(fk_batch, fk_calls)),
-        warm_targets=arm.fk(arm.random_q(rng, 20)), warm_starts=arm.random_q(rng, 20),
-        check=lambda Q: verify_solutions(arm, targets, Q, mask, pos_tol=pos_tol, rot_tol=rot_tol))
+        mask=mask,
+        targets=targets,
+        starts=arm.random_q(rng, n_targets),
+        jog_starts=np.clip(q_true + jog, arm.lower, arm.upper),
+        fk_q=arm.random_q(rng, max(fk_batch, fk_calls)),
+        warm_targets=arm.fk(arm.random_q(rng, 20)),
+        warm_starts=arm.random_q(rng, 20),
+        check=lambda Q: verify_solutions(arm, targets, Q, mask, pos_tol=pos_tol, rot_tol=rot_tol),
+    )
     restart_seeds = rng.integers(0, 2**63, size=n_targets + len(work.warm_targets))  # one per solve
 
     def armctl_solve(T: NDArray[np.float64], q0: NDArray[np.float64], i: int) -> tuple[Any, int, int, bool]:
@@ -141,8 +184,11 @@ def bench_arm(arm: Arm, *, rtb: Any = None, config: str | None = None, n_targets
         return r.q, r.iterations, r.searches, r.success
 
     section: dict[str, Any] = {
-        "name": arm.name, "config": config, "n_joints": arm.n,
-        "task": "pose" if mask[3:].min() > 0 else "position", "mask": mask.tolist(),
+        "name": arm.name,
+        "config": config,
+        "n_joints": arm.n,
+        "task": "pose" if mask[3:].min() > 0 else "position",
+        "mask": mask.tolist(),
         "fk": _bench_fk(arm.fk, work.fk_q, fk_calls, fk_batch),
         "ik": _bench_solves(armctl_solve, work.targets, work.starts, work),
         "ik_batch": _bench_ik_batch(arm, work, seed),
@@ -154,8 +200,15 @@ def bench_arm(arm: Arm, *, rtb: Any = None, config: str | None = None, n_targets
     return section
 
 
-def verify_solutions(arm: Arm, T_goals: NDArray[np.float64], Q: NDArray[np.float64], mask: NDArray[np.float64],
-                     *, pos_tol: float = 1e-5, rot_tol: float = 1e-4) -> NDArray[np.bool_]:
+def verify_solutions(
+    arm: Arm,
+    T_goals: NDArray[np.float64],
+    Q: NDArray[np.float64],
+    mask: NDArray[np.float64],
+    *,
+    pos_tol: float = 1e-5,
+    rot_tol: float = 1e-4,
+) -> NDArray[np.bool_]:
     """Which rows of ``Q`` (N, n) reach ``T_goals`` (N, 4, 4), judged on ``arm.fk(Q)``, not on any solver's word.
 
     Position: the norm over the masked x, y, z components < ``pos_tol`` m. Rotation, when any rotation weight of
@@ -176,8 +229,9 @@ def verify_solutions(arm: Arm, T_goals: NDArray[np.float64], Q: NDArray[np.float
 # ---------------------------------------------------------------------------------------------- measures
 
 
-def _bench_fk(fk: Callable[[Any], Any], Q: NDArray[np.float64], calls: int, batch: int | None,
-              repeats: int = 7) -> dict[str, Any]:
+def _bench_fk(
+    fk: Callable[[Any], Any], Q: NDArray[np.float64], calls: int, batch: int | None, repeats: int = 7
+) -> dict[str, Any]:
     """Median µs of ``calls`` single calls on different configurations; if ``batch``, the median rate of
     ``repeats`` calls on ``batch`` configurations at once."""
     for q in Q[:50]:
@@ -188,8 +242,11 @@ def _bench_fk(fk: Callable[[Any], Any], Q: NDArray[np.float64], calls: int, batc
         t0 = time.perf_counter()
         fk(q)
         seconds[i] = time.perf_counter() - t0
-    result: dict[str, Any] = {"single_us": _us(np.median(seconds)), "calls": calls,
-                              "single_p90_us": _us(np.percentile(seconds, 90))}
+    result: dict[str, Any] = {
+        "single_us": _us(np.median(seconds)),
+        "calls": calls,
+        "single_p90_us": _us(np.percentile(seconds, 90)),
+    }
     if batch:
         fk(Q[:1000])
         batch_seconds = []
@@ -201,8 +258,12 @@ def _bench_fk(fk: Callable[[Any], Any], Q: NDArray[np.float64], calls: int, batc
     return result
 
 
-def _bench_solves(solve: Callable[[Any, Any, int], tuple[Any, int, int, bool]], targets: NDArray[np.float64],
-                  starts: NDArray[np.float64], work: _Workload) -> dict[str, Any]:
+def _bench_solves(
+    solve: Callable[[Any, Any, int], tuple[Any, int, int, bool]],
+    targets: NDArray[np.float64],
+    starts: NDArray[np.float64],
+    work: _Workload,
+) -> dict[str, Any]:
     """Time ``solve(T, q0, i) -> (q, iterations, searches, flag)`` one goal at a time; judge with ``work.check``.
 
     ``i`` is the goal's index; the warm-up solves, untimed, get ``len(targets)`` onwards."""
@@ -219,11 +280,19 @@ def _bench_solves(solve: Callable[[Any, Any, int], tuple[Any, int, int, bool]], 
         seconds[i] = time.perf_counter() - t0
         Q[i] = q
     ok = work.check(Q)
-    return {"n": n, "success_rate": float(ok.mean()), "flag_rate": float(flags.mean()),
-            "claimed_but_failed": int(np.sum(flags & ~ok)), "median_us": _us(np.median(seconds)),
-            "p90_us": _us(np.percentile(seconds, 90)), "mean_us": _us(seconds.mean()),
-            "total_s": float(seconds.sum()), "mean_iterations": float(iterations.mean()),
-            "median_iterations": float(np.median(iterations)), "mean_searches": float(searches.mean())}
+    return {
+        "n": n,
+        "success_rate": float(ok.mean()),
+        "flag_rate": float(flags.mean()),
+        "claimed_but_failed": int(np.sum(flags & ~ok)),
+        "median_us": _us(np.median(seconds)),
+        "p90_us": _us(np.percentile(seconds, 90)),
+        "mean_us": _us(seconds.mean()),
+        "total_s": float(seconds.sum()),
+        "mean_iterations": float(iterations.mean()),
+        "median_iterations": float(np.median(iterations)),
+        "mean_searches": float(searches.mean()),
+    }
 
 
 def _bench_ik_batch(arm: Arm, work: _Workload, seed: int) -> dict[str, Any]:
@@ -233,13 +302,20 @@ def _bench_ik_batch(arm: Arm, work: _Workload, seed: int) -> dict[str, Any]:
     result = arm.ik_batch(work.targets, q0=work.starts, mask=work.mask, seed=seed)
     seconds = time.perf_counter() - t0
     ok, n = work.check(result.q), len(work.targets)
-    return {"n": n, "success_rate": float(ok.mean()), "flag_rate": float(result.success.mean()),
-            "claimed_but_failed": int(np.sum(result.success & ~ok)), "total_s": float(seconds),
-            "per_s": float(n / seconds), "mean_iterations": float(result.iterations.mean())}
+    return {
+        "n": n,
+        "success_rate": float(ok.mean()),
+        "flag_rate": float(result.success.mean()),
+        "claimed_but_failed": int(np.sum(result.success & ~ok)),
+        "total_s": float(seconds),
+        "per_s": float(n / seconds),
+        "mean_iterations": float(result.iterations.mean()),
+    }
 
 
-def _paired_batch_fk(ours: Callable[[Any], Any], peer: Callable[[Any], Any], Q: NDArray[np.float64],
-                     repeats: int = 7) -> dict[str, Any]:
+def _paired_batch_fk(
+    ours: Callable[[Any], Any], peer: Callable[[Any], Any], Q: NDArray[np.float64], repeats: int = 7
+) -> dict[str, Any]:
     """Batched FK of both, timed alternately: the rate is noisy on a shared machine, the paired ratio less so."""
     ours(Q[:1000]), peer(Q[:1000])
     pairs = []
@@ -250,9 +326,12 @@ def _paired_batch_fk(ours: Callable[[Any], Any], peer: Callable[[Any], Any], Q: 
         peer(Q)
         pairs.append((t1 - t0, time.perf_counter() - t1))
     t_ours, t_peer = np.array(pairs).T
-    return {"batch_size": len(Q), "batch_per_s": float(len(Q) / np.median(t_peer)),
-            "armctl_batch_per_s_paired": float(len(Q) / np.median(t_ours)),
-            "batch_time_ratio": float(np.median(t_ours / t_peer))}
+    return {
+        "batch_size": len(Q),
+        "batch_per_s": float(len(Q) / np.median(t_peer)),
+        "armctl_batch_per_s_paired": float(len(Q) / np.median(t_ours)),
+        "batch_time_ratio": float(np.median(t_ours / t_peer)),
+    }
 
 
 def _us(seconds: float) -> float:
@@ -267,10 +346,10 @@ def build_peer_robot(arm: Arm, rtb: Any) -> Any:
     from spatialmath import SE3
 
     link = rtb.RevoluteMDH if arm.convention is DHConvention.MODIFIED else rtb.RevoluteDH
-    links = [link(a=j.a, alpha=j.alpha, d=j.d, offset=j.theta_offset, qlim=[j.lower, j.upper])
-             for j in arm.joints]
-    return rtb.DHRobot(links, name=arm.name, base=SE3(np.array(arm.base), check=False),
-                       tool=SE3(np.array(arm.tool), check=False))
+    links = [link(a=j.a, alpha=j.alpha, d=j.d, offset=j.theta_offset, qlim=[j.lower, j.upper]) for j in arm.joints]
+    return rtb.DHRobot(
+        links, name=arm.name, base=SE3(np.array(arm.base), check=False), tool=SE3(np.array(arm.tool), check=False)
+    )
 
 
 def _check_peer_fk(arm: Arm, robot: Any, ets: Any, Q: NDArray[np.float64]) -> float:
@@ -282,15 +361,18 @@ def _check_peer_fk(arm: Arm, robot: Any, ets: Any, Q: NDArray[np.float64]) -> fl
         diff = np.array([np.abs(peer_fk(q) - T).max() for q, T in zip(Q, ours)])
         if diff.max() > PEER_FK_AGREEMENT or not np.all(np.isfinite(diff)):
             i = int(np.nanargmax(diff))
-            raise PeerMismatchError(f"{arm.name}: roboticstoolbox {label} differs from armctl fk by "
-                                    f"{diff[i]:.3g} (> {PEER_FK_AGREEMENT:g}) at q = {Q[i].tolist()} rad; "
-                                    "the DH table was not translated faithfully, refusing to time it")
+            raise PeerMismatchError(
+                f"{arm.name}: roboticstoolbox {label} differs from armctl fk by "
+                f"{diff[i]:.3g} (> {PEER_FK_AGREEMENT:g}) at q = {Q[i].tolist()} rad; "
+                "the DH table was not translated faithfully, refusing to time it"
+            )
         worst = max(worst, float(diff.max()))
     return worst
 
 
-def _bench_peer(arm: Arm, rtb: Any, work: _Workload, fk_calls: int, fk_batch: int,
-                ours: dict[str, Any]) -> dict[str, Any]:
+def _bench_peer(
+    arm: Arm, rtb: Any, work: _Workload, fk_calls: int, fk_batch: int, ours: dict[str, Any]
+) -> dict[str, Any]:
     """The peer on ``work`` (after checking its FK against armctl's), and the ratios to armctl's ``ours``."""
     robot = build_peer_robot(arm, rtb)
     ets = robot.ets()  # base · links · tool
@@ -303,9 +385,13 @@ def _bench_peer(arm: Arm, rtb: Any, work: _Workload, fk_calls: int, fk_batch: in
     fk = _bench_fk(ets.eval, work.fk_q, fk_calls, batch=None)
     fk.update(_paired_batch_fk(arm.fk, ets.eval, work.fk_q[:fk_batch]))
     fkine = _bench_fk(robot.fkine, work.fk_q, max(fk_calls // 4, 1), batch=None)
-    peer = {"fk_agreement": agreement, "fk": fk, "fkine_single_us": fkine["single_us"],
-            "ik": _bench_solves(peer_solve, work.targets, work.starts, work),
-            "jog": _bench_solves(peer_solve, work.targets, work.jog_starts, work)}
+    peer = {
+        "fk_agreement": agreement,
+        "fk": fk,
+        "fkine_single_us": fkine["single_us"],
+        "ik": _bench_solves(peer_solve, work.targets, work.starts, work),
+        "jog": _bench_solves(peer_solve, work.targets, work.jog_starts, work),
+    }
     peer["ratios"] = {  # armctl time / peer time
         "fk_single": ours["fk"]["single_us"] / fk["single_us"],
         "fk_batch": fk["batch_time_ratio"],
@@ -327,8 +413,13 @@ _ROWS: tuple[tuple[str, str | None, str | None, str | None, str], ...] = (
     ("FK single, median (µs/call)", "fk.single_us", "fk.single_us", "fk_single", "us"),
     ("FK single, DHRobot.fkine (µs/call)", None, "fkine_single_us", "fkine_single", "us"),
     ("FK batch (configs/s)", "fk.batch_per_s", None, None, "rate"),
-    ("FK batch, alternating with peer (configs/s)", "peer.fk.armctl_batch_per_s_paired", "fk.batch_per_s",
-     "fk_batch", "rate"),
+    (
+        "FK batch, alternating with peer (configs/s)",
+        "peer.fk.armctl_batch_per_s_paired",
+        "fk.batch_per_s",
+        "fk_batch",
+        "rate",
+    ),
     ("IK success (%)", "ik.success_rate", "ik.success_rate", None, "pct"),
     ("IK solver flag wrong (count)", "ik.claimed_but_failed", "ik.claimed_but_failed", None, "int"),
     ("IK median (µs/solve)", "ik.median_us", "ik.median_us", "ik_median", "us"),
@@ -353,16 +444,22 @@ def format_report(report: dict[str, Any]) -> str:
         f"success = pos_err < {s['pos_tol_m']:g} m, rot_err < {s['rot_tol_rad']:g} rad (pose tasks), within "
         "limits; judged by armctl FK on the returned q",
         f"python {m['python']}, numpy {m['numpy']}, {m['platform']}, {m['cpu_count']} CPUs",
-        (f"peer: roboticstoolbox-python {p['version']}: {p['ik']}; FK {p['fk']}" if p["available"]
-         else f"peer: none ({p['reason']})"),
+        (
+            f"peer: roboticstoolbox-python {p['version']}: {p['ik']}; FK {p['fk']}"
+            if p["available"]
+            else f"peer: none ({p['reason']})"
+        ),
         "ratio = armctl time / peer time, same run (> 1: armctl slower)",
     ]
     for arm in report["arms"]:
         peer = arm["peer"]
         task = "full pose" if arm["task"] == "pose" else "position only"
-        lines += ["", f"{arm['name']}: {arm['n_joints']} joints, {task}"
-                  + (f" ({arm['config']})" if arm["config"] else "")
-                  + (f"; peer FK agrees to {peer['fk_agreement']:.1e}" if peer else "")]
+        lines += [
+            "",
+            f"{arm['name']}: {arm['n_joints']} joints, {task}"
+            + (f" ({arm['config']})" if arm["config"] else "")
+            + (f"; peer FK agrees to {peer['fk_agreement']:.1e}" if peer else ""),
+        ]
         header = ["metric", "armctl"] + (["rtb", "ratio"] if peer else [])
         table = [header]
         for label, ours_key, peer_key, ratio_key, kind in _ROWS:
@@ -375,8 +472,11 @@ def format_report(report: dict[str, Any]) -> str:
             table.append(row)
         widths = [max(len(r[c]) for r in table) for c in range(len(header))]
         for r in table:
-            lines.append(("  " + "  ".join(r[0].ljust(widths[0]) if c == 0 else r[c].rjust(widths[c])
-                                           for c in range(len(r)))).rstrip())
+            lines.append(
+                (
+                    "  " + "  ".join(r[0].ljust(widths[0]) if c == 0 else r[c].rjust(widths[c]) for c in range(len(r)))
+                ).rstrip()
+            )
     return "\n".join(lines)
 
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING, Any, ContextManager
+from contextlib import AbstractContextManager as ContextManager
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,8 +23,15 @@ if TYPE_CHECKING:
 __all__ = ["benchmark_loop", "loop_backends"]
 
 
-def benchmark_loop(arm: Arm, make_backend: Callable[[Arm], ContextManager[Backend]], *, label: str, ticks: int = 1000,
-                   rate_hz: float = 100.0, radius: float = 0.03) -> dict[str, Any]:
+def benchmark_loop(
+    arm: Arm,
+    make_backend: Callable[[Arm], ContextManager[Backend]],
+    *,
+    label: str,
+    ticks: int = 1000,
+    rate_hz: float = 100.0,
+    radius: float = 0.03,
+) -> dict[str, Any]:
     """Time ``ticks`` control ticks of a circle of ``radius`` m traced by the tool on the backend that
     ``with make_backend(arm) as backend`` connects; returns a JSON-serialisable dict (µs)."""
     from armctl.kinematics.ik import default_mask
@@ -31,8 +39,7 @@ def benchmark_loop(arm: Arm, make_backend: Callable[[Arm], ContextManager[Backen
 
     dt = 1.0 / rate_hz
     mask = default_mask(arm)
-    parts: dict[str, list[float]] = {"plan_ik_us": [], "gate_us": [], "command_us": [], "read_us": [],
-                                     "physics_us": []}
+    parts: dict[str, list[float]] = {"plan_ik_us": [], "gate_us": [], "command_us": [], "read_us": [], "physics_us": []}
     totals: list[float] = []
     with make_backend(arm) as backend:
         q = backend.read_positions()
@@ -55,12 +62,23 @@ def benchmark_loop(arm: Arm, make_backend: Callable[[Arm], ContextManager[Backen
             t4 = time.perf_counter()
             q = backend.read_positions()
             t5 = time.perf_counter()
-            for key, value in (("plan_ik_us", t1 - t0), ("gate_us", t2 - t1), ("command_us", t3 - t2),
-                               ("read_us", t5 - t4), ("physics_us", t4 - t3)):
+            for key, value in (
+                ("plan_ik_us", t1 - t0),
+                ("gate_us", t2 - t1),
+                ("command_us", t3 - t2),
+                ("read_us", t5 - t4),
+                ("physics_us", t4 - t3),
+            ):
                 parts[key].append(value * 1e6)
             totals.append((t3 - t0 + t5 - t4) * 1e6)
-    report: dict[str, Any] = {"arm": arm.name, "backend": label, "ticks": ticks, "rate_hz": rate_hz,
-                              "tick_median_us": float(np.median(totals)), "tick_p99_us": float(np.percentile(totals, 99))}
+    report: dict[str, Any] = {
+        "arm": arm.name,
+        "backend": label,
+        "ticks": ticks,
+        "rate_hz": rate_hz,
+        "tick_median_us": float(np.median(totals)),
+        "tick_p99_us": float(np.percentile(totals, 99)),
+    }
     for key, values in parts.items():
         report[key] = float(np.median(values))
     report["max_rate_hz"] = 1e6 / report["tick_p99_us"]
@@ -81,8 +99,8 @@ def loop_backends(arm: Arm) -> list[tuple[str, Callable[[Arm], ContextManager[Ba
 @contextlib.contextmanager
 def _on_virtual_bus(arm: Arm) -> Iterator[Backend]:
     """A connected Dynamixel backend on a virtual bus served by another process (byte timing emulated)."""
-    from armctl.dynamixel.backend import DynamixelBackend
     from armctl.bench.bus import bus_in_subprocess
+    from armctl.dynamixel.backend import DynamixelBackend
 
     with bus_in_subprocess(arm, arm.bus.baudrate) as port:
         # calibration_file=False: a calibration of the physical arm next to the config is not for the emulation

@@ -23,13 +23,20 @@ if TYPE_CHECKING:
 __all__ = ["benchmark_sim"]
 
 
-def benchmark_sim(arm: Arm, *, timestep: float = 0.002, control_dt: float = 0.01, sim_seconds: float = 5.0,
-                  ticks: int = 500, seed: int = 0) -> dict[str, Any]:
+def benchmark_sim(
+    arm: Arm,
+    *,
+    timestep: float = 0.002,
+    control_dt: float = 0.01,
+    sim_seconds: float = 5.0,
+    ticks: int = 500,
+    seed: int = 0,
+) -> dict[str, Any]:
     """Time the twin of ``arm``: physics real-time factor and control-tick cost (see module docstring)."""
     import mujoco
 
-    from armctl.twin.backend import MujocoBackend
     from armctl.motion.gate import SafetyGate
+    from armctl.twin.backend import MujocoBackend
 
     rng = np.random.default_rng(seed)
     with MujocoBackend(arm, timestep=timestep) as backend:
@@ -58,11 +65,17 @@ def benchmark_sim(arm: Arm, *, timestep: float = 0.002, control_dt: float = 0.01
         nv = backend.model.nv
     tick = float(np.median(tick_times))
     return {
-        "arm": arm.name, "joints": arm.n, "dofs": nv, "timestep": timestep, "control_dt": control_dt,
-        "mujoco": mujoco.__version__, "sim_seconds": sim_seconds,
+        "arm": arm.name,
+        "joints": arm.n,
+        "dofs": nv,
+        "timestep": timestep,
+        "control_dt": control_dt,
+        "mujoco": mujoco.__version__,
+        "sim_seconds": sim_seconds,
         "real_time_factor": sim_seconds / wall,
         "step_us": wall / (sim_seconds / timestep) * 1e6,
-        "tick_us": tick * 1e6, "tick_p90_us": float(np.percentile(tick_times, 90)) * 1e6,
+        "tick_us": tick * 1e6,
+        "tick_p90_us": float(np.percentile(tick_times, 90)) * 1e6,
         "loop_real_time_factor": control_dt / tick,
         "gate_us": float(np.median(gate_times)) * 1e6,
     }

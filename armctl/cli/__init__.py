@@ -10,18 +10,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from armctl.errors import ArmctlError, ConfigError, TrajectoryError
-from armctl.cli import bench_cmd
-from armctl.cli import bus_cmds
-from armctl.cli import deform_cmds
-from armctl.cli import kinematics_cmds
-from armctl.cli import motion_cmds
-from armctl.cli import plot_cmd
-from armctl.cli import twin_cmds
-from armctl.cli import teleop_cmd
-from armctl.cli.common import UsageError
-
-EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+from armctl._version import __version__
+from armctl.cli import bench_cmd, bus_cmds, deform_cmds, kinematics_cmds, motion_cmds, plot_cmd, teleop_cmd, twin_cmds
+from armctl.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ArmctlError, Interrupted
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
 _GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, bench_cmd)
@@ -34,7 +25,6 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="armctl", description="Control serial-servo robot arms described by a DH table.")
-    from armctl import __version__
 
     parser.add_argument("--version", action="version", version=f"armctl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -45,24 +35,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one armctl command; returns the exit code."""
+    """Run one armctl command; returns the exit code (each error's own :attr:`~armctl.errors.ArmctlError.exit_code`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or EXIT_OK)
-    except UsageError as exc:
-        print(f"armctl {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (ConfigError, TrajectoryError) as exc:
-        print(f"armctl {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
     except ArmctlError as exc:
-        print(f"armctl {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        print(
+            f"armctl {args.command}: {'interrupted' if isinstance(exc, Interrupted) else f'error: {exc}'}",
+            file=sys.stderr,
+        )
+        return exc.exit_code
     except KeyboardInterrupt:
         print(f"armctl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
-
-

@@ -7,13 +7,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from armctl.cli.common import UsageError, print_json, table
+from armctl.cli.common import print_json
+from armctl.errors import UsageError
+from armctl.text import table
 
 
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("bench", help="measure FK/IK speed and success, the twin, the bus and the control loop")
-    p.add_argument("configs", nargs="*", metavar="CONFIG",
-                   help="arm descriptions (default: every file in ./hardware_configs)")
+    p.add_argument(
+        "configs", nargs="*", metavar="CONFIG", help="arm descriptions (default: every file in ./hardware_configs)"
+    )
     p.add_argument("--sim", action="store_true", help="the twin: real-time factor and tick cost")
     p.add_argument("--bus", action="store_true", help="the Dynamixel backend on the virtual bus at 1 Mbps")
     p.add_argument("--loop", action="store_true", help="controller tick cost on the twin and the virtual bus")
@@ -47,18 +50,33 @@ def run_bench(args: argparse.Namespace) -> int:
     if kinematics:
         from armctl.bench.kinematics import format_report, run_kinematics_bench
 
-        report["kinematics"] = run_kinematics_bench([str(c) for c in configs], n_targets=args.targets,
-                                                    seed=args.seed, peer=not args.no_peer)
+        report["kinematics"] = run_kinematics_bench(
+            [str(c) for c in configs], n_targets=args.targets, seed=args.seed, peer=not args.no_peer
+        )
         text.append(format_report(report["kinematics"]))  # type: ignore[arg-type]
     if args.sim:
         from armctl.bench.twin import benchmark_sim
 
         rows = [benchmark_sim(arm, seed=args.seed) for arm in arms]
         report["sim"] = rows
-        text.append("twin (MuJoCo, one core): real-time factor = simulated s per wall s\n" + table(
-            ["arm", "dofs", "timestep [s]", "real-time factor", "tick [us]", "tick p90 [us]", "loop RTF"],
-            [[r["arm"], r["dofs"], r["timestep"], r["real_time_factor"], r["tick_us"], r["tick_p90_us"],
-              r["loop_real_time_factor"]] for r in rows]))
+        text.append(
+            "twin (MuJoCo, one core): real-time factor = simulated s per wall s\n"
+            + table(
+                ["arm", "dofs", "timestep [s]", "real-time factor", "tick [us]", "tick p90 [us]", "loop RTF"],
+                [
+                    [
+                        r["arm"],
+                        r["dofs"],
+                        r["timestep"],
+                        r["real_time_factor"],
+                        r["tick_us"],
+                        r["tick_p90_us"],
+                        r["loop_real_time_factor"],
+                    ]
+                    for r in rows
+                ],
+            )
+        )
     if args.bus:
         from armctl.bench.bus import benchmark_bus, format_bus
 
@@ -71,11 +89,36 @@ def run_bench(args: argparse.Namespace) -> int:
 
         rows = [benchmark_loop(arm, factory, label=label) for arm in arms for label, factory in loop_backends(arm)]
         report["loop"] = rows
-        text.append("control loop: one tick = plan sample + IK step + gate + command + read (wait excluded)\n" + table(
-            ["arm", "backend", "median [us]", "p99 [us]", "plan+IK [us]", "gate [us]", "command [us]",
-             "read [us]", "max rate [Hz]"],
-            [[r["arm"], r["backend"], r["tick_median_us"], r["tick_p99_us"], r["plan_ik_us"], r["gate_us"],
-              r["command_us"], r["read_us"], r["max_rate_hz"]] for r in rows]))
+        text.append(
+            "control loop: one tick = plan sample + IK step + gate + command + read (wait excluded)\n"
+            + table(
+                [
+                    "arm",
+                    "backend",
+                    "median [us]",
+                    "p99 [us]",
+                    "plan+IK [us]",
+                    "gate [us]",
+                    "command [us]",
+                    "read [us]",
+                    "max rate [Hz]",
+                ],
+                [
+                    [
+                        r["arm"],
+                        r["backend"],
+                        r["tick_median_us"],
+                        r["tick_p99_us"],
+                        r["plan_ik_us"],
+                        r["gate_us"],
+                        r["command_us"],
+                        r["read_us"],
+                        r["max_rate_hz"],
+                    ]
+                    for r in rows
+                ],
+            )
+        )
     if args.json:
         print_json(report)
     else:

@@ -18,7 +18,9 @@ import sys
 import time
 from enum import Enum
 
-from armctl.cli.common import UsageError, add_config_argument, add_json_flag, arm_from, print_json, table
+from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
+from armctl.errors import UsageError
+from armctl.text import table
 
 
 class SimPhysics(Enum):
@@ -39,8 +41,14 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("config", nargs="?", metavar="CONFIG", help="arm description: its servos, port and baud rate")
     p.add_argument("--port", metavar="PORT", help="serial port (default: the config's)")
     p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's, else 1000000)")
-    p.add_argument("--id", type=int, action="append", dest="ids", metavar="N",
-                   help="servo id (repeatable; default: every servo of CONFIG)")
+    p.add_argument(
+        "--id",
+        type=int,
+        action="append",
+        dest="ids",
+        metavar="N",
+        help="servo id (repeatable; default: every servo of CONFIG)",
+    )
     p.add_argument("--force", action="store_true", help="reboot servos even if their torque is on (drops the arm)")
     p.set_defaults(run=run_reboot)
 
@@ -48,16 +56,21 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_config_argument(p)
     p.add_argument("--port", metavar="PORT", help="serial port (default: the config's)")
     p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
-    p.add_argument("--name", metavar="NAME",
-                   help="tell apart arms sharing this config: <config>.<NAME>.calibration.json")
+    p.add_argument(
+        "--name", metavar="NAME", help="tell apart arms sharing this config: <config>.<NAME>.calibration.json"
+    )
     p.add_argument("--gripper", action="store_true", help="also record the gripper servo (posed at its 0 deg angle)")
     p.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm is already posed)")
     p.set_defaults(run=run_calibrate)
 
     p = commands.add_parser("sim-bus", help="serve a virtual Dynamixel bus with the arm's servos until Ctrl-C")
     add_config_argument(p)
-    p.add_argument("--physics", choices=[m.value for m in SimPhysics], default=SimPhysics.TWIN.value,
-                   help="twin (default): the MuJoCo twin moves the servos; profile: velocity profiles, no load")
+    p.add_argument(
+        "--physics",
+        choices=[m.value for m in SimPhysics],
+        default=SimPhysics.TWIN.value,
+        help="twin (default): the MuJoCo twin moves the servos; profile: velocity profiles, no load",
+    )
     p.add_argument("--baud", type=int, metavar="BPS", help="nominal baud rate (default: the config's)")
     p.add_argument("--byte-timing", action="store_true", help="delay replies by their wire time at the baud rate")
     p.set_defaults(run=run_sim_bus)
@@ -82,14 +95,25 @@ def run_scan(args: argparse.Namespace) -> int:
                 continue
             for servo_id, (number, firmware) in sorted(link.broadcast_ping().items()):
                 model = model_by_number(number)
-                rows.append({"baud": rate, "id": servo_id, "model": model.name if model else None,
-                             "model_number": number, "firmware": firmware})
+                rows.append(
+                    {
+                        "baud": rate,
+                        "id": servo_id,
+                        "model": model.name if model else None,
+                        "model_number": number,
+                        "firmware": firmware,
+                    }
+                )
     if args.json:
         print_json({"port": args.port, "servos": rows, "skipped_baud_rates": skipped})
     elif rows:
-        print(table(["baud", "id", "model", "model number", "firmware"],
-                    [[r["baud"], r["id"], r["model"] or "unknown", r["model_number"], r["firmware"]] for r in rows],
-                    align="rrlrr"))
+        print(
+            table(
+                ["baud", "id", "model", "model number", "firmware"],
+                [[r["baud"], r["id"], r["model"] or "unknown", r["model_number"], r["firmware"]] for r in rows],
+                align="rrlrr",
+            )
+        )
     for rate in skipped:
         print(f"armctl scan: {args.port} cannot run at {rate} bps (skipped)", file=sys.stderr)
     if not rows:
@@ -104,9 +128,9 @@ def run_scan(args: argparse.Namespace) -> int:
 def run_reboot(args: argparse.Namespace) -> int:
     from armctl.dynamixel.link import Link, describe_status
     from armctl.dynamixel.preflight import Item, Registers
+    from armctl.dynamixel.servo_map import ServoMap
     from armctl.errors import BackendError
     from armctl.model.servos import model_by_number
-    from armctl.dynamixel.servo_map import ServoMap
 
     names: dict[int, str] = {}
     if args.config:
@@ -117,8 +141,9 @@ def run_reboot(args: argparse.Namespace) -> int:
         names = {c.servo_id: c.label for c in smap.channels}
         unknown = [i for i in ids if i not in smap]
         if unknown:
-            raise UsageError(f"{arm.name} has no servo {', '.join(map(str, unknown))} (its ids: "
-                             f"{', '.join(map(str, smap.ids))})")
+            raise UsageError(
+                f"{arm.name} has no servo {', '.join(map(str, unknown))} (its ids: {', '.join(map(str, smap.ids))})"
+            )
     else:
         if not args.port or not args.ids:
             raise UsageError("give CONFIG, or --port and --id")
@@ -147,10 +172,15 @@ def run_reboot(args: argparse.Namespace) -> int:
                 torque = regs.decode(data, start, Item.TORQUE_ENABLE)
                 hardware = regs.decode(data, start, Item.HARDWARE_ERROR_STATUS)
             if (torque is None or torque) and not args.force:
-                why = "has torque on (it may be holding the arm)" if torque else (
-                    f"is an unknown model (number {reply.model_number}), its torque state unknown")
-                print(f"armctl reboot: {label} {why}: a reboot turns torque off; support the arm and use --force",
-                      file=sys.stderr)
+                why = (
+                    "has torque on (it may be holding the arm)"
+                    if torque
+                    else (f"is an unknown model (number {reply.model_number}), its torque state unknown")
+                )
+                print(
+                    f"armctl reboot: {label} {why}: a reboot turns torque off; support the arm and use --force",
+                    file=sys.stderr,
+                )
                 failed += 1
                 continue
             link.reboot(servo_id)
@@ -174,11 +204,11 @@ def _answers_again(link, servo_id: int, timeout: float = 3.0) -> bool:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
+    from armctl.dynamixel.calibration import Calibration, calibration_path
     from armctl.dynamixel.link import Link
     from armctl.dynamixel.preflight import Item, Registers, identify
-    from armctl.dynamixel.calibration import Calibration, calibration_path
-    from armctl.errors import BackendError
     from armctl.dynamixel.servo_map import Role, ServoMap
+    from armctl.errors import BackendError
 
     arm = arm_from(args)
     smap = ServoMap.from_arm(arm)
@@ -236,8 +266,9 @@ def run_sim_bus(args: argparse.Namespace) -> int:
         from armctl.twin.bus_physics import TwinPhysics
 
         physics = TwinPhysics(arm)
-    bus = VirtualBus.from_arm(arm, physics=physics, emulate_byte_timing=args.byte_timing,
-                              baudrate=args.baud or arm.bus.baudrate)
+    bus = VirtualBus.from_arm(
+        arm, physics=physics, emulate_byte_timing=args.byte_timing, baudrate=args.baud or arm.bus.baudrate
+    )
     if not bus.ids:
         bus.stop()
         raise UsageError(f"{arm.name} has no servos to emulate")
@@ -251,8 +282,12 @@ def run_sim_bus(args: argparse.Namespace) -> int:
     try:
         bus.start()
         print(bus.port, flush=True)
-        print(f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}) at a nominal "
-              f"{bus.baudrate} bps; use --port {bus.port}; Ctrl-C to stop", file=sys.stderr, flush=True)
+        print(
+            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}) at a nominal "
+            f"{bus.baudrate} bps; use --port {bus.port}; Ctrl-C to stop",
+            file=sys.stderr,
+            flush=True,
+        )
         while True:
             time.sleep(0.2)
             problem = bus.thread_error or (physics.error if physics is not None else None)
@@ -269,4 +304,3 @@ def run_sim_bus(args: argparse.Namespace) -> int:
             physics.close()
     print("armctl sim-bus: stopped", file=sys.stderr)
     return 0
-

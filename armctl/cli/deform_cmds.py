@@ -16,15 +16,21 @@ from typing import Any
 
 import numpy as np
 
+from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
+from armctl.errors import UsageError
 from armctl.model.arm import Arm
-from armctl.cli.common import UsageError, add_config_argument, add_json_flag, arm_from, print_json
 
 
 class _Step(argparse.Action):
     """Appends ``(kind, value)`` to ``namespace.steps``: the deformation steps in command-line order."""
 
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
-                 option_string: str | None = None) -> None:
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
         steps = list(getattr(namespace, self.dest, None) or [])
         steps.append((self.const, values))
         setattr(namespace, self.dest, steps)
@@ -37,25 +43,61 @@ def register(commands: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sample", type=int, metavar="I", help="the sample to drag (0 = the first)")
     where.add_argument("--at", type=float, metavar="T", help="drag the sample nearest time T, s")
-    p.add_argument("--by", nargs=3, type=float, required=True, metavar=("DX", "DY", "DZ"),
-                   help="displacement of the dragged sample, mm (base axes)")
-    p.add_argument("--neighbours", type=int, default=10, metavar="N",
-                   help="samples on each side that follow, with a falloff (default 10)")
-    p.add_argument("--falloff", type=float, default=0.0, metavar="K",
-                   help="falloff shape: 0 (default) smooth, > 0 flatter near the sample, < 0 a sharper peak")
+    p.add_argument(
+        "--by",
+        nargs=3,
+        type=float,
+        required=True,
+        metavar=("DX", "DY", "DZ"),
+        help="displacement of the dragged sample, mm (base axes)",
+    )
+    p.add_argument(
+        "--neighbours",
+        type=int,
+        default=10,
+        metavar="N",
+        help="samples on each side that follow, with a falloff (default 10)",
+    )
+    p.add_argument(
+        "--falloff",
+        type=float,
+        default=0.0,
+        metavar="K",
+        help="falloff shape: 0 (default) smooth, > 0 flatter near the sample, < 0 a sharper peak",
+    )
     _add_output_options(p, orientation=False)
     p.set_defaults(run=run_warp)
 
     p = commands.add_parser("deform", help="deform a trajectory's tool path with lattices, a taper or a twist")
     add_config_argument(p)
     p.add_argument("file", metavar="TRAJ", help="trajectory file (CSV) for this arm")
-    p.add_argument("--lattice", dest="steps", action=_Step, const="lattice", metavar="FILE.toml",
-                   help="a deformation file ([lattice] or [grid]); repeat to apply several in order")
-    p.add_argument("--taper", dest="steps", action=_Step, const="taper", type=float, metavar="FACTOR",
-                   help="taper about the vertical axis through the path's centroid: scale 1 at the path's lowest "
-                        "point to FACTOR at its highest")
-    p.add_argument("--twist", dest="steps", action=_Step, const="twist", type=float, metavar="DEG_PER_M",
-                   help="twist about the vertical axis through the path's centroid, deg per m above its lowest point")
+    p.add_argument(
+        "--lattice",
+        dest="steps",
+        action=_Step,
+        const="lattice",
+        metavar="FILE.toml",
+        help="a deformation file ([lattice] or [grid]); repeat to apply several in order",
+    )
+    p.add_argument(
+        "--taper",
+        dest="steps",
+        action=_Step,
+        const="taper",
+        type=float,
+        metavar="FACTOR",
+        help="taper about the vertical axis through the path's centroid: scale 1 at the path's lowest "
+        "point to FACTOR at its highest",
+    )
+    p.add_argument(
+        "--twist",
+        dest="steps",
+        action=_Step,
+        const="twist",
+        type=float,
+        metavar="DEG_PER_M",
+        help="twist about the vertical axis through the path's centroid, deg per m above its lowest point",
+    )
     _add_output_options(p, orientation=True)
     p.set_defaults(run=run_deform, steps=[])
 
@@ -63,13 +105,24 @@ def register(commands: argparse._SubParsersAction) -> None:
 def _add_output_options(p: argparse.ArgumentParser, *, orientation: bool) -> None:
     p.add_argument("-o", "--out", required=True, metavar="OUT.csv", help="trajectory file to write (CSV)")
     if orientation:
-        p.add_argument("--orientation", choices=("rotate", "keep"), default="rotate",
-                       help="rotate (default): the tool turns with the deformation; keep: as recorded "
-                            "(no effect on arms with fewer than 6 joints: they are solved position-only)")
-    p.add_argument("--retime", action="store_true",
-                   help="slow a result that is too fast for the joint limits instead of refusing it")
-    p.add_argument("--rate", type=float, metavar="HZ",
-                   help="control rate it will be replayed at, Hz (default: the file's sample rate)")
+        p.add_argument(
+            "--orientation",
+            choices=("rotate", "keep"),
+            default="rotate",
+            help="rotate (default): the tool turns with the deformation; keep: as recorded "
+            "(no effect on arms with fewer than 6 joints: they are solved position-only)",
+        )
+    p.add_argument(
+        "--retime",
+        action="store_true",
+        help="slow a result that is too fast for the joint limits instead of refusing it",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        metavar="HZ",
+        help="control rate it will be replayed at, Hz (default: the file's sample rate)",
+    )
     add_json_flag(p)
 
 
@@ -94,13 +147,16 @@ def run_warp(args: argparse.Namespace) -> int:
     arm, trajectory = _load(args)
     if args.sample is not None:
         if not 0 <= args.sample < len(trajectory):
-            raise UsageError(f"--sample must be in 0..{len(trajectory) - 1} ({args.file} has {len(trajectory)} "
-                             f"samples), got {args.sample}")
+            raise UsageError(
+                f"--sample must be in 0..{len(trajectory) - 1} ({args.file} has {len(trajectory)} "
+                f"samples), got {args.sample}"
+            )
         index = args.sample
     else:
         if not (math.isfinite(args.at) and trajectory.t[0] - 1e-9 <= args.at <= trajectory.t[-1] + 1e-9):
-            raise UsageError(f"--at must be a time within {args.file}'s [{trajectory.t[0]:g}, {trajectory.t[-1]:g}] s, "
-                             f"got {args.at}")
+            raise UsageError(
+                f"--at must be a time within {args.file}'s [{trajectory.t[0]:g}, {trajectory.t[-1]:g}] s, got {args.at}"
+            )
         index = int(np.argmin(np.abs(trajectory.t - args.at)))
     delta = np.asarray(args.by, dtype=float) / 1000.0
     if not np.all(np.isfinite(delta)):
@@ -111,8 +167,10 @@ def run_warp(args: argparse.Namespace) -> int:
         raise UsageError(f"--falloff must be finite, got {args.falloff}")
     edit = warp_edit(index, delta, args.neighbours, args.falloff)
     extra = {"sample": index, "sample_t_s": float(trajectory.t[index]), "by_m": delta.tolist()}
-    what = (f"warped sample {index} (t = {trajectory.t[index]:.3f} s) by "
-            f"({', '.join(f'{v:.1f}' for v in args.by)}) mm, {args.neighbours} neighbours on each side")
+    what = (
+        f"warped sample {index} (t = {trajectory.t[index]:.3f} s) by "
+        f"({', '.join(f'{v:.1f}' for v in args.by)}) mm, {args.neighbours} neighbours on each side"
+    )
     return _finish(args, arm, trajectory, edit, "keep", what, extra)
 
 
@@ -138,34 +196,60 @@ def run_deform(args: argparse.Namespace) -> int:
             steps.append(twist_edit(math.radians(value)))
             names.append(f"twist {value:g} deg/m")
     arm, trajectory = _load(args)
-    return _finish(args, arm, trajectory, sequence(*steps), args.orientation, f"deformed by {', '.join(names)}",
-                   {"steps": names, "orientation": args.orientation})
+    return _finish(
+        args,
+        arm,
+        trajectory,
+        sequence(*steps),
+        args.orientation,
+        f"deformed by {', '.join(names)}",
+        {"steps": names, "orientation": args.orientation},
+    )
 
 
-def _finish(args: argparse.Namespace, arm: Arm, trajectory: Any, edit: Any, orientation: str, what: str,
-            extra: dict[str, Any]) -> int:
-    from armctl.deform import DeformError
+def _finish(
+    args: argparse.Namespace, arm: Arm, trajectory: Any, edit: Any, orientation: str, what: str, extra: dict[str, Any]
+) -> int:
     from armctl.edit.path_edit import edit_trajectory
+    from armctl.errors import DeformError
     from armctl.motion.trajectory import write_trajectory_atomic
 
     try:
-        result = edit_trajectory(arm, trajectory, edit, orientation=orientation, retime=args.retime,
-                                 dt=None if args.rate is None else 1.0 / args.rate, source=f"{args.file} (edited)")
+        result = edit_trajectory(
+            arm,
+            trajectory,
+            edit,
+            orientation=orientation,
+            retime=args.retime,
+            dt=None if args.rate is None else 1.0 / args.rate,
+            source=f"{args.file} (edited)",
+        )
     except DeformError as exc:  # a deformation that does not fit this path (a taper of a flat one...): bad input
         raise UsageError(str(exc)) from None
     out = write_trajectory_atomic(args.out, arm, result.trajectory)
     new = result.trajectory
     if args.json:
         rot = result.max_rotation_residual_rad
-        print_json({"file": str(out), "samples": len(new), "duration_s": new.duration,
-                    "max_change_m": result.max_change_m, "max_change_sample": result.max_change_index,
-                    "max_change_t_s": result.max_change_time, "max_residual_m": result.max_residual_m,
-                    "max_rotation_residual_deg": None if rot is None else math.degrees(rot),
-                    "retime_factor": result.retime_factor, **extra})
+        print_json(
+            {
+                "file": str(out),
+                "samples": len(new),
+                "duration_s": new.duration,
+                "max_change_m": result.max_change_m,
+                "max_change_sample": result.max_change_index,
+                "max_change_t_s": result.max_change_time,
+                "max_residual_m": result.max_residual_m,
+                "max_rotation_residual_deg": None if rot is None else math.degrees(rot),
+                "retime_factor": result.retime_factor,
+                **extra,
+            }
+        )
         return 0
     print(what)
-    print(f"largest change: {result.max_change_m * 1000:.2f} mm at sample {result.max_change_index} "
-          f"(t = {result.max_change_time:.3f} s)")
+    print(
+        f"largest change: {result.max_change_m * 1000:.2f} mm at sample {result.max_change_index} "
+        f"(t = {result.max_change_time:.3f} s)"
+    )
     residual = f"max IK residual: {result.max_residual_m * 1000:.4f} mm"
     if result.max_rotation_residual_rad is not None:
         residual += f", {math.degrees(result.max_rotation_residual_rad):.4f} deg"

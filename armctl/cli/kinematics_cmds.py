@@ -7,17 +7,10 @@ import math
 
 import numpy as np
 
+from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_angles_deg, print_json
+from armctl.errors import UsageError
+from armctl.text import fmt_deg, table
 from armctl.transforms import pose, rpy_from_matrix
-from armctl.cli.common import (
-    UsageError,
-    add_config_argument,
-    add_json_flag,
-    arm_from,
-    fmt_deg,
-    joint_angles_deg,
-    print_json,
-    table,
-)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -35,8 +28,13 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("ik", help="inverse kinematics: joint angles for a tool pose")
     add_config_argument(p)
     p.add_argument("--xyz", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="position in metres")
-    p.add_argument("--rpy", nargs=3, type=float, metavar=("R", "P", "Y"),
-                   help="roll pitch yaw in degrees about the fixed x, y, z axes (omit for position only)")
+    p.add_argument(
+        "--rpy",
+        nargs=3,
+        type=float,
+        metavar=("R", "P", "Y"),
+        help="roll pitch yaw in degrees about the fixed x, y, z axes (omit for position only)",
+    )
     p.add_argument("--q0", nargs="+", type=float, metavar="DEG", help="start angles in degrees (default: home)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random restarts (default 0)")
     add_json_flag(p)
@@ -46,30 +44,77 @@ def register(commands: argparse._SubParsersAction) -> None:
 def run_info(args: argparse.Namespace) -> int:
     arm = arm_from(args)
     if args.json:
-        print_json({
-            "name": arm.name, "dh": arm.convention.value, "n": arm.n, "joints": [
-                {"name": j.name, "a_m": j.a, "alpha_deg": math.degrees(j.alpha), "d_m": j.d,
-                 "theta_offset_deg": math.degrees(j.theta_offset), "lower_deg": math.degrees(j.lower),
-                 "upper_deg": math.degrees(j.upper), "max_velocity_deg_s": math.degrees(j.max_velocity),
-                 "servo": None if j.servo is None else {"ids": list(j.servo.ids), "model": j.servo.model.name}}
-                for j in arm.joints]})
+        print_json(
+            {
+                "name": arm.name,
+                "dh": arm.convention.value,
+                "n": arm.n,
+                "joints": [
+                    {
+                        "name": j.name,
+                        "a_m": j.a,
+                        "alpha_deg": math.degrees(j.alpha),
+                        "d_m": j.d,
+                        "theta_offset_deg": math.degrees(j.theta_offset),
+                        "lower_deg": math.degrees(j.lower),
+                        "upper_deg": math.degrees(j.upper),
+                        "max_velocity_deg_s": math.degrees(j.max_velocity),
+                        "servo": None if j.servo is None else {"ids": list(j.servo.ids), "model": j.servo.model.name},
+                    }
+                    for j in arm.joints
+                ],
+            }
+        )
         return 0
     print(f"{arm.name}: {arm.description}" if arm.description else arm.name)
-    print(f"{arm.n} joints, {arm.convention.value} DH ({'Rx(α)·Tx(a)·Rz(θ)·Tz(d)' if arm.convention.value == 'modified' else 'Rz(θ)·Tz(d)·Tx(a)·Rx(α)'})")
+    print(
+        f"{arm.n} joints, {arm.convention.value} DH ({'Rx(α)·Tx(a)·Rz(θ)·Tz(d)' if arm.convention.value == 'modified' else 'Rz(θ)·Tz(d)·Tx(a)·Rx(α)'})"
+    )
     rows = []
     for i, j in enumerate(arm.joints, 1):
         servo = "-" if j.servo is None else f"{'+'.join(map(str, j.servo.ids))} {j.servo.model.name}"
-        rows.append([i, j.name, j.a, math.degrees(j.alpha), j.d, math.degrees(j.theta_offset),
-                     math.degrees(j.lower), math.degrees(j.upper), math.degrees(j.max_velocity),
-                     math.degrees(j.home), servo])
-    print(table(["#", "joint", "a [m]", "alpha [deg]", "d [m]", "theta0 [deg]", "lower [deg]", "upper [deg]",
-                 "vmax [deg/s]", "home [deg]", "servo (id model)"], rows, align="rlrrrrrrrrl"))
+        rows.append(
+            [
+                i,
+                j.name,
+                j.a,
+                math.degrees(j.alpha),
+                j.d,
+                math.degrees(j.theta_offset),
+                math.degrees(j.lower),
+                math.degrees(j.upper),
+                math.degrees(j.max_velocity),
+                math.degrees(j.home),
+                servo,
+            ]
+        )
+    print(
+        table(
+            [
+                "#",
+                "joint",
+                "a [m]",
+                "alpha [deg]",
+                "d [m]",
+                "theta0 [deg]",
+                "lower [deg]",
+                "upper [deg]",
+                "vmax [deg/s]",
+                "home [deg]",
+                "servo (id model)",
+            ],
+            rows,
+            align="rlrrrrrrrrl",
+        )
+    )
     tool_xyz, tool_rpy = arm.tool[:3, 3], rpy_from_matrix(arm.tool[:3, :3])
     print(f"tool: xyz {np.round(tool_xyz, 6).tolist()} m, rpy {fmt_deg(tool_rpy)} deg")
     if arm.gripper is not None:
         g = arm.gripper
-        print(f"gripper: {g.name}, open {math.degrees(g.open):.2f} deg, closed {math.degrees(g.closed):.2f} deg"
-              + ("" if g.servo is None else f", servo {g.servo.id} {g.servo.model.name}"))
+        print(
+            f"gripper: {g.name}, open {math.degrees(g.open):.2f} deg, closed {math.degrees(g.closed):.2f} deg"
+            + ("" if g.servo is None else f", servo {g.servo.id} {g.servo.model.name}")
+        )
     if arm.source:
         print(f"source: {arm.source}")
     return 0
@@ -102,18 +147,31 @@ def run_ik(args: argparse.Namespace) -> int:
     mask = np.ones(6) if args.rpy is not None else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
     r = arm.ik(goal, q0=q0, mask=mask, seed=args.seed)
     if args.json:
-        print_json({"success": r.success, "status": r.status.value, "q_deg": np.degrees(r.q).tolist(),
-                    "pos_err_m": r.pos_err, "rot_err_deg": math.degrees(r.rot_err),
-                    "iterations": r.iterations, "searches": r.searches})
+        print_json(
+            {
+                "success": r.success,
+                "status": r.status.value,
+                "q_deg": np.degrees(r.q).tolist(),
+                "pos_err_m": r.pos_err,
+                "rot_err_deg": math.degrees(r.rot_err),
+                "iterations": r.iterations,
+                "searches": r.searches,
+            }
+        )
     else:
         print(f"status:  {r.status.value} after {r.iterations} iterations, {r.searches} search(es)")
         print(f"q [deg]: {fmt_deg(r.q, 3)}")
-        print(f"error:   {r.pos_err * 1000:.4f} mm, {math.degrees(r.rot_err):.4f} deg"
-              + ("" if args.rpy is not None else " (orientation free)"))
+        print(
+            f"error:   {r.pos_err * 1000:.4f} mm, {math.degrees(r.rot_err):.4f} deg"
+            + ("" if args.rpy is not None else " (orientation free)")
+        )
     if not r.success:
         import sys
 
-        print(f"armctl ik: goal not reached ({r.status.value}): closest point is {r.pos_err * 1000:.1f} mm "
-              f"and {math.degrees(r.rot_err):.1f} deg away", file=sys.stderr)
+        print(
+            f"armctl ik: goal not reached ({r.status.value}): closest point is {r.pos_err * 1000:.1f} mm "
+            f"and {math.degrees(r.rot_err):.1f} deg away",
+            file=sys.stderr,
+        )
         return 1
     return 0

@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
+from armctl.errors import UsageError
 from armctl.model.arm import Arm
 from armctl.transforms import pose, rpy_from_matrix
-from armctl.cli.common import UsageError, add_config_argument, add_json_flag, arm_from, print_json
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
@@ -31,16 +32,29 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("jog", help="move the tool to a Cartesian goal (absolute or relative)")
     add_config_argument(p)
     p.add_argument("--to", nargs=3, type=float, metavar=("X", "Y", "Z"), help="absolute goal position, m")
-    p.add_argument("--rpy", nargs=3, type=float, metavar=("R", "P", "Y"),
-                   help="absolute goal orientation, deg (omit: orientation free)")
+    p.add_argument(
+        "--rpy",
+        nargs=3,
+        type=float,
+        metavar=("R", "P", "Y"),
+        help="absolute goal orientation, deg (omit: orientation free)",
+    )
     for axis in "xyz":
         p.add_argument(f"--d{axis}", type=float, default=0.0, metavar="M", help=f"relative move along {axis}, m")
     for angle in ("roll", "pitch", "yaw"):
         p.add_argument(f"--d{angle}", type=float, default=0.0, metavar="DEG", help=f"relative {angle}, deg")
-    p.add_argument("--frame", choices=("base", "tool"), default="base",
-                   help="axes of a relative move: the base's or the tool's (default base)")
-    p.add_argument("--path", choices=("line", "joint"), default="line",
-                   help="line: straight Cartesian line (default); joint: smooth joint-space move")
+    p.add_argument(
+        "--frame",
+        choices=("base", "tool"),
+        default="base",
+        help="axes of a relative move: the base's or the tool's (default base)",
+    )
+    p.add_argument(
+        "--path",
+        choices=("line", "joint"),
+        default="line",
+        help="line: straight Cartesian line (default); joint: smooth joint-space move",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="move duration, s (default: from the limits)")
     _add_motion_options(p)
     p.set_defaults(run=run_jog)
@@ -49,15 +63,21 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_config_argument(p)
     p.add_argument("--out", required=True, metavar="FILE", help="trajectory file to write (CSV)")
     p.add_argument("--duration", type=float, metavar="S", help="seconds to record (default: until Ctrl-C)")
-    p.add_argument("--torque", choices=("off", "on"), default="off",
-                   help="off (default): limp, to guide the arm by hand; on: hold position")
+    p.add_argument(
+        "--torque",
+        choices=("off", "on"),
+        default="off",
+        help="off (default): limp, to guide the arm by hand; on: hold position",
+    )
     _add_motion_options(p, record=False)
     p.set_defaults(run=run_record)
 
     p = commands.add_parser("replay", help="replay a trajectory file (approaching its first sample slowly)")
     add_config_argument(p)
     p.add_argument("file", metavar="FILE", help="trajectory file (CSV) recorded for this arm")
-    p.add_argument("--retime", action="store_true", help="slow a file that is too fast for the limits instead of refusing it")
+    p.add_argument(
+        "--retime", action="store_true", help="slow a file that is too fast for the limits instead of refusing it"
+    )
     _add_motion_options(p, speed_help="play K times as fast as recorded (default 1)", speed_max=None)
     p.set_defaults(run=run_replay)
 
@@ -68,19 +88,37 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_gripper)
 
 
-def _add_motion_options(p: argparse.ArgumentParser, *, record: bool = True, speed_help: str | None = None,
-                        speed_max: float | None = 1.0) -> None:
-    p.add_argument("--backend", choices=("sim", "dynamixel"), default="sim",
-                   help="sim (default): the MuJoCo twin; dynamixel: servos on --port")
+def _add_motion_options(
+    p: argparse.ArgumentParser, *, record: bool = True, speed_help: str | None = None, speed_max: float | None = 1.0
+) -> None:
+    p.add_argument(
+        "--backend",
+        choices=("sim", "dynamixel"),
+        default="sim",
+        help="sim (default): the MuJoCo twin; dynamixel: servos on --port",
+    )
     p.add_argument("--port", metavar="PORT", help="serial port of the servos (default: the config's [bus] port)")
     p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
-    p.add_argument("--realtime", action="store_true",
-                   help="sim: pace the twin to the wall clock (default: as fast as the CPU allows)")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="sim: pace the twin to the wall clock (default: as fast as the CPU allows)",
+    )
     p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate, Hz (default 100)")
-    p.add_argument("--margin", type=float, default=0.0, metavar="DEG",
-                   help="keep every command this far inside the joint limits, deg (default 0)")
-    p.add_argument("--speed", type=float, default=1.0, metavar="K",
-                   help=speed_help or "fraction of the speed limits to use, (0, 1] (default 1)")
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="keep every command this far inside the joint limits, deg (default 0)",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help=speed_help or "fraction of the speed limits to use, (0, 1] (default 1)",
+    )
     p.set_defaults(speed_max=speed_max)
     if record:
         p.add_argument("--record", metavar="FILE", help="also record the measured joints to this trajectory file")
@@ -91,8 +129,9 @@ def _add_motion_options(p: argparse.ArgumentParser, *, record: bool = True, spee
 
 
 @contextlib.contextmanager
-def _session(args: argparse.Namespace, arm: Arm, *, record_to: str | None = None,
-             controller_speed: float | None = None) -> Iterator[object]:
+def _session(
+    args: argparse.Namespace, arm: Arm, *, record_to: str | None = None, controller_speed: float | None = None
+) -> Iterator[object]:
     """Connect the chosen backend, build a controller (recording if asked), and always close both."""
     from armctl.motion.backend import make_backend
     from armctl.motion.controller import Controller
@@ -119,10 +158,16 @@ def _session(args: argparse.Namespace, arm: Arm, *, record_to: str | None = None
         backend.connect()
         stack.callback(backend.close)
         if record_to is not None:
-            recorder = stack.enter_context(TrajectoryWriter(record_to, arm, rate_hz=args.rate,
-                                                            with_gripper=arm.gripper is not None))
-        yield Controller(backend, rate_hz=args.rate, speed=controller_speed if controller_speed else 1.0,
-                         margin=margin, recorder=recorder)
+            recorder = stack.enter_context(
+                TrajectoryWriter(record_to, arm, rate_hz=args.rate, with_gripper=arm.gripper is not None)
+            )
+        yield Controller(
+            backend,
+            rate_hz=args.rate,
+            speed=controller_speed if controller_speed else 1.0,
+            margin=margin,
+            recorder=recorder,
+        )
 
 
 def _check_speed(args: argparse.Namespace) -> float:
@@ -155,8 +200,11 @@ class _ProgressBar:
 
 def _pose_json(arm: Arm, q: NDArray[np.float64]) -> dict[str, object]:
     T = arm.fk(q)
-    return {"xyz": T[:3, 3].tolist(), "rpy_deg": np.degrees(rpy_from_matrix(T[:3, :3])).tolist(),
-            "q_deg": np.degrees(q).tolist()}
+    return {
+        "xyz": T[:3, 3].tolist(),
+        "rpy_deg": np.degrees(rpy_from_matrix(T[:3, :3])).tolist(),
+        "q_deg": np.degrees(q).tolist(),
+    }
 
 
 def _describe(arm: Arm, q: NDArray[np.float64]) -> str:
@@ -170,7 +218,9 @@ def _describe(arm: Arm, q: NDArray[np.float64]) -> str:
 # ----------------------------------------------------------------------------------------------- jog
 
 
-def _jog_goal(args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _jog_goal(
+    args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The goal pose (4, 4) and task mask of a jog, from the flags and the measured tool pose."""
     from armctl.motion.planning import relative_goal
 
@@ -186,8 +236,9 @@ def _jog_goal(args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]) 
         return pose(args.to, np.radians(args.rpy)), np.ones(6)
     if args.rpy is not None:
         raise UsageError("--rpy goes with --to; a relative turn is --droll/--dpitch/--dyaw")
-    return relative_goal(arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]),
-                         args.frame)
+    return relative_goal(
+        arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]), args.frame
+    )
 
 
 def run_jog(args: argparse.Namespace) -> int:
@@ -209,14 +260,23 @@ def run_jog(args: argparse.Namespace) -> int:
         pos_err, rot_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     success = pos_err <= REACHED_POSITION and rot_err <= REACHED_ROTATION
     if args.json:
-        print_json({**_pose_json(arm, q), "pos_err_m": pos_err, "rot_err_deg": math.degrees(rot_err),
-                    "success": success, "duration_s": plan.duration})
+        print_json(
+            {
+                **_pose_json(arm, q),
+                "pos_err_m": pos_err,
+                "rot_err_deg": math.degrees(rot_err),
+                "success": success,
+                "duration_s": plan.duration,
+            }
+        )
     else:
         print(_describe(arm, q))
         print(f"error: {pos_err * 1000:.2f} mm, {math.degrees(rot_err):.2f} deg after {plan.duration:.2f} s")
     if not success:
-        print(f"armctl jog: the arm stopped {pos_err * 1000:.1f} mm / {math.degrees(rot_err):.1f} deg from the goal",
-              file=sys.stderr)
+        print(
+            f"armctl jog: the arm stopped {pos_err * 1000:.1f} mm / {math.degrees(rot_err):.1f} deg from the goal",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -248,7 +308,7 @@ def run_record(args: argparse.Namespace) -> int:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from armctl.motion.controller import Interrupted
+    from armctl.errors import Interrupted
     from armctl.motion.trajectory import check_limits, read_trajectory, retime
 
     arm = arm_from(args)
@@ -263,8 +323,10 @@ def run_replay(args: argparse.Namespace) -> int:
             report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
         except Interrupted as stop:
             bar.done()
-            print(f"armctl replay: interrupted after {len(stop.report.t)} ticks; the arm is holding position",
-                  file=sys.stderr)
+            print(
+                f"armctl replay: interrupted after {len(stop.report.t)} ticks; the arm is holding position",
+                file=sys.stderr,
+            )
             return 130
         bar.done()
         q = controller.q
@@ -272,15 +334,25 @@ def run_replay(args: argparse.Namespace) -> int:
     miss = np.abs(q - trajectory.q[-1])
     success = bool(miss.max() <= REPLAY_END_TOLERANCE)
     if args.json:
-        print_json({**_pose_json(arm, q), "samples": len(trajectory), "ticks": len(report.t), "success": success,
-                    "end_error_deg": math.degrees(float(miss.max()))})
+        print_json(
+            {
+                **_pose_json(arm, q),
+                "samples": len(trajectory),
+                "ticks": len(report.t),
+                "success": success,
+                "end_error_deg": math.degrees(float(miss.max())),
+            }
+        )
     else:
         print(f"replayed {len(trajectory)} samples ({trajectory.duration / speed:.2f} s) from {args.file}")
         print(_describe(arm, q))
     if not success:
         j = int(np.argmax(miss))
-        print(f"armctl replay: the arm did not follow: {arm.joint_names[j]} ended {math.degrees(miss[j]):.1f} deg "
-              f"from the last sample (tolerance {math.degrees(REPLAY_END_TOLERANCE):.1f} deg)", file=sys.stderr)
+        print(
+            f"armctl replay: the arm did not follow: {arm.joint_names[j]} ended {math.degrees(miss[j]):.1f} deg "
+            f"from the last sample (tolerance {math.degrees(REPLAY_END_TOLERANCE):.1f} deg)",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -297,10 +369,14 @@ def run_gripper(args: argparse.Namespace) -> int:
         try:
             target = math.radians(float(args.position))
         except ValueError:
-            raise UsageError(f"gripper position must be open, close or an angle in degrees, got {args.position!r}") from None
+            raise UsageError(
+                f"gripper position must be open, close or an angle in degrees, got {args.position!r}"
+            ) from None
         if not g.lower - 1e-9 <= target <= g.upper + 1e-9:
-            raise UsageError(f"gripper angle {args.position} deg is outside [{math.degrees(g.lower):.1f}, "
-                             f"{math.degrees(g.upper):.1f}] deg")
+            raise UsageError(
+                f"gripper angle {args.position} deg is outside [{math.degrees(g.lower):.1f}, "
+                f"{math.degrees(g.upper):.1f}] deg"
+            )
     speed = _check_speed(args)
     with _session(args, arm, controller_speed=speed) as controller:
         hold = controller.q
@@ -309,8 +385,9 @@ def run_gripper(args: argparse.Namespace) -> int:
             controller.tick(hold, gripper=target)
         measured = controller.backend.read_gripper()
     if args.json:
-        print_json({"gripper_deg": None if measured is None else math.degrees(measured),
-                    "target_deg": math.degrees(target)})
+        print_json(
+            {"gripper_deg": None if measured is None else math.degrees(measured), "target_deg": math.degrees(target)}
+        )
     else:
         print(f"gripper at {math.degrees(measured):.1f} deg (target {math.degrees(target):.1f} deg)")
     return 0

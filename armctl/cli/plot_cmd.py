@@ -9,12 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from armctl.errors import ArmctlError
 from armctl.cli.common import add_config_argument, arm_from
-
-
-class MissingExtra(ArmctlError):
-    """An optional dependency is not installed."""
+from armctl.errors import MissingDependencyError
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -22,10 +18,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_config_argument(p)
     p.add_argument("file", metavar="FILE", help="trajectory file (CSV)")
     p.add_argument("-o", "--out", default="traj.png", metavar="PNG", help="picture to write (default traj.png)")
-    p.add_argument("--compare", metavar="OTHER.csv",
-                   help="a second trajectory file to draw with it (its joints dashed), e.g. a warped copy")
-    p.add_argument("--lattice", action="append", default=[], metavar="FILE.toml",
-                   help="draw a deformation file's control points (repeatable)")
+    p.add_argument(
+        "--compare",
+        metavar="OTHER.csv",
+        help="a second trajectory file to draw with it (its joints dashed), e.g. a warped copy",
+    )
+    p.add_argument(
+        "--lattice",
+        action="append",
+        default=[],
+        metavar="FILE.toml",
+        help="draw a deformation file's control points (repeatable)",
+    )
     p.set_defaults(run=run_plot)
 
 
@@ -45,7 +49,7 @@ def run_plot(args: argparse.Namespace) -> int:
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise MissingExtra("plotting needs matplotlib: pip install 'armctl[plot]'") from None
+        raise MissingDependencyError("plotting needs matplotlib: pip install 'armctl[plot]'") from None
     from armctl.motion.plot import plot_trajectory
 
     title = f"{arm.name}: {args.file}" + (f" vs {args.compare}" if compare is not None else "")

@@ -23,17 +23,27 @@ import tty
 from collections.abc import Iterator
 from typing import TextIO
 
-from armctl.motion.teleop import HELP, Status, Teleop
-from armctl.cli.common import UsageError, add_config_argument, arm_from, print_json
+from armctl.cli.common import add_config_argument, arm_from, print_json
 from armctl.cli.motion_cmds import _add_motion_options, _check_speed, _describe, _pose_json, _session
+from armctl.errors import UsageError
+from armctl.motion.teleop import HELP, Status, Teleop
 
 __all__ = ["register", "run_teleop", "readout", "decode_keys"]
 
 REDRAW_HZ = 20.0  # readout refreshes per second (and after every key)
 
-_SEQUENCES = {b"\x1b[A": "up", b"\x1b[B": "down", b"\x1b[C": "right", b"\x1b[D": "left",
-              b"\x1bOA": "up", b"\x1bOB": "down", b"\x1bOC": "right", b"\x1bOD": "left",
-              b"\x1b[5~": "pageup", b"\x1b[6~": "pagedown"}
+_SEQUENCES = {
+    b"\x1b[A": "up",
+    b"\x1b[B": "down",
+    b"\x1b[C": "right",
+    b"\x1b[D": "left",
+    b"\x1bOA": "up",
+    b"\x1bOB": "down",
+    b"\x1bOC": "right",
+    b"\x1bOD": "left",
+    b"\x1b[5~": "pageup",
+    b"\x1b[6~": "pagedown",
+}
 _CONTROL = {0x20: "space", 0x03: "ctrl-c", 0x0D: "enter", 0x0A: "enter", 0x7F: "backspace", 0x09: "tab"}
 
 
@@ -134,7 +144,7 @@ def decode_keys(data: bytes) -> list[str]:
             if seq is not None:
                 keys.append(_SEQUENCES[seq])
                 i += len(seq)
-            elif data[i + 1:i + 2] in (b"[", b"O"):  # another escape sequence: skip it whole
+            elif data[i + 1 : i + 2] in (b"[", b"O"):  # another escape sequence: skip it whole
                 j = i + 2
                 while j < len(data) and not 0x40 <= data[j] <= 0x7E:
                     j += 1
@@ -203,4 +213,3 @@ def _raw_terminal(stdin: TextIO, stdout: TextIO) -> Iterator[_Screen]:
         with contextlib.suppress(termios.error):
             termios.tcsetattr(fd, termios.TCSADRAIN, saved)
         signal.signal(signal.SIGTERM, previous)
-

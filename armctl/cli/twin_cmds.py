@@ -6,7 +6,8 @@ import argparse
 import math
 import os
 
-from armctl.cli.common import UsageError, add_config_argument, arm_from, joint_angles_deg
+from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg
+from armctl.errors import UsageError
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -53,6 +54,8 @@ def run_render(args: argparse.Namespace) -> int:
     except BackendError:
         raise
     except Exception as exc:  # no OpenGL context on this machine: say so in one line
-        raise BackendError(f"cannot render offscreen ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl or osmesa") from None
+        raise BackendError(
+            f"cannot render offscreen ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl or osmesa"
+        ) from None
     print(args.out)
     return 0

@@ -21,27 +21,49 @@ from armctl.deform.base import (
     AffineDeformation,
     Composed,
     Deformation,
-    DeformError,
     FunctionDeformation,
     TimeVaryingDeformation,
     compose,
     finite_difference_jacobian,
 )
 from armctl.deform.ffd import Lattice, bernstein, bernstein_derivative
-from armctl.deform.taper_twist import Taper, Twist, taper, taper_matrix, taper_scale, twist, twist_matrix
 from armctl.deform.grid import Grid2D, plane_frame
 from armctl.deform.hierarchy import HierarchicalFFD, child_lattice
 from armctl.deform.moving import MovingLattice, apply_timed, jacobian_timed
 from armctl.deform.orientation import deform_poses, polar_rotation
+from armctl.deform.taper_twist import Taper, Twist, taper, taper_matrix, taper_scale, twist, twist_matrix
 from armctl.deform.warp import attenuated_warp, attenuated_warp_poses, attenuation
+from armctl.errors import DeformError
 
 __all__ = [
-    "DeformError", "Deformation", "TimeVaryingDeformation", "Composed", "compose", "AffineDeformation",
-    "FunctionDeformation", "finite_difference_jacobian",
-    "attenuation", "attenuated_warp", "attenuated_warp_poses",
-    "Grid2D", "plane_frame",
-    "Taper", "Twist", "taper", "twist", "taper_matrix", "twist_matrix", "taper_scale",
-    "Lattice", "bernstein", "bernstein_derivative", "HierarchicalFFD", "child_lattice",
-    "MovingLattice", "apply_timed", "jacobian_timed",
-    "deform_poses", "polar_rotation",
+    "DeformError",
+    "Deformation",
+    "TimeVaryingDeformation",
+    "Composed",
+    "compose",
+    "AffineDeformation",
+    "FunctionDeformation",
+    "finite_difference_jacobian",
+    "attenuation",
+    "attenuated_warp",
+    "attenuated_warp_poses",
+    "Grid2D",
+    "plane_frame",
+    "Taper",
+    "Twist",
+    "taper",
+    "twist",
+    "taper_matrix",
+    "twist_matrix",
+    "taper_scale",
+    "Lattice",
+    "bernstein",
+    "bernstein_derivative",
+    "HierarchicalFFD",
+    "child_lattice",
+    "MovingLattice",
+    "apply_timed",
+    "jacobian_timed",
+    "deform_poses",
+    "polar_rotation",
 ]

@@ -11,14 +11,18 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.errors import ArmctlError
+from armctl.errors import DeformError
 
-__all__ = ["DeformError", "Deformation", "TimeVaryingDeformation", "Composed", "compose", "AffineDeformation",
-           "FunctionDeformation", "finite_difference_jacobian"]
-
-
-class DeformError(ArmctlError):
-    """Bad input to a deformation: wrong shape, non-finite value, degenerate lattice or grid, bad divisions..."""
+__all__ = [
+    "DeformError",
+    "Deformation",
+    "TimeVaryingDeformation",
+    "Composed",
+    "compose",
+    "AffineDeformation",
+    "FunctionDeformation",
+    "finite_difference_jacobian",
+]
 
 
 @runtime_checkable
@@ -159,8 +163,9 @@ class AffineDeformation:
         return np.broadcast_to(self.A, (len(as_points(points)), 3, 3)).copy()
 
 
-def finite_difference_jacobian(fn: Callable[[NDArray[np.float64]], NDArray[np.float64]], points: ArrayLike,
-                               step: float = 1e-6) -> NDArray[np.float64]:
+def finite_difference_jacobian(
+    fn: Callable[[NDArray[np.float64]], NDArray[np.float64]], points: ArrayLike, step: float = 1e-6
+) -> NDArray[np.float64]:
     """Central-difference Jacobian (N, 3, 3) of a map ``fn`` (N, 3) → (N, 3) at points (N, 3); ``step`` in m.
 
     Only a fallback for maps with no analytic Jacobian (error O(step²), plus rounding O(ε/step)).
@@ -183,8 +188,12 @@ class FunctionDeformation:
     ``jacobian_fn`` (N, 3) → (N, 3, 3) if you have it; otherwise central differences with ``step`` (m).
     """
 
-    def __init__(self, fn: Callable[[NDArray[np.float64]], ArrayLike],
-                 jacobian_fn: Callable[[NDArray[np.float64]], ArrayLike] | None = None, step: float = 1e-6) -> None:
+    def __init__(
+        self,
+        fn: Callable[[NDArray[np.float64]], ArrayLike],
+        jacobian_fn: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
+        step: float = 1e-6,
+    ) -> None:
         if not callable(fn) or (jacobian_fn is not None and not callable(jacobian_fn)):
             raise DeformError("fn and jacobian_fn must be callables")
         self.fn, self.jacobian_fn, self.step = fn, jacobian_fn, as_float(step, "step")

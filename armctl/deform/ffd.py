@@ -17,7 +17,8 @@ from math import comb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import DeformError, as_array, as_float, as_ints, as_points, read_only
+from armctl.deform.base import as_array, as_float, as_ints, as_points, read_only
+from armctl.errors import DeformError
 
 __all__ = ["Lattice", "bernstein", "bernstein_derivative"]
 
@@ -47,8 +48,9 @@ def bernstein_derivative(degree: int, x: ArrayLike) -> NDArray[np.float64]:
     return d
 
 
-def _contract(Bs: NDArray[np.float64], Bt: NDArray[np.float64], Bu: NDArray[np.float64],
-              P: NDArray[np.float64]) -> NDArray[np.float64]:
+def _contract(
+    Bs: NDArray[np.float64], Bt: NDArray[np.float64], Bu: NDArray[np.float64], P: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Σ_ijk Bs[n,i] Bt[n,j] Bu[n,k] P[i,j,k,:] for every n, (N, 3): one index at a time, k by a matrix product."""
     l1, m1, n1, _ = P.shape
     tmp = (Bu @ P.transpose(2, 0, 1, 3).reshape(n1, -1)).reshape(-1, l1, m1, 3)
@@ -78,15 +80,20 @@ class Lattice:
         TxU, SxU, SxT = np.cross(T, U), np.cross(S, U), np.cross(S, T)
         volume, size = float(S @ TxU), float(np.linalg.norm(S) * np.linalg.norm(T) * np.linalg.norm(U))
         if size == 0.0 or abs(volume) <= _COPLANAR * size:
-            raise DeformError(f"degenerate lattice: edges S, T, U are (nearly) coplanar or zero "
-                              f"(|S·(T×U)| = {abs(volume):.3g}, |S||T||U| = {size:.3g})")
+            raise DeformError(
+                f"degenerate lattice: edges S, T, U are (nearly) coplanar or zero "
+                f"(|S·(T×U)| = {abs(volume):.3g}, |S||T||U| = {size:.3g})"
+            )
         grad = np.stack([TxU / (TxU @ S), SxU / (SxU @ T), SxT / (SxT @ U)])
         for name, value in (("origin", P0), ("S", S), ("T", T), ("U", U), ("_grad", grad)):
             object.__setattr__(self, name, read_only(value))
         object.__setattr__(self, "divisions", (l, m, n))
         rest = self.rest_control_points()
-        cp = rest if self.control_points is None else \
-            as_array(self.control_points, "control_points", (l + 1, m + 1, n + 1, 3))
+        cp = (
+            rest
+            if self.control_points is None
+            else as_array(self.control_points, "control_points", (l + 1, m + 1, n + 1, 3))
+        )
         object.__setattr__(self, "control_points", read_only(cp))
 
     # ------------------------------------------------------------------------------------------ constructors
@@ -97,8 +104,7 @@ class Lattice:
         return cls(lo, (hi[0] - lo[0], 0, 0), (0, hi[1] - lo[1], 0), (0, 0, hi[2] - lo[2]), divisions)
 
     @classmethod
-    def around(cls, points: ArrayLike, divisions: tuple[int, int, int] = (1, 1, 1),
-               margin: float = 0.0) -> Lattice:
+    def around(cls, points: ArrayLike, divisions: tuple[int, int, int] = (1, 1, 1), margin: float = 0.0) -> Lattice:
         """Axis-aligned lattice at rest around points (N, 3) m, grown by ``margin`` m on every side."""
         P, pad = as_points(points), as_float(margin, "margin")
         if len(P) == 0 or pad < 0:
@@ -137,8 +143,9 @@ class Lattice:
         out = X.copy()
         if np.any(ins):
             (l, m, n), s = self.divisions, stu[ins]
-            out[ins] = _contract(bernstein(l, s[:, 0]), bernstein(m, s[:, 1]), bernstein(n, s[:, 2]),
-                                 self.control_points)
+            out[ins] = _contract(
+                bernstein(l, s[:, 0]), bernstein(m, s[:, 1]), bernstein(n, s[:, 2]), self.control_points
+            )
         return out
 
     def jacobian(self, points: ArrayLike) -> NDArray[np.float64]:
@@ -150,8 +157,7 @@ class Lattice:
         if np.any(ins):
             (l, m, n), s, P = self.divisions, stu[ins], self.control_points
             B = (bernstein(l, s[:, 0]), bernstein(m, s[:, 1]), bernstein(n, s[:, 2]))
-            dB = (bernstein_derivative(l, s[:, 0]), bernstein_derivative(m, s[:, 1]),
-                  bernstein_derivative(n, s[:, 2]))
+            dB = (bernstein_derivative(l, s[:, 0]), bernstein_derivative(m, s[:, 1]), bernstein_derivative(n, s[:, 2]))
             cols = [_contract(*(dB[a] if a == c else B[a] for a in range(3)), P) for c in range(3)]
             J[ins] = np.stack(cols, axis=-1) @ self._grad
         return J
@@ -189,5 +195,7 @@ class Lattice:
 
     def __repr__(self) -> str:
         moved = int(np.count_nonzero(np.any(self.displacements != 0.0, axis=-1)))
-        return (f"Lattice(origin={self.origin.tolist()}, S={self.S.tolist()}, T={self.T.tolist()}, "
-                f"U={self.U.tolist()}, divisions={self.divisions}, {moved} control point(s) moved)")
+        return (
+            f"Lattice(origin={self.origin.tolist()}, S={self.S.tolist()}, T={self.T.tolist()}, "
+            f"U={self.U.tolist()}, divisions={self.divisions}, {moved} control point(s) moved)"
+        )

@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import DeformError, as_array, as_float, as_frame, as_ints, as_points, read_only
+from armctl.deform.base import as_array, as_float, as_frame, as_ints, as_points, read_only
+from armctl.errors import DeformError
 
 __all__ = ["Grid2D", "plane_frame"]
 
@@ -63,13 +64,20 @@ class Grid2D:
     :meth:`with_vertices` return new grids.
     """
 
-    def __init__(self, frame: ArrayLike, extent: ArrayLike, divisions: tuple[int, int] = (1, 1),
-                 vertices: ArrayLike | None = None, keep_offset: bool = True) -> None:
+    def __init__(
+        self,
+        frame: ArrayLike,
+        extent: ArrayLike,
+        divisions: tuple[int, int] = (1, 1),
+        vertices: ArrayLike | None = None,
+        keep_offset: bool = True,
+    ) -> None:
         R, o = as_frame(frame)
         ext = as_array(extent, "extent", (2, 2))
         if not (ext[0, 1] > ext[0, 0] and ext[1, 1] > ext[1, 0]):
-            raise DeformError(f"grid extent must satisfy a0 < a1 and b0 < b1, got {ext.tolist()} "
-                              "(points on a line? give a margin)")
+            raise DeformError(
+                f"grid extent must satisfy a0 < a1 and b0 < b1, got {ext.tolist()} (points on a line? give a margin)"
+            )
         nu, nv = as_ints(divisions, "divisions", 2, minimum=1)
         self.frame = read_only(np.block([[R, o[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]))
         self.extent, self.divisions, self.keep_offset = read_only(ext), (nu, nv), bool(keep_offset)
@@ -78,9 +86,15 @@ class Grid2D:
         self.vertices = read_only(V)
 
     @classmethod
-    def around(cls, points: ArrayLike, divisions: tuple[int, int] = (1, 1), margin: float = 0.0,
-               frame: ArrayLike | None = None, plane_tol: float | None = None,
-               keep_offset: bool = True) -> Grid2D:
+    def around(
+        cls,
+        points: ArrayLike,
+        divisions: tuple[int, int] = (1, 1),
+        margin: float = 0.0,
+        frame: ArrayLike | None = None,
+        plane_tol: float | None = None,
+        keep_offset: bool = True,
+    ) -> Grid2D:
         """A rest grid over the bounding rectangle of points (N, 3) m in their plane, grown by ``margin`` m.
 
         ``frame`` (4x4) fixes the plane and its axes; default :func:`plane_frame` (best fit). With
@@ -94,8 +108,9 @@ class Grid2D:
         R, o = as_frame(F)
         abh = (P - o) @ R
         if plane_tol is not None and np.max(np.abs(abh[:, 2])) > as_float(plane_tol, "plane_tol"):
-            raise DeformError(f"points are up to {np.max(np.abs(abh[:, 2])):.3g} m off their plane "
-                              f"(plane_tol = {plane_tol} m)")
+            raise DeformError(
+                f"points are up to {np.max(np.abs(abh[:, 2])):.3g} m off their plane (plane_tol = {plane_tol} m)"
+            )
         lo, hi = abh[:, :2].min(axis=0) - pad, abh[:, :2].max(axis=0) + pad
         return cls(F, np.stack([lo, hi], axis=1), divisions, keep_offset=keep_offset)
 
@@ -134,8 +149,12 @@ class Grid2D:
         out = X.copy()
         V = self.vertices
         al, be = al[:, None], be[:, None]
-        y = ((1 - al) * (1 - be) * V[i, j] + al * (1 - be) * V[i + 1, j]
-             + (1 - al) * be * V[i, j + 1] + al * be * V[i + 1, j + 1])
+        y = (
+            (1 - al) * (1 - be) * V[i, j]
+            + al * (1 - be) * V[i + 1, j]
+            + (1 - al) * be * V[i, j + 1]
+            + al * be * V[i + 1, j + 1]
+        )
         if self.keep_offset:
             y += abh[ins, 2:3] * self._R[:, 2]
         out[ins] = y
@@ -150,8 +169,7 @@ class Grid2D:
         al, be = al[:, None], be[:, None]
         dal = (1 - be) * (V[i + 1, j] - V[i, j]) + be * (V[i + 1, j + 1] - V[i, j + 1])
         dbe = (1 - al) * (V[i, j + 1] - V[i, j]) + al * (V[i + 1, j + 1] - V[i + 1, j])
-        Jin = (np.einsum("nr,c->nrc", dal, u * (nu / (a1 - a0)))
-               + np.einsum("nr,c->nrc", dbe, v * (nv / (b1 - b0))))
+        Jin = np.einsum("nr,c->nrc", dal, u * (nu / (a1 - a0))) + np.einsum("nr,c->nrc", dbe, v * (nv / (b1 - b0)))
         if self.keep_offset:
             Jin += np.outer(w, w)
         J = np.broadcast_to(np.eye(3), (len(X), 3, 3)).copy()

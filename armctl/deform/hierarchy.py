@@ -14,14 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import Composed, Deformation, DeformError, check_deformation
+from armctl.deform.base import Composed, Deformation, check_deformation
 from armctl.deform.ffd import Lattice
+from armctl.errors import DeformError
 
 __all__ = ["HierarchicalFFD", "child_lattice"]
 
 
-def child_lattice(parent: Lattice, index: tuple[int, int, int],
-                  divisions: tuple[int, int, int] = (1, 1, 1)) -> Lattice:
+def child_lattice(parent: Lattice, index: tuple[int, int, int], divisions: tuple[int, int, int] = (1, 1, 1)) -> Lattice:
     """A child lattice at rest spanning the rest cell ``index`` = (i, j, k) of ``parent``, divided ``divisions``."""
     if not isinstance(parent, Lattice):
         raise DeformError(f"parent must be a Lattice, got {parent!r}")

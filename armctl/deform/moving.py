@@ -12,15 +12,9 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import (
-    Deformation,
-    DeformError,
-    TimeVaryingDeformation,
-    as_array,
-    as_points,
-    check_deformation,
-)
+from armctl.deform.base import Deformation, TimeVaryingDeformation, as_array, as_points, check_deformation
 from armctl.deform.ffd import Lattice
+from armctl.errors import DeformError
 
 __all__ = ["MovingLattice", "apply_timed", "jacobian_timed"]
 
@@ -33,9 +27,11 @@ class MovingLattice:
     whole path at once; a general ``lattice_at`` costs one Lattice per distinct sample time.
     """
 
-    def __init__(self, lattice_at: Callable[[float], Lattice],
-                 _batch: Callable[[NDArray[np.float64], NDArray[np.float64], bool], NDArray[np.float64]] | None
-                 = None) -> None:
+    def __init__(
+        self,
+        lattice_at: Callable[[float], Lattice],
+        _batch: Callable[[NDArray[np.float64], NDArray[np.float64], bool], NDArray[np.float64]] | None = None,
+    ) -> None:
         if not callable(lattice_at):
             raise DeformError("MovingLattice needs a callable t -> Lattice")
         self._lattice_at, self._batch = lattice_at, _batch
@@ -69,6 +65,7 @@ class MovingLattice:
             out, ins = X.copy(), lattice.inside(X - O)
             out[ins] = lattice.apply(X[ins] - O[ins]) + O[ins]
             return out
+
         return cls(at, batch)
 
     @classmethod
@@ -111,6 +108,7 @@ class MovingLattice:
                 w = a[sel].reshape((-1,) + (1,) * (out.ndim - 1))
                 out[sel] = (1.0 - w) * f0(X[sel]) + w * f1(X[sel])
             return out
+
         return cls(at, batch)
 
     def apply(self, points: ArrayLike, times: ArrayLike) -> NDArray[np.float64]:
@@ -122,9 +120,13 @@ class MovingLattice:
         return jacobian_timed(self, points, times)
 
 
-def _by_time(moving: TimeVaryingDeformation, points: ArrayLike, times: ArrayLike,
-             fn: Callable[[Deformation, NDArray[np.float64]], NDArray[np.float64]],
-             tail: tuple[int, ...]) -> NDArray[np.float64]:
+def _by_time(
+    moving: TimeVaryingDeformation,
+    points: ArrayLike,
+    times: ArrayLike,
+    fn: Callable[[Deformation, NDArray[np.float64]], NDArray[np.float64]],
+    tail: tuple[int, ...],
+) -> NDArray[np.float64]:
     if not callable(getattr(moving, "at", None)):
         raise DeformError(f"{moving!r} is not time-varying (needs at(t) -> Deformation)")
     X = as_points(points)

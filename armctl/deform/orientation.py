@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import Deformation, DeformError, TimeVaryingDeformation, as_array, check_deformation
+from armctl.deform.base import Deformation, TimeVaryingDeformation, as_array, check_deformation
 from armctl.deform.moving import apply_timed, jacobian_timed
+from armctl.errors import DeformError
 
 __all__ = ["polar_rotation", "deform_poses"]
 
@@ -32,8 +33,12 @@ def polar_rotation(J: ArrayLike) -> NDArray[np.float64]:
     return W @ Vt
 
 
-def deform_poses(poses: ArrayLike, deformation: Deformation | TimeVaryingDeformation,
-                 orientation: str = "rotate", times: ArrayLike | None = None) -> NDArray[np.float64]:
+def deform_poses(
+    poses: ArrayLike,
+    deformation: Deformation | TimeVaryingDeformation,
+    orientation: str = "rotate",
+    times: ArrayLike | None = None,
+) -> NDArray[np.float64]:
     """Poses (N, 4, 4) (or one (4, 4)) with positions (m) mapped by ``deformation``.
 
     ``orientation``: ``"rotate"`` pre-multiplies each rotation by :func:`polar_rotation` of the Jacobian at

@@ -12,13 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import DeformError, as_float, as_frame, as_points, read_only
+from armctl.deform.base import as_float, as_frame, as_points, read_only
+from armctl.errors import DeformError
 
 __all__ = ["Taper", "Twist", "taper", "twist", "taper_matrix", "twist_matrix", "taper_scale"]
 
 
-def taper_scale(z: ArrayLike, z_min: float, z_max: float, factor: float = 0.0,
-                clamp: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def taper_scale(
+    z: ArrayLike, z_min: float, z_max: float, factor: float = 0.0, clamp: bool = False
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Scale h(z) (N,) applied to x and y, and its derivative dh/dz (N,) in 1/m, at heights z (N,) m.
 
     ``h(z) = ((z_max − z) + factor·(z − z_min)) / (z_max − z_min)``: 1 at z_min, ``factor`` at z_max, linear
@@ -36,8 +38,9 @@ def taper_scale(z: ArrayLike, z_min: float, z_max: float, factor: float = 0.0,
     return ((z1 - z) + f * (z - z0)) / (z1 - z0), slope
 
 
-def taper_matrix(points: ArrayLike, z_min: float, z_max: float, factor: float = 0.0,
-                 clamp: bool = False) -> NDArray[np.float64]:
+def taper_matrix(
+    points: ArrayLike, z_min: float, z_max: float, factor: float = 0.0, clamp: bool = False
+) -> NDArray[np.float64]:
     """M(P) = diag(h(z), h(z), 1) (N, 3, 3) at points (N, 3) m in the taper's frame; see :func:`taper_scale`."""
     P = as_points(points)
     h, _ = taper_scale(P[:, 2], z_min, z_max, factor, clamp)
@@ -143,8 +146,14 @@ class Twist(_AboutFrame):
         return self._world_jacobian(J)
 
 
-def taper(points: ArrayLike, z_min: float, z_max: float, factor: float = 0.0, clamp: bool = False,
-          frame: ArrayLike | None = None) -> NDArray[np.float64]:
+def taper(
+    points: ArrayLike,
+    z_min: float,
+    z_max: float,
+    factor: float = 0.0,
+    clamp: bool = False,
+    frame: ArrayLike | None = None,
+) -> NDArray[np.float64]:
     """Tapered points (N, 3) m; see :class:`Taper` (default: classic Barr taper about the base z axis)."""
     return Taper(z_min, z_max, factor, clamp, frame).apply(points)
 

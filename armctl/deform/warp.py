@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.deform.base import DeformError, as_array, as_float, as_int, as_points
+from armctl.deform.base import as_array, as_float, as_int, as_points
+from armctl.errors import DeformError
 
 __all__ = ["attenuation", "attenuated_warp", "attenuated_warp_poses"]
 

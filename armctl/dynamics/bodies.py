@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.kinematics.chain import dh_transform
 from armctl.dynamics.drives import (
     GRAVITY,
     SERVO_MASSES,
@@ -25,13 +24,27 @@ from armctl.dynamics.drives import (
     link_radius,
     servo_mass,
 )
+from armctl.kinematics.chain import dh_transform
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm, Joint
 
-__all__ = ["Body", "bodies", "drives", "gripper_drive", "load_bounds", "axis_inertia", "floor_height",
-           "finger_opening", "LINK_DENSITY", "FINGER_MASS", "FINGER_CLOSED", "FINGER_OPEN", "HOUSING_RADIUS",
-           "HOUSING_HALF_LENGTH"]
+__all__ = [
+    "Body",
+    "bodies",
+    "drives",
+    "gripper_drive",
+    "load_bounds",
+    "axis_inertia",
+    "floor_height",
+    "finger_opening",
+    "LINK_DENSITY",
+    "FINGER_MASS",
+    "FINGER_CLOSED",
+    "FINGER_OPEN",
+    "HOUSING_RADIUS",
+    "HOUSING_HALF_LENGTH",
+]
 
 LINK_DENSITY = 0.35  # kg per m of link tube (aluminium-profile class; the OM-X links come out at ~0.13 kg)
 FINGER_MASS = 0.01  # kg each

@@ -46,8 +46,15 @@ SPEED_MARGIN = 1.0  # ... while its no-load speed stays at least this many times
 GRAVITY = 9.81  # m/s²
 HOLD_MARGIN, IMAX_FLOOR = 1.25, 0.05  # integral authority: 1.25 × gravity bound + 5 % of the force range
 # e-Manual masses (kg) of the models in armctl.model.servos.
-SERVO_MASSES = {"XM430-W350": 0.082, "XM430-W210": 0.082, "XH430-W350": 0.082, "XL430-W250": 0.057,
-                "XM540-W270": 0.165, "XM540-W150": 0.165, "XL330-M288": 0.018}
+SERVO_MASSES = {
+    "XM430-W350": 0.082,
+    "XM430-W210": 0.082,
+    "XH430-W350": 0.082,
+    "XL430-W250": 0.057,
+    "XM540-W270": 0.165,
+    "XM540-W150": 0.165,
+    "XL330-M288": 0.018,
+}
 
 
 @dataclass(frozen=True)
@@ -115,8 +122,20 @@ def _drive(model: ServoModel, count: int, gear: int, inertia: float, gravity_tor
     ki = kp / INTEGRAL_TIME
     # anti-windup: the integral may supply what gravity needs (and a little for friction), no more
     imax = (HOLD_MARGIN * gravity_torque + IMAX_FLOOR * force) / ki
-    return Drive(model.name, count, gear, kp, kv, ki, imax, force, damping, armature, friction,
-                 count * SERVO_MASSES.get(model.name, 0.082))
+    return Drive(
+        model.name,
+        count,
+        gear,
+        kp,
+        kv,
+        ki,
+        imax,
+        force,
+        damping,
+        armature,
+        friction,
+        count * SERVO_MASSES.get(model.name, 0.082),
+    )
 
 
 def _gear(model: ServoModel, gravity_torque: float, inertia: float, max_velocity: float) -> int:
@@ -132,16 +151,20 @@ def _gear(model: ServoModel, gravity_torque: float, inertia: float, max_velocity
     return max(1, math.ceil(g_hold - 1e-9), min(math.ceil(g_band - 1e-9), g_speed))
 
 
-def derive_drives(arm: Arm, gravity_torque: list[float], inertia: list[float],
-                  home_inertia: list[float]) -> tuple[Drive, ...]:
+def derive_drives(
+    arm: Arm, gravity_torque: list[float], inertia: list[float], home_inertia: list[float]
+) -> tuple[Drive, ...]:
     """Every joint's :class:`Drive`, from per-joint bounds over all configurations on the gravity torque (N·m)
     and on the load inertia about the joint axis (kg·m², without armature; sizes a gearbox), and the load inertia
     at the home pose (kg·m²; sets the velocity feedback)."""
     out = []
     for i in range(arm.n):
         model, count = _servo(arm, i)
-        gear = 1 if arm.joints[i].servo is not None else _gear(model, gravity_torque[i], inertia[i],
-                                                                   arm.joints[i].max_velocity)
+        gear = (
+            1
+            if arm.joints[i].servo is not None
+            else _gear(model, gravity_torque[i], inertia[i], arm.joints[i].max_velocity)
+        )
         out.append(_drive(model, count, gear, home_inertia[i], gravity_torque[i]))
     return tuple(out)
 

@@ -40,11 +40,6 @@ from numpy.typing import NDArray
 
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.calibration import Calibration, load_calibration
-from armctl.errors import BackendError
-from armctl.motion.gate import GatedCommand
-from armctl.dynamixel.protocol2 import ALERT_BIT
-from armctl.dynamixel.servo_map import Role, ServoMap
-from armctl.motion.backend import Backend
 from armctl.dynamixel.link import DEFAULT_RETRIES, Link, describe_status, usb_latency_timer
 from armctl.dynamixel.preflight import (
     Item,
@@ -53,8 +48,17 @@ from armctl.dynamixel.preflight import (
     apply_eeprom,
     apply_ram,
     check_hardware_errors,
+    clip_to_range,
+    feedforward_units,
+    identify,
+    read_settings,
+    switch_torque,
 )
-from armctl.dynamixel.preflight import clip_to_range, feedforward_units, identify, read_settings, switch_torque
+from armctl.dynamixel.protocol2 import ALERT_BIT
+from armctl.dynamixel.servo_map import Role, ServoMap
+from armctl.errors import BackendError
+from armctl.motion.backend import Backend
+from armctl.motion.gate import GatedCommand
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -90,11 +94,23 @@ class DynamixelBackend(Backend):
     ``calibration_file``); ``write_eeprom=False`` refuses to fix disagreeing EEPROM settings. See the module
     docstring for the rest."""
 
-    def __init__(self, arm: Arm, *, port: str | None = None, baudrate: int | None = None, torque: bool = True,
-                 on_close: CloseAction = CloseAction.HOLD, calibration: Calibration | None = None,
-                 calibration_file: bool = True, retries: int = DEFAULT_RETRIES, watchdog: float | None = 0.1,
-                 return_delay_us: int = 0, write_eeprom: bool = True,
-                 feedback: Feedback = Feedback.POSITION, feedforward: float = 1.0) -> None:
+    def __init__(
+        self,
+        arm: Arm,
+        *,
+        port: str | None = None,
+        baudrate: int | None = None,
+        torque: bool = True,
+        on_close: CloseAction = CloseAction.HOLD,
+        calibration: Calibration | None = None,
+        calibration_file: bool = True,
+        retries: int = DEFAULT_RETRIES,
+        watchdog: float | None = 0.1,
+        return_delay_us: int = 0,
+        write_eeprom: bool = True,
+        feedback: Feedback = Feedback.POSITION,
+        feedforward: float = 1.0,
+    ) -> None:
         self.arm = arm
         self.calibration_path = None
         if calibration is None and calibration_file:
@@ -108,8 +124,10 @@ class DynamixelBackend(Backend):
             raise BackendError(f"arm {arm.name}: {exc}") from None
         problems = self.servo_map.range_problems()
         if problems:
-            raise BackendError("joint limits beyond Position mode's range (use operating_mode = "
-                               "\"extended_position\" or narrower limits): " + "; ".join(problems))
+            raise BackendError(
+                "joint limits beyond Position mode's range (use operating_mode = "
+                '"extended_position" or narrower limits): ' + "; ".join(problems)
+            )
         if watchdog is not None and watchdog > 0:
             units = round(watchdog * 1000.0 / ctd.BUS_WATCHDOG_UNIT_MS)
             if not 1 <= units <= 127:
@@ -180,9 +198,12 @@ class DynamixelBackend(Backend):
         try:
             latency = usb_latency_timer(self.port)
             if latency is not None and latency > 1:
-                warnings.warn(f"{self.port}: USB latency timer is {latency} ms (> 1 ms slows every transaction); "
-                              f"set it with `echo 1 | sudo tee /sys/bus/usb-serial/devices/<tty>/latency_timer`",
-                              LatencyTimerWarning, stacklevel=2)
+                warnings.warn(
+                    f"{self.port}: USB latency timer is {latency} ms (> 1 ms slows every transaction); "
+                    f"set it with `echo 1 | sudo tee /sys/bus/usb-serial/devices/<tty>/latency_timer`",
+                    LatencyTimerWarning,
+                    stacklevel=2,
+                )
             smap, regs = self.servo_map, self.regs
             pings = identify(link, smap)
             if self.calibration is not None:
@@ -190,8 +211,10 @@ class DynamixelBackend(Backend):
                 found = {i: (r.model_number, r.firmware) for i, r in pings.items()}
                 problems = self.calibration.check(self.arm, smap, found, where)
                 if problems:
-                    raise BackendError("calibration does not match the arm (recalibrate with `armctl calibrate`): "
-                                       + "; ".join(problems))
+                    raise BackendError(
+                        "calibration does not match the arm (recalibrate with `armctl calibrate`): "
+                        + "; ".join(problems)
+                    )
             settings = read_settings(link, regs, smap)
             check_hardware_errors(smap, settings)
             self.eeprom_changes = apply_eeprom(link, regs, smap, settings, self._options)
@@ -221,8 +244,11 @@ class DynamixelBackend(Backend):
                 try:
                     self._leave_defined_state()
                 except BackendError as exc:
-                    warnings.warn(f"closing {self.arm.name}: could not leave the arm in the {self.on_close.value} "
-                                  f"state: {exc}", RuntimeWarning, stacklevel=2)
+                    warnings.warn(
+                        f"closing {self.arm.name}: could not leave the arm in the {self.on_close.value} state: {exc}",
+                        RuntimeWarning,
+                        stacklevel=2,
+                    )
         finally:
             self._link = None
             self._torque = False
@@ -360,8 +386,11 @@ class DynamixelBackend(Backend):
 
     def _prepare_cycle(self, link: Link) -> None:
         regs = self.regs
-        items = (Item.PRESENT_POSITION,) if self.feedback is Feedback.POSITION else (
-            Item.PRESENT_CURRENT, Item.PRESENT_VELOCITY, Item.PRESENT_POSITION)
+        items = (
+            (Item.PRESENT_POSITION,)
+            if self.feedback is Feedback.POSITION
+            else (Item.PRESENT_CURRENT, Item.PRESENT_VELOCITY, Item.PRESENT_POSITION)
+        )
         self._read_start, length = regs.span(items)
         self._reader = link.sync_reader(self._read_start, length, self.servo_map.ids)
         self._writer = link.sync_writer(regs.address(Item.GOAL_POSITION), regs.size(Item.GOAL_POSITION))
@@ -375,8 +404,9 @@ class DynamixelBackend(Backend):
         link = self.link
         if self._fault is not None:
             f = self._fault
-            raise BackendError(f"the arm is halted after a fault, nothing more is sent: {f}", servo_id=f.servo_id,
-                               joint=f.joint)
+            raise BackendError(
+                f"the arm is halted after a fault, nothing more is sent: {f}", servo_id=f.servo_id, joint=f.joint
+            )
         if not link.is_open:  # pragma: no cover - closed under us
             raise BackendError(f"{self.port} is closed")
 
@@ -436,15 +466,18 @@ class DynamixelBackend(Backend):
         hardware = None
         if error & ALERT_BIT:
             try:
-                data, _ = self.link.read(servo_id, self.regs.address(Item.HARDWARE_ERROR_STATUS), 1,
-                                         what=Item.HARDWARE_ERROR_STATUS.value)
+                data, _ = self.link.read(
+                    servo_id, self.regs.address(Item.HARDWARE_ERROR_STATUS), 1, what=Item.HARDWARE_ERROR_STATUS.value
+                )
                 hardware = data[0] if data else None
             except BackendError:
                 pass
         text = f"{c.label}: {describe_status(error, hardware)}"
         if error & ALERT_BIT:
-            text += (f"; the servo has turned its torque off. Nothing more is sent to the arm: clear the fault with "
-                     f"`armctl reboot --id {servo_id}` once its cause is removed, then connect again")
+            text += (
+                f"; the servo has turned its torque off. Nothing more is sent to the arm: clear the fault with "
+                f"`armctl reboot --id {servo_id}` once its cause is removed, then connect again"
+            )
         raise BackendError(text, servo_id=servo_id, joint=c.name)
 
     def _check_watchdog_gap(self) -> None:
@@ -462,20 +495,31 @@ class DynamixelBackend(Backend):
         within tolerance of ``last_goal`` (its last goal taken), else a fault. True if any had fired."""
         start = self.regs.address(Item.BUS_WATCHDOG)
         reader = self.link.sync_reader(start, 1, self.servo_map.ids)
-        fired = [i for i, (data, _) in self.link.sync_read(reader, what="Bus Watchdog").items()
-                 if self.regs.decode(data, start, Item.BUS_WATCHDOG) == ctd.BUS_WATCHDOG_ERROR]
+        fired = [
+            i
+            for i, (data, _) in self.link.sync_read(reader, what="Bus Watchdog").items()
+            if self.regs.decode(data, start, Item.BUS_WATCHDOG) == ctd.BUS_WATCHDOG_ERROR
+        ]
         if not fired:
             return False
         present = dict(zip(self.servo_map.ids, self._present_ticks().tolist()))
-        moving = [i for i in fired if i in last_goal and abs(
-            self.servo_map.channel(i).to_rad(present[i]) - self.servo_map.channel(i).to_rad(last_goal[i]))
-            > WATCHDOG_REARM_TOLERANCE]
+        moving = [
+            i
+            for i in fired
+            if i in last_goal
+            and abs(self.servo_map.channel(i).to_rad(present[i]) - self.servo_map.channel(i).to_rad(last_goal[i]))
+            > WATCHDOG_REARM_TOLERANCE
+        ]
         if moving:
             c = self.servo_map.channel(moving[0])
-            raise BackendError(f"{', '.join(self.servo_map.channel(i).label for i in moving)} stopped short of its "
-                               f"goal by the Bus Watchdog: armctl sent nothing for {silence * 1000:.0f} ms (limit "
-                               f"{self.watchdog * 1000:.0f} ms) while the arm was moving; it holds where it stopped; "
-                               "connect again to resume", servo_id=c.servo_id, joint=c.name)
+            raise BackendError(
+                f"{', '.join(self.servo_map.channel(i).label for i in moving)} stopped short of its "
+                f"goal by the Bus Watchdog: armctl sent nothing for {silence * 1000:.0f} ms (limit "
+                f"{self.watchdog * 1000:.0f} ms) while the arm was moving; it holds where it stopped; "
+                "connect again to resume",
+                servo_id=c.servo_id,
+                joint=c.name,
+            )
         for servo_id in fired:  # at rest: clear the watchdog error and arm it again
             self._write(servo_id, Item.BUS_WATCHDOG, 0)
             self._write(servo_id, Item.BUS_WATCHDOG, self._watchdog_units)
@@ -505,8 +549,9 @@ class DynamixelBackend(Backend):
             if error & ALERT_BIT:
                 self._status_fault(servo_id, error)
             c = self.servo_map.channel(servo_id)
-            raise BackendError(f"{c.label} refused {item.value} := {value}: {describe_status(error)}",
-                               servo_id=servo_id, joint=c.name)
+            raise BackendError(
+                f"{c.label} refused {item.value} := {value}: {describe_status(error)}", servo_id=servo_id, joint=c.name
+            )
 
     def _set_torque(self, on: bool) -> None:
         """Every servo at once, confirmed; torque on writes goal := present first (see :func:`switch_torque`)."""

@@ -22,12 +22,12 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from armctl.errors import ConfigError
 from armctl.dynamixel.servo_map import Role, ServoMap
+from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -66,21 +66,37 @@ class Calibration:
         return {s.id: s.zero_tick for s in self.servos}
 
     @classmethod
-    def record(cls, arm: Arm, servo_map: ServoMap, ticks: Mapping[int, int],
-               identities: Mapping[int, tuple[int, int]], port: str = "") -> Calibration:
+    def record(
+        cls,
+        arm: Arm,
+        servo_map: ServoMap,
+        ticks: Mapping[int, int],
+        identities: Mapping[int, tuple[int, int]],
+        port: str = "",
+    ) -> Calibration:
         """A calibration from the present ``ticks`` ({id: tick}, at the zero pose) of the servos named there, with
         their ``identities`` ({id: (model number, firmware)})."""
         records = []
         for c in servo_map.channels:
             if c.servo_id in ticks:
                 number, firmware = identities[c.servo_id]
-                records.append(ServoRecord(c.servo_id, c.name, c.role.value, c.model.name, int(number),
-                                           int(firmware), int(ticks[c.servo_id])))
-        stamp = datetime.now(timezone.utc).replace(microsecond=0).isoformat()
+                records.append(
+                    ServoRecord(
+                        c.servo_id,
+                        c.name,
+                        c.role.value,
+                        c.model.name,
+                        int(number),
+                        int(firmware),
+                        int(ticks[c.servo_id]),
+                    )
+                )
+        stamp = datetime.now(UTC).replace(microsecond=0).isoformat()
         return cls(arm.name, tuple(records), stamp, port)
 
-    def check(self, arm: Arm, servo_map: ServoMap, found: Mapping[int, tuple[int, int]],
-              path: str | Path = "calibration") -> list[str]:
+    def check(
+        self, arm: Arm, servo_map: ServoMap, found: Mapping[int, tuple[int, int]], path: str | Path = "calibration"
+    ) -> list[str]:
         """Why this calibration does not belong to the arm on the bus (empty list: it does). ``found`` holds
         ``{id: (model number, firmware)}`` from Ping."""
         problems = []
@@ -92,13 +108,13 @@ class Calibration:
                 continue
             c = servo_map.channel(s.id)
             if (c.name, c.role.value) != (s.joint, s.role):
-                problems.append(f"{path} has servo {s.id} as {s.joint}/{s.role}, the config as {c.name}/"
-                                f"{c.role.value}")
+                problems.append(f"{path} has servo {s.id} as {s.joint}/{s.role}, the config as {c.name}/{c.role.value}")
             if s.id in found:
                 number, firmware = found[s.id]
                 if number != s.model_number:
-                    problems.append(f"{c.label}: model number {number} on the bus, {s.model_number} ({s.model}) "
-                                    f"when calibrated")
+                    problems.append(
+                        f"{c.label}: model number {number} on the bus, {s.model_number} ({s.model}) when calibrated"
+                    )
                 if firmware != s.firmware:
                     problems.append(f"{c.label}: firmware {firmware} on the bus, {s.firmware} when calibrated")
         return problems
@@ -106,8 +122,14 @@ class Calibration:
     # ----------------------------------------------------------------------------------------------- files
 
     def to_json(self) -> str:
-        body = {"format": FORMAT, "version": VERSION, "arm": self.arm, "recorded": self.recorded,
-                "port": self.port, "servos": [asdict(s) for s in self.servos]}
+        body = {
+            "format": FORMAT,
+            "version": VERSION,
+            "arm": self.arm,
+            "recorded": self.recorded,
+            "port": self.port,
+            "servos": [asdict(s) for s in self.servos],
+        }
         return json.dumps(body, indent=2) + "\n"
 
     def save(self, path: str | Path) -> Path:
@@ -150,9 +172,14 @@ class Calibration:
             if not isinstance(s, dict):
                 raise ConfigError(path, key, "must be an object")
             record = ServoRecord(
-                _field(s, "id", int, path, key), _field(s, "joint", str, path, key), _field(s, "role", str, path, key),
-                _field(s, "model", str, path, key), _field(s, "model_number", int, path, key),
-                _field(s, "firmware", int, path, key), _field(s, "zero_tick", int, path, key))
+                _field(s, "id", int, path, key),
+                _field(s, "joint", str, path, key),
+                _field(s, "role", str, path, key),
+                _field(s, "model", str, path, key),
+                _field(s, "model_number", int, path, key),
+                _field(s, "firmware", int, path, key),
+                _field(s, "zero_tick", int, path, key),
+            )
             if record.role not in roles:
                 raise ConfigError(path, f"{key}.role", f"unknown role {record.role!r}; valid: {sorted(roles)}")
             if record.id in seen:

@@ -30,16 +30,31 @@ from pathlib import Path
 from typing import Any
 
 import serial
-from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler
-from dynamixel_sdk import PortHandler
+from dynamixel_sdk import (
+    COMM_RX_CORRUPT,
+    COMM_RX_TIMEOUT,
+    COMM_SUCCESS,
+    GroupSyncRead,
+    GroupSyncWrite,
+    PacketHandler,
+    PortHandler,
+)
 from dynamixel_sdk.robotis_def import DXL_MAKEWORD, INST_PING
 
 from armctl.dynamixel import protocol2 as p2
 from armctl.dynamixel.control_table_data import BAUD_RATES
-from armctl.errors import BackendError
+from armctl.errors import BackendError, CommunicationError, PortLost
 
-__all__ = ["Link", "PingReply", "CommunicationError", "PortLost", "describe_status", "usb_latency_timer",
-           "STANDARD_BAUD_RATES", "DEFAULT_RETRIES"]
+__all__ = [
+    "Link",
+    "PingReply",
+    "CommunicationError",
+    "PortLost",
+    "describe_status",
+    "usb_latency_timer",
+    "STANDARD_BAUD_RATES",
+    "DEFAULT_RETRIES",
+]
 
 DEFAULT_RETRIES = 2  # extra attempts after a timeout or corrupt reply; attempt k waits k × the SDK's timeout
 POLL_S = 0.001  # s: longest wait for bytes in one read of the port (select: returns as soon as they arrive)
@@ -52,14 +67,6 @@ try:  # termios.error is not an OSError subclass
     _PORT_ERRORS = (*_PORT_ERRORS, termios.error)  # type: ignore[assignment]
 except ImportError:  # pragma: no cover - not POSIX
     pass
-
-
-class CommunicationError(BackendError):
-    """A servo did not answer (or answered garbage) after every retry."""
-
-
-class PortLost(BackendError):
-    """The serial port failed under us (adapter unplugged, pty hung up, port closed)."""
 
 
 @dataclass(frozen=True)
@@ -101,25 +108,26 @@ class _ExclusivePortHandler(PortHandler):
 
     timeout_scale = 1.0
 
-    def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 - SDK name
+    def setupPort(self, cflag_baud: int) -> bool:
         if self.is_open:
             self.ser.baudrate = self.baudrate
         else:
-            self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS,
-                                     timeout=POLL_S, exclusive=True)
+            self.ser = serial.Serial(
+                port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS, timeout=POLL_S, exclusive=True
+            )
             self.is_open = True
         self.ser.reset_input_buffer()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
         return True
 
-    def getCFlagBaud(self, baudrate: int) -> int:  # noqa: N802 - SDK name
+    def getCFlagBaud(self, baudrate: int) -> int:
         return baudrate if baudrate > 0 else -1
 
-    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 - SDK name
+    def setPacketTimeout(self, packet_length: int) -> None:
         super().setPacketTimeout(packet_length)
         self.packet_timeout *= self.timeout_scale
 
-    def setPacketTimeoutMillis(self, msec: float) -> None:  # noqa: N802 - SDK name
+    def setPacketTimeoutMillis(self, msec: float) -> None:
         super().setPacketTimeoutMillis(msec)
         self.packet_timeout *= self.timeout_scale
 
@@ -127,7 +135,7 @@ class _ExclusivePortHandler(PortHandler):
 class _StatusSyncRead(GroupSyncRead):
     """GroupSyncRead that keeps each servo's status error byte and checks each reply's length."""
 
-    def rxPacket(self) -> int:  # noqa: N802 - SDK name
+    def rxPacket(self) -> int:
         self.last_result = False
         self.errors: dict[int, int] = {}
         self.failed_id: int | None = None
@@ -151,7 +159,7 @@ def _receive(ph: PacketHandler, port: PortHandler, dxl_id: int, length: int) -> 
             return b"", result, 0
         size = DXL_MAKEWORD(rx[5], rx[6])
         if rx[4] == dxl_id and (size == length + 4 or (size == 4 and rx[8] & 0x7F)):
-            return bytes(rx[9:9 + length]), COMM_SUCCESS, rx[8]
+            return bytes(rx[9 : 9 + length]), COMM_SUCCESS, rx[8]
 
 
 class Link:
@@ -358,10 +366,10 @@ class Link:
 
     def _failure(self, servo_id: int | None, result: int, what: str) -> CommunicationError:
         kind = {COMM_RX_TIMEOUT: "no answer (timeout)", COMM_RX_CORRUPT: "corrupt answer (CRC or length)"}.get(
-            result, self.ph.getTxRxResult(result) or f"result {result}")
+            result, self.ph.getTxRxResult(result) or f"result {result}"
+        )
         who = f"servo {servo_id}" if servo_id is not None else "a servo"
-        return CommunicationError(f"{who}: {what} failed after {self.retries + 1} attempts: {kind}",
-                                  servo_id=servo_id)
+        return CommunicationError(f"{who}: {what} failed after {self.retries + 1} attempts: {kind}", servo_id=servo_id)
 
 
 def _open_failure(port: str, exc: serial.SerialException) -> str:

@@ -26,13 +26,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.dynamixel import control_table_data as ctd
+from armctl.dynamixel.link import Link, PingReply, describe_status
+from armctl.dynamixel.servo_map import Channel, ServoMap
 from armctl.errors import BackendError
 from armctl.model.servos import ServoModel, control_table, model_by_number
-from armctl.dynamixel.servo_map import Channel, ServoMap
-from armctl.dynamixel.link import Link, PingReply, describe_status
 
-__all__ = ["Item", "Registers", "SetupOptions", "identify", "read_settings", "check_hardware_errors",
-           "apply_eeprom", "apply_ram", "profile_units", "feedforward_units", "feedforward_si", "switch_torque", "clip_to_range"]
+__all__ = [
+    "Item",
+    "Registers",
+    "SetupOptions",
+    "identify",
+    "read_settings",
+    "check_hardware_errors",
+    "apply_eeprom",
+    "apply_ram",
+    "profile_units",
+    "feedforward_units",
+    "feedforward_si",
+    "switch_torque",
+    "clip_to_range",
+]
 
 
 class Item(Enum):
@@ -60,8 +73,14 @@ class Item(Enum):
 
 _ALIASES = {Item.PRESENT_CURRENT: ("Present Current", "Present Load")}
 POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
-_EEPROM_ITEMS = (Item.RETURN_DELAY_TIME, Item.DRIVE_MODE, Item.OPERATING_MODE, Item.SECONDARY_ID,
-                 Item.MAX_POSITION_LIMIT, Item.MIN_POSITION_LIMIT)
+_EEPROM_ITEMS = (
+    Item.RETURN_DELAY_TIME,
+    Item.DRIVE_MODE,
+    Item.OPERATING_MODE,
+    Item.SECONDARY_ID,
+    Item.MAX_POSITION_LIMIT,
+    Item.MIN_POSITION_LIMIT,
+)
 _RAM_ITEMS = (Item.TORQUE_ENABLE, Item.STATUS_RETURN_LEVEL, Item.HARDWARE_ERROR_STATUS)
 
 
@@ -81,8 +100,10 @@ class Registers:
                 info = data.get(entry)
                 seen.add((table[entry].address, table[entry].size, bool(info and info.signed)))
             if len(seen) > 1:
-                raise BackendError(f"the servo models {', '.join(models)} place {item.value} differently "
-                                   f"({sorted(seen)}); one Sync Read/Write cannot serve them all")
+                raise BackendError(
+                    f"the servo models {', '.join(models)} place {item.value} differently "
+                    f"({sorted(seen)}); one Sync Read/Write cannot serve them all"
+                )
             self._where[item] = seen.pop()
 
     @classmethod
@@ -104,7 +125,7 @@ class Registers:
 
     def decode(self, block: bytes, start: int, item: Item) -> int:
         address, size, signed = self._where[item]
-        return int.from_bytes(block[address - start:address - start + size], "little", signed=signed)
+        return int.from_bytes(block[address - start : address - start + size], "little", signed=signed)
 
     def encode(self, item: Item, value: int) -> bytes:
         _, size, signed = self._where[item]
@@ -137,17 +158,21 @@ def identify(link: Link, servo_map: ServoMap) -> dict[int, PingReply]:
             continue
         replies[c.servo_id] = reply
         if reply.model_number and reply.model_number != c.model.model_number:
-            wrong.append(f"{c.label} is {_model_name(reply.model_number)}, the config says {c.model.name} "
-                         f"({c.model.model_number})")
+            wrong.append(
+                f"{c.label} is {_model_name(reply.model_number)}, the config says {c.model.name} "
+                f"({c.model.model_number})"
+            )
     if missing or wrong:
         parts = []
         if missing:
             parts.append("missing (no answer to Ping): " + ", ".join(c.label for c in missing))
         if wrong:
             parts.append("wrong model: " + "; ".join(wrong))
-        first = (missing[0].servo_id if missing else None)
-        raise BackendError(f"the servos on {link.port_name} at {link.baudrate} bps do not match the config: "
-                           + " | ".join(parts), servo_id=first)
+        first = missing[0].servo_id if missing else None
+        raise BackendError(
+            f"the servos on {link.port_name} at {link.baudrate} bps do not match the config: " + " | ".join(parts),
+            servo_id=first,
+        )
     return replies
 
 
@@ -164,14 +189,20 @@ def read_settings(link: Link, regs: Registers, servo_map: ServoMap) -> dict[int,
 
 def check_hardware_errors(servo_map: ServoMap, settings: Mapping[int, Mapping[Item, int]]) -> None:
     """Refuse to start while any servo has a latched Hardware Error Status (one error lists them all)."""
-    faulted = [(servo_map.channel(i), s[Item.HARDWARE_ERROR_STATUS]) for i, s in settings.items()
-               if s[Item.HARDWARE_ERROR_STATUS]]
+    faulted = [
+        (servo_map.channel(i), s[Item.HARDWARE_ERROR_STATUS])
+        for i, s in settings.items()
+        if s[Item.HARDWARE_ERROR_STATUS]
+    ]
     if faulted:
         text = "; ".join(f"{c.label}: {describe_status(0x80, hw)}" for c, hw in faulted)
         ids = " ".join(str(c.servo_id) for c, _ in faulted)
-        raise BackendError(f"servo hardware error latched: {text} (clear it with `armctl reboot --id N` for "
-                           f"N in {ids} once the cause is removed)", servo_id=faulted[0][0].servo_id,
-                           joint=faulted[0][0].name)
+        raise BackendError(
+            f"servo hardware error latched: {text} (clear it with `armctl reboot --id N` for "
+            f"N in {ids} once the cause is removed)",
+            servo_id=faulted[0][0].servo_id,
+            joint=faulted[0][0].name,
+        )
 
 
 def _wanted_eeprom(c: Channel, current: Mapping[Item, int], options: SetupOptions) -> dict[Item, int]:
@@ -185,15 +216,22 @@ def _wanted_eeprom(c: Channel, current: Mapping[Item, int], options: SetupOption
     return wanted
 
 
-def apply_eeprom(link: Link, regs: Registers, servo_map: ServoMap, settings: Mapping[int, Mapping[Item, int]],
-                 options: SetupOptions) -> list[str]:
+def apply_eeprom(
+    link: Link, regs: Registers, servo_map: ServoMap, settings: Mapping[int, Mapping[Item, int]], options: SetupOptions
+) -> list[str]:
     """Write the EEPROM settings that disagree with the config, or refuse (see module docstring). Returns the
     changes made, as text."""
-    shadows = [f"{servo_map.channel(i).label} shadows servo {s[Item.SECONDARY_ID]}" for i, s in settings.items()
-               if s[Item.SECONDARY_ID] in servo_map and s[Item.SECONDARY_ID] != i]
+    shadows = [
+        f"{servo_map.channel(i).label} shadows servo {s[Item.SECONDARY_ID]}"
+        for i, s in settings.items()
+        if s[Item.SECONDARY_ID] in servo_map and s[Item.SECONDARY_ID] != i
+    ]
     if shadows:
-        raise BackendError("armctl drives each servo itself, but " + "; ".join(shadows)
-                           + " (Secondary(Shadow) ID): set it to 255 with torque off")
+        raise BackendError(
+            "armctl drives each servo itself, but "
+            + "; ".join(shadows)
+            + " (Secondary(Shadow) ID): set it to 255 with torque off"
+        )
     changes: list[tuple[Channel, Item, int, int]] = []
     for servo_id, current in settings.items():
         c = servo_map.channel(servo_id)
@@ -204,14 +242,21 @@ def apply_eeprom(link: Link, regs: Registers, servo_map: ServoMap, settings: Map
         return []
     text = [f"{c.label}: {item.value} {old} -> {new}" for c, item, old, new in changes]
     if not options.write_eeprom:
-        raise BackendError("EEPROM settings disagree with the config (and writing them was not allowed): "
-                           + "; ".join(text), servo_id=changes[0][0].servo_id, joint=changes[0][0].name)
+        raise BackendError(
+            "EEPROM settings disagree with the config (and writing them was not allowed): " + "; ".join(text),
+            servo_id=changes[0][0].servo_id,
+            joint=changes[0][0].name,
+        )
     torqued = sorted({c.servo_id for c, *_ in changes if settings[c.servo_id][Item.TORQUE_ENABLE]})
     if torqued:
-        raise BackendError("EEPROM settings disagree with the config and can only be written with torque off, "
-                           f"which would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): "
-                           + "; ".join(text) + ". Support the arm, turn torque off (`armctl reboot CONFIG "
-                           "--force`) and connect again", servo_id=torqued[0])
+        raise BackendError(
+            "EEPROM settings disagree with the config and can only be written with torque off, "
+            f"which would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): "
+            + "; ".join(text)
+            + ". Support the arm, turn torque off (`armctl reboot CONFIG "
+            "--force`) and connect again",
+            servo_id=torqued[0],
+        )
     order = {item: k for k, item in enumerate(_EEPROM_ITEMS)}
     order[Item.OPERATING_MODE] = -1  # a mode change first: it can reset other settings on some firmware
     for c, item, _, new in sorted(changes, key=lambda ch: (ch[0].servo_id, order[ch[1]])):
@@ -224,8 +269,10 @@ def profile_units(max_velocity: float, max_acceleration: float) -> tuple[int, in
     which would mean unlimited)."""
     rpm = max_velocity * 60.0 / (2.0 * math.pi)
     rpm2 = max_acceleration * 3600.0 / (2.0 * math.pi)
-    return (min(32_767, max(1, round(rpm / ctd.VELOCITY_UNIT_RPM))),
-            min(32_767, max(1, round(rpm2 / ctd.ACCELERATION_UNIT_RPM2))))
+    return (
+        min(32_767, max(1, round(rpm / ctd.VELOCITY_UNIT_RPM))),
+        min(32_767, max(1, round(rpm2 / ctd.ACCELERATION_UNIT_RPM2))),
+    )
 
 
 # Feed-forward gains (ROBOTIS e-Manual, X-series, "Position PID Gain, Feedforward 1st/2nd Gains (88, 90)"): the
@@ -258,16 +305,22 @@ def feedforward_si(ff1: int, ff2: int, stall_torque: float) -> tuple[float, floa
     return (ff1 / FEEDFORWARD_DIVISOR * per_pwm / _VEL_UNIT, ff2 / FEEDFORWARD_DIVISOR * per_pwm / _ACC_UNIT)
 
 
-def apply_ram(link: Link, regs: Registers, servo_map: ServoMap, settings: Mapping[int, Mapping[Item, int]],
-              limits: Mapping[int, tuple[float, float]],
-              feedforward: Mapping[int, tuple[int, int]] | None = None) -> None:
+def apply_ram(
+    link: Link,
+    regs: Registers,
+    servo_map: ServoMap,
+    settings: Mapping[int, Mapping[Item, int]],
+    limits: Mapping[int, tuple[float, float]],
+    feedforward: Mapping[int, tuple[int, int]] | None = None,
+) -> None:
     """Status Return Level 2, Bus Watchdog 0 (clears a fired watchdog), profile velocity/acceleration from
     ``limits`` ({id: (max velocity rad/s, max acceleration rad/s²)}), and Feedforward 1st/2nd Gain from
     ``feedforward`` ({id: (1st, 2nd)} register values; servos not in it are left as they are)."""
     for c in servo_map.channels:
         if settings[c.servo_id][Item.STATUS_RETURN_LEVEL] != 2:
-            link.write_no_reply(c.servo_id, regs.address(Item.STATUS_RETURN_LEVEL), regs.encode(
-                Item.STATUS_RETURN_LEVEL, 2))
+            link.write_no_reply(
+                c.servo_id, regs.address(Item.STATUS_RETURN_LEVEL), regs.encode(Item.STATUS_RETURN_LEVEL, 2)
+            )
         _checked_write(link, regs, c, Item.BUS_WATCHDOG, 0)
         velocity, acceleration = profile_units(*limits[c.servo_id])
         start, _ = regs.span((Item.PROFILE_ACCELERATION, Item.PROFILE_VELOCITY))
@@ -287,8 +340,7 @@ def _checked_write(link: Link, regs: Registers, c: Channel, item: Item, value: i
 
 def _check(c: Channel, error: int, what: str) -> None:
     if error:
-        raise BackendError(f"{c.label} refused {what}: {describe_status(error)}", servo_id=c.servo_id,
-                           joint=c.name)
+        raise BackendError(f"{c.label} refused {what}: {describe_status(error)}", servo_id=c.servo_id, joint=c.name)
 
 
 # ------------------------------------------------------------------------------------------------ torque
@@ -300,9 +352,14 @@ def clip_to_range(servo_map: ServoMap, ticks: NDArray[np.int64]) -> NDArray[np.i
     return np.clip(ticks, ranges[:, 0], ranges[:, 1])
 
 
-def switch_torque(link: Link, regs: Registers, servo_map: ServoMap, on: bool,
-                  present: Callable[[], NDArray[np.int64]] | None,
-                  on_status: Callable[[int, int], None]) -> dict[int, int] | None:
+def switch_torque(
+    link: Link,
+    regs: Registers,
+    servo_map: ServoMap,
+    on: bool,
+    present: Callable[[], NDArray[np.int64]] | None,
+    on_status: Callable[[int, int], None],
+) -> dict[int, int] | None:
     """Torque on or off on every servo at once (one Sync Write, checked by one Sync Read); returns the goals
     written, ``{id: tick}``, for torque on. X-series servos head for Goal Position the moment torque comes on, so
     torque on first writes Goal Position := ``present()`` (within the position limits, which a servo would refuse,
@@ -318,16 +375,23 @@ def switch_torque(link: Link, regs: Registers, servo_map: ServoMap, on: bool,
         refused = [i for i, g in zip(ids, ticks) if taken[i] != g]
         if refused:
             c = servo_map.channel(refused[0])
-            raise BackendError(f"{', '.join(servo_map.channel(i).label for i in refused)} did not take Goal Position "
-                               ":= Present Position; torque stays off", servo_id=c.servo_id, joint=c.name)
+            raise BackendError(
+                f"{', '.join(servo_map.channel(i).label for i in refused)} did not take Goal Position "
+                ":= Present Position; torque stays off",
+                servo_id=c.servo_id,
+                joint=c.name,
+            )
         goals = dict(zip(ids, ticks))
     _sync_write_item(link, regs, Item.TORQUE_ENABLE, ids, [1 if on else 0] * len(ids))
     state = _sync_read_item(link, regs, servo_map, Item.TORQUE_ENABLE, on_status)
     wrong = [i for i in ids if bool(state[i]) != bool(on)]
     if wrong:
         c = servo_map.channel(wrong[0])
-        raise BackendError(f"{', '.join(servo_map.channel(i).label for i in wrong)} did not turn torque "
-                           f"{'on' if on else 'off'}", servo_id=c.servo_id, joint=c.name)
+        raise BackendError(
+            f"{', '.join(servo_map.channel(i).label for i in wrong)} did not turn torque {'on' if on else 'off'}",
+            servo_id=c.servo_id,
+            joint=c.name,
+        )
     return goals
 
 
@@ -338,8 +402,9 @@ def _sync_write_item(link: Link, regs: Registers, item: Item, ids: tuple[int, ..
     link.sync_write(writer)
 
 
-def _sync_read_item(link: Link, regs: Registers, servo_map: ServoMap, item: Item,
-                    on_status: Callable[[int, int], None]) -> dict[int, int]:
+def _sync_read_item(
+    link: Link, regs: Registers, servo_map: ServoMap, item: Item, on_status: Callable[[int, int], None]
+) -> dict[int, int]:
     start = regs.address(item)
     reader = link.sync_reader(start, regs.size(item), servo_map.ids)
     out = {}

@@ -19,6 +19,8 @@ import enum
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
+from armctl.errors import CRCError, ProtocolError
+
 __all__ = [
     "HEADER",
     "BROADCAST_ID",
@@ -98,14 +100,6 @@ class HardwareError(enum.IntFlag):
     MOTOR_ENCODER = 0x08
     ELECTRICAL_SHOCK = 0x10
     OVERLOAD = 0x20
-
-
-class ProtocolError(ValueError):
-    """Bytes that are not a well-formed Protocol 2.0 packet."""
-
-
-class CRCError(ProtocolError):
-    """A packet whose CRC field does not match its content."""
 
 
 def _make_crc_table() -> tuple[int, ...]:

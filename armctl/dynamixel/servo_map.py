@@ -49,8 +49,9 @@ def rad_to_tick(q: ArrayLike, zero_tick: ArrayLike, sign: ArrayLike, ticks_per_r
     return np.rint(raw).astype(np.int64)
 
 
-def tick_to_rad(tick: ArrayLike, zero_tick: ArrayLike, sign: ArrayLike,
-                ticks_per_rev: ArrayLike) -> NDArray[np.float64]:
+def tick_to_rad(
+    tick: ArrayLike, zero_tick: ArrayLike, sign: ArrayLike, ticks_per_rev: ArrayLike
+) -> NDArray[np.float64]:
     """Angles in rad of ``tick`` values; the exact inverse of :func:`rad_to_tick` on whole ticks."""
     scale = (2.0 * math.pi) / np.asarray(ticks_per_rev, dtype=float)
     delta = np.asarray(tick, dtype=float) - np.asarray(zero_tick, dtype=float)
@@ -121,8 +122,9 @@ class ServoMap:
             raise ValueError(f"duplicate servo ids in {ids}")
         covered = {c.index for c in channels if c.role is Role.PRIMARY}
         if covered != set(range(n_joints)):
-            raise ValueError(f"every joint needs a primary servo; joints {sorted(set(range(n_joints)) - covered)} "
-                             "have none")
+            raise ValueError(
+                f"every joint needs a primary servo; joints {sorted(set(range(n_joints)) - covered)} have none"
+            )
         self.channels = channels
         self.n = n_joints
         self.ids: tuple[int, ...] = tuple(ids)
@@ -152,19 +154,53 @@ class ServoMap:
             if s is None:
                 raise ValueError(f"joint {joint.name} has no [joints.servo]: the arm cannot be driven by servos")
             extended = s.operating_mode is OperatingMode.EXTENDED_POSITION
-            channels.append(Channel(s.id, joint.name, Role.PRIMARY, i, s.model, override.get(s.id, s.zero_tick),
-                                    s.direction, joint.lower, joint.upper, extended))
+            channels.append(
+                Channel(
+                    s.id,
+                    joint.name,
+                    Role.PRIMARY,
+                    i,
+                    s.model,
+                    override.get(s.id, s.zero_tick),
+                    s.direction,
+                    joint.lower,
+                    joint.upper,
+                    extended,
+                )
+            )
             if s.secondary_id is not None:
                 zero = s.secondary_zero_tick if s.secondary_zero_tick is not None else s.model.center_tick
-                channels.append(Channel(s.secondary_id, joint.name, Role.SECONDARY, i, s.model,
-                                        override.get(s.secondary_id, zero), -s.direction, joint.lower,
-                                        joint.upper, extended))
+                channels.append(
+                    Channel(
+                        s.secondary_id,
+                        joint.name,
+                        Role.SECONDARY,
+                        i,
+                        s.model,
+                        override.get(s.secondary_id, zero),
+                        -s.direction,
+                        joint.lower,
+                        joint.upper,
+                        extended,
+                    )
+                )
         g = arm.gripper
         if g is not None and g.servo is not None:
             s = g.servo
-            channels.append(Channel(s.id, g.name, Role.GRIPPER, arm.n, s.model, override.get(s.id, s.zero_tick),
-                                    s.direction, g.lower, g.upper,
-                                    s.operating_mode is OperatingMode.EXTENDED_POSITION))
+            channels.append(
+                Channel(
+                    s.id,
+                    g.name,
+                    Role.GRIPPER,
+                    arm.n,
+                    s.model,
+                    override.get(s.id, s.zero_tick),
+                    s.direction,
+                    g.lower,
+                    g.upper,
+                    s.operating_mode is OperatingMode.EXTENDED_POSITION,
+                )
+            )
         return cls(tuple(channels), arm.n)
 
     def channel(self, servo_id: int) -> Channel:
@@ -184,9 +220,11 @@ class ServoMap:
             lo, hi = c.unclipped_range
             top = c.model.ticks_per_rev - 1
             if not c.extended and (lo < -RANGE_SLACK_TICKS or hi > top + RANGE_SLACK_TICKS):
-                problems.append(f"{c.label}: limits [{math.degrees(c.lower):.2f}, {math.degrees(c.upper):.2f}] deg "
-                                f"with zero tick {c.zero_tick} need ticks {lo} ~ {hi}, outside Position mode's "
-                                f"0 ~ {top}")
+                problems.append(
+                    f"{c.label}: limits [{math.degrees(c.lower):.2f}, {math.degrees(c.upper):.2f}] deg "
+                    f"with zero tick {c.zero_tick} need ticks {lo} ~ {hi}, outside Position mode's "
+                    f"0 ~ {top}"
+                )
         return problems
 
     def goal_ticks(self, q: ArrayLike, gripper: float | None = None) -> tuple[tuple[int, ...], NDArray[np.int64]]:
@@ -202,8 +240,9 @@ class ServoMap:
         else:
             rows = np.arange(len(self.channels))
             values = np.append(q, float(gripper))
-        raw = np.rint(self._zero[rows] + self._sign[rows] * values[self._index[rows]]
-                      * self._tpr[rows] / (2.0 * math.pi)).astype(np.int64)
+        raw = np.rint(
+            self._zero[rows] + self._sign[rows] * values[self._index[rows]] * self._tpr[rows] / (2.0 * math.pi)
+        ).astype(np.int64)
         ticks = np.clip(raw, self._lo[rows], self._hi[rows])
         beyond = np.abs(ticks - raw) > RANGE_SLACK_TICKS
         if np.any(beyond):

@@ -57,8 +57,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.deform import DeformError, Grid2D, HierarchicalFFD, Lattice, MovingLattice, deform_poses
-from armctl.errors import ConfigError
+from armctl.deform import Grid2D, HierarchicalFFD, Lattice, MovingLattice, deform_poses
+from armctl.errors import ConfigError, DeformError
 from armctl.model.toml_table import TomlTable, describe, read_toml, type_name
 
 __all__ = ["load_deformation", "parse_deformation", "LatticeFile", "GridFile", "ControlNet"]
@@ -139,8 +139,10 @@ class LatticeFile:
 
     def control_nets(self, points: NDArray[np.float64] | None = None) -> list[ControlNet]:
         """The parent's and every child's control points at rest and moved (at t = 0), for plotting."""
-        return [ControlNet(lat.rest_control_points(), np.asarray(lat.control_points))
-                for lat in (self.lattice, *self.children)]
+        return [
+            ControlNet(lat.rest_control_points(), np.asarray(lat.control_points))
+            for lat in (self.lattice, *self.children)
+        ]
 
 
 class _MovingHierarchy:
@@ -154,6 +156,7 @@ class _MovingHierarchy:
 
         def shifted(lat: Lattice) -> Lattice:
             return Lattice(lat.origin + o, lat.S, lat.T, lat.U, lat.divisions, np.asarray(lat.control_points) + o)
+
         return HierarchicalFFD(shifted(self.parent), tuple(shifted(c) for c in self.children))
 
 
@@ -164,8 +167,10 @@ def _moves(t: _Table, name: str, lattice: Lattice) -> Lattice:
     for m in t.tables(name):
         index = m.integers("index", 3, 0)
         if any(i > d for i, d in zip(index, lattice.divisions)):
-            raise m.error("index", f"{list(index)} is out of range for divisions {list(lattice.divisions)} "
-                                   f"(0 ≤ index ≤ divisions)")
+            raise m.error(
+                "index",
+                f"{list(index)} is out of range for divisions {list(lattice.divisions)} (0 ≤ index ≤ divisions)",
+            )
         if index in seen:
             raise m.error("index", f"control point {list(index)} is already moved by {seen[index]}")
         seen[index] = m.key
@@ -196,8 +201,10 @@ def _lattice(t: _Table) -> LatticeFile:
     for c in t.tables("child"):
         cell = c.integers("cell", 3, 0)
         if any(i >= d for i, d in zip(cell, divisions)):
-            raise c.error("cell", f"{list(cell)} is out of range for the parent's divisions {list(divisions)} "
-                                  f"(0 ≤ cell < divisions)")
+            raise c.error(
+                "cell",
+                f"{list(cell)} is out of range for the parent's divisions {list(divisions)} (0 ≤ cell < divisions)",
+            )
         child = rest.cell(cell, c.integers("divisions", 3, 1, default=(1, 1, 1)))
         children.append(_moves(c, "move", child))
         c.finish()
@@ -271,8 +278,9 @@ def _grid(t: _Table) -> GridFile:
     for m in t.tables("move"):
         index = m.integers("index", 2, 0)
         if any(i > d for i, d in zip(index, divisions)):
-            raise m.error("index", f"{list(index)} is out of range for divisions {list(divisions)} "
-                                   f"(0 ≤ index ≤ divisions)")
+            raise m.error(
+                "index", f"{list(index)} is out of range for divisions {list(divisions)} (0 ≤ index ≤ divisions)"
+            )
         if index in seen:
             raise m.error("index", f"vertex {list(index)} is already moved by {seen[index]}")
         seen[index] = m.key
@@ -297,8 +305,12 @@ def parse_deformation(data: dict[str, Any], path: str | Path = "<deformation>") 
     if len(kinds) != 1:
         top.get("lattice", required=False), top.get("grid", required=False)
         top.finish()  # an unknown table is the likelier mistake: name it first
-        raise ConfigError(path, None, "expected exactly one deformation: a [lattice] or a [grid] table"
-                                      + (" (found both)" if len(kinds) == 2 else ""))
+        raise ConfigError(
+            path,
+            None,
+            "expected exactly one deformation: a [lattice] or a [grid] table"
+            + (" (found both)" if len(kinds) == 2 else ""),
+        )
     table = top.table(kinds[0])
     assert table is not None
     top.finish()

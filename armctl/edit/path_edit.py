@@ -40,7 +40,7 @@ SI units: m, rad, s.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -48,20 +48,37 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.deform import Taper, Twist, attenuated_warp_poses, deform_poses
-from armctl.deform.base import DeformError, as_float, as_int
-from armctl.errors import PlanningError, TrajectoryError
+from armctl.deform.base import as_float, as_int
+from armctl.errors import DeformError, PlanningError, TrajectoryError, UnreachableError
 from armctl.kinematics.ik import default_mask
 from armctl.motion.gate import SafetyGate
-from armctl.motion.planning import TrackFailure, fmt_xyz_mm, track_poses
-from armctl.motion.trajectory import Trajectory, check_limits, retime as retime_trajectory
+from armctl.motion.planning import TrackFailure, track_poses
+from armctl.motion.trajectory import Trajectory, check_limits
+from armctl.motion.trajectory import retime as retime_trajectory
+from armctl.text import fmt_xyz_mm
 from armctl.transforms import rotvec_from_matrix
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Edit", "EditResult", "UnreachableError", "tool_poses", "track_poses", "TrackFailure", "edit_trajectory",
-           "gate_dry_run", "control_period", "deformation_edit", "moving_edit", "warp_edit", "taper_edit",
-           "twist_edit", "sequence", "as_edit"]
+__all__ = [
+    "Edit",
+    "EditResult",
+    "UnreachableError",
+    "tool_poses",
+    "track_poses",
+    "TrackFailure",
+    "edit_trajectory",
+    "gate_dry_run",
+    "control_period",
+    "deformation_edit",
+    "moving_edit",
+    "warp_edit",
+    "taper_edit",
+    "twist_edit",
+    "sequence",
+    "as_edit",
+]
 
 Edit = Callable[[NDArray[np.float64], NDArray[np.float64], str], NDArray[np.float64]]
 
@@ -75,14 +92,6 @@ _GATE_TOLERANCE = 1e-9
 _GATE_SLOWDOWN, _GATE_PASSES = 1.25, 25
 # Failing samples listed by name in an UnreachableError message.
 _LISTED = 5
-
-
-class UnreachableError(PlanningError):
-    """Samples of an edited path the arm cannot follow; ``failures`` lists every one (:class:`TrackFailure`)."""
-
-    def __init__(self, message: str, failures: Sequence[TrackFailure]) -> None:
-        super().__init__(message)
-        self.failures = tuple(failures)
 
 
 @dataclass(frozen=True)
@@ -124,16 +133,20 @@ def tool_poses(arm: Arm, trajectory: Trajectory) -> NDArray[np.float64]:
 
 def deformation_edit(deformation: object) -> Edit:
     """An edit applying a deformation of space (``apply`` and ``jacobian``) to the tool poses."""
+
     def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
         return deform_poses(poses, deformation, orientation)  # type: ignore[arg-type]
+
     return edit
 
 
 def moving_edit(moving: object) -> Edit:
     """An edit applying a time-varying deformation (``at(t)``): sample n sees it at ``times[n] − times[0]`` s."""
+
     def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
         t = np.asarray(times, dtype=float)
         return deform_poses(poses, moving, orientation, times=t - t[0])  # type: ignore[arg-type]
+
     return edit
 
 
@@ -145,6 +158,7 @@ def warp_edit(index: int, delta: ArrayLike, neighbours: int = 10, falloff: float
 
     def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
         return attenuated_warp_poses(poses, i, d, n, k)
+
     return edit
 
 
@@ -166,6 +180,7 @@ def taper_edit(factor: float) -> Edit:
         if not z1 - z0 > 1e-6:
             raise DeformError("a taper needs a path with some height (it runs from the lowest point to the highest)")
         return deform_poses(poses, Taper(0.0, z1 - z0, f, frame=frame), orientation)
+
     return edit
 
 
@@ -177,6 +192,7 @@ def twist_edit(rate: float) -> Edit:
     def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
         frame, _, _ = _path_axis(poses)
         return deform_poses(poses, Twist(k, frame=frame), orientation)
+
     return edit
 
 
@@ -188,6 +204,7 @@ def sequence(*edits: object) -> Edit:
         for step in steps:
             poses = _checked(step(poses, times, orientation), len(poses))
         return poses
+
     return edit
 
 
@@ -237,10 +254,12 @@ def gate_dry_run(arm: Arm, trajectory: Trajectory, *, dt: float | None = None, s
             j = int(np.argmax(off))
             t = t0 + k * period
             i = int(np.argmin(np.abs(trajectory.t - t)))
-            raise PlanningError(f"{source}: the safety gate would limit {arm.joint_names[j]} at t = {t:.3f} s "
-                                f"(near sample {i}): commanded {math.degrees(q[j]):.3f} deg, sent "
-                                f"{math.degrees(sent[j]):.3f} deg (too abrupt for its speed and acceleration "
-                                f"limits)")
+            raise PlanningError(
+                f"{source}: the safety gate would limit {arm.joint_names[j]} at t = {t:.3f} s "
+                f"(near sample {i}): commanded {math.degrees(q[j]):.3f} deg, sent "
+                f"{math.degrees(sent[j]):.3f} deg (too abrupt for its speed and acceleration "
+                f"limits)"
+            )
 
 
 def _as_written(trajectory: Trajectory) -> Trajectory:
@@ -250,16 +269,28 @@ def _as_written(trajectory: Trajectory) -> Trajectory:
 
 
 def _unreachable(arm: Arm, trajectory: Trajectory, failures: list[TrackFailure]) -> UnreachableError:
-    listed = "; ".join(f"sample {f.index} at t = {trajectory.t[f.index]:.3f} s, {fmt_xyz_mm(f.target[:3, 3])}: "
-                       f"{f.reason(arm)}" for f in failures[:_LISTED])
+    listed = "; ".join(
+        f"sample {f.index} at t = {trajectory.t[f.index]:.3f} s, {fmt_xyz_mm(f.target[:3, 3])}: {f.reason(arm)}"
+        for f in failures[:_LISTED]
+    )
     more = f"; and {len(failures) - _LISTED} more" if len(failures) > _LISTED else ""
-    return UnreachableError(f"the arm cannot follow the edited path at {len(failures)} of {len(trajectory)} "
-                            f"samples: {listed}{more}", failures)
+    return UnreachableError(
+        f"the arm cannot follow the edited path at {len(failures)} of {len(trajectory)} samples: {listed}{more}",
+        failures,
+    )
 
 
-def edit_trajectory(arm: Arm, trajectory: Trajectory, edit: object, *, orientation: str = "rotate",
-                    mask: ArrayLike | None = None, retime: bool = False, dt: float | None = None,
-                    source: str = "edited trajectory") -> EditResult:
+def edit_trajectory(
+    arm: Arm,
+    trajectory: Trajectory,
+    edit: object,
+    *,
+    orientation: str = "rotate",
+    mask: ArrayLike | None = None,
+    retime: bool = False,
+    dt: float | None = None,
+    source: str = "edited trajectory",
+) -> EditResult:
     """Deform the tool path of ``trajectory`` with ``edit`` and re-solve it into a new joint trajectory.
 
     ``edit``: an edit callable or a deformation object (see the module docstring, :func:`as_edit`).
@@ -278,8 +309,17 @@ def edit_trajectory(arm: Arm, trajectory: Trajectory, edit: object, *, orientati
     w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
     original = tool_poses(arm, trajectory)
     targets = _checked(as_edit(edit)(original.copy(), trajectory.t.copy(), orientation), len(trajectory))
-    Q, failures = track_poses(arm, targets, trajectory.q[0], w, reference=trajectory.q, retries=_RETRIES,
-                              check_first=False, pos_tol=_POS_TOL, rot_tol=_ROT_TOL)
+    Q, failures = track_poses(
+        arm,
+        targets,
+        trajectory.q[0],
+        w,
+        reference=trajectory.q,
+        retries=_RETRIES,
+        check_first=False,
+        pos_tol=_POS_TOL,
+        rot_tol=_ROT_TOL,
+    )
     if failures:
         raise _unreachable(arm, trajectory, failures)
     result = Trajectory(trajectory.t, Q, trajectory.gripper)
@@ -295,8 +335,9 @@ def edit_trajectory(arm: Arm, trajectory: Trajectory, edit: object, *, orientati
             try:
                 gate_dry_run(arm, result, dt=period, source=source)
             except PlanningError as exc:
-                raise PlanningError(f"{exc}, even slowed {_GATE_SLOWDOWN ** _GATE_PASSES:.0f}× more than the "
-                                    "limits need") from None
+                raise PlanningError(
+                    f"{exc}, even slowed {_GATE_SLOWDOWN**_GATE_PASSES:.0f}× more than the limits need"
+                ) from None
     else:
         try:
             check_limits(arm, result, source=source)
@@ -316,8 +357,18 @@ def edit_trajectory(arm: Arm, trajectory: Trajectory, edit: object, *, orientati
         rot_residual = float(np.max(np.linalg.norm(rotvec_from_matrix(R_err), axis=-1)))
     i = int(np.argmax(change))
     factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
-    return EditResult(result, original, targets, achieved, float(change[i]), i, float(result.t[i]),
-                      float(residual.max()), rot_residual, float(factor))
+    return EditResult(
+        result,
+        original,
+        targets,
+        achieved,
+        float(change[i]),
+        i,
+        float(result.t[i]),
+        float(residual.max()),
+        rot_residual,
+        float(factor),
+    )
 
 
 # --------------------------------------------------------------------------------------------- writing

@@ -21,9 +21,24 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["chain_fk_jacobian", "pose_error", "pushes_limit", "solve_goal", "solve_goals", "INFO_SIZE",
-           "ITERATIONS", "SEARCHES", "COST", "CAPPED", "CONVERGED", "POS_ERR", "ROT_ERR", "AT_LIMIT", "DONE",
-           "NEEDS_STARTS"]
+__all__ = [
+    "chain_fk_jacobian",
+    "pose_error",
+    "pushes_limit",
+    "solve_goal",
+    "solve_goals",
+    "INFO_SIZE",
+    "ITERATIONS",
+    "SEARCHES",
+    "COST",
+    "CAPPED",
+    "CONVERGED",
+    "POS_ERR",
+    "ROT_ERR",
+    "AT_LIMIT",
+    "DONE",
+    "NEEDS_STARTS",
+]
 
 _TWO_PI = 2.0 * math.pi
 _LIMIT_TOL = 1e-12  # as Arm.within_limits
@@ -231,7 +246,7 @@ def _project_into(lower, upper, q, out):
 
 @_jit
 def _within(lower, upper, q):
-    for j in range(q.shape[0]):
+    for j in range(q.shape[0]):  # noqa: SIM110 (numba compiles the loop, not a generator)
         if not (q[j] >= lower[j] - _LIMIT_TOL and q[j] <= upper[j] + _LIMIT_TOL):
             return False
     return True
@@ -294,8 +309,30 @@ def _descend(M, offset, lower, upper, T_goal, w, q_start, limit, projected, pos_
 
 
 @_jit
-def solve_goal(M, offset, lower, upper, dh_a, dh_d, base, tool, T_goal, w, q0, starts, pos_tol, rot_tol,
-               max_iterations, polish_iterations, max_searches, damping, best_q, best_e, best_J, info):
+def solve_goal(
+    M,
+    offset,
+    lower,
+    upper,
+    dh_a,
+    dh_d,
+    base,
+    tool,
+    T_goal,
+    w,
+    q0,
+    starts,
+    pos_tol,
+    rot_tol,
+    max_iterations,
+    polish_iterations,
+    max_searches,
+    damping,
+    best_q,
+    best_e,
+    best_J,
+    info,
+):
     """The searches of :func:`armctl.kinematics.ik.solve` for one goal; the best end goes to best_q/best_e/best_J and info.
 
     Search 1 starts from ``q0`` (projected into the limits), search k > 1 from
@@ -324,20 +361,23 @@ def solve_goal(M, offset, lower, upper, dh_a, dh_d, base, tool, T_goal, w, q0, s
             info[SEARCHES], info[ITERATIONS] = done, iterations
             return NEEDS_STARTS
         done += 1
-        q, e, J, cost, its, converged, capped = _descend(M, offset, lower, upper, T_goal, w, start, max_iterations,
-                                                         free, pos_tol, rot_tol, damping)
+        q, e, J, cost, its, converged, capped = _descend(
+            M, offset, lower, upper, T_goal, w, start, max_iterations, free, pos_tol, rot_tol, damping
+        )
         iterations += its
         if converged and not _within(lower, upper, q):  # polish from the nearest in-limit point
             _project_into(lower, upper, q, nearest)
-            q, e, J, cost, its, converged, capped = _descend(M, offset, lower, upper, T_goal, w, nearest,
-                                                             polish_iterations, projected, pos_tol, rot_tol, damping)
+            q, e, J, cost, its, converged, capped = _descend(
+                M, offset, lower, upper, T_goal, w, nearest, polish_iterations, projected, pos_tol, rot_tol, damping
+            )
             iterations += its
         converged = converged and _within(lower, upper, q)
         if not converged and not _within(lower, upper, q):  # a free search stalled outside: judge its nearest
             _project_into(lower, upper, q, nearest)  # in-limit point (which may happen to be a solution); the
             # search keeps its own capped flag: evaluating a point is no iteration budget running out
-            q, e, J, cost, its, converged, _ = _descend(M, offset, lower, upper, T_goal, w, nearest, evaluate,
-                                                        projected, pos_tol, rot_tol, damping)
+            q, e, J, cost, its, converged, _ = _descend(
+                M, offset, lower, upper, T_goal, w, nearest, evaluate, projected, pos_tol, rot_tol, damping
+            )
         if converged or done == 1 or cost < info[COST]:
             for j in range(n):
                 best_q[j] = q[j]
@@ -360,11 +400,54 @@ def solve_goal(M, offset, lower, upper, dh_a, dh_d, base, tool, T_goal, w, q0, s
 
 
 @_jit
-def solve_goals(M, offset, lower, upper, dh_a, dh_d, base, tool, T_goals, w, Q0, starts, pos_tol, rot_tol,
-                max_iterations, polish_iterations, max_searches, damping, best_q, best_e, best_J, info):
+def solve_goals(
+    M,
+    offset,
+    lower,
+    upper,
+    dh_a,
+    dh_d,
+    base,
+    tool,
+    T_goals,
+    w,
+    Q0,
+    starts,
+    pos_tol,
+    rot_tol,
+    max_iterations,
+    polish_iterations,
+    max_searches,
+    damping,
+    best_q,
+    best_e,
+    best_J,
+    info,
+):
     """:func:`solve_goal` for each goal i of T_goals (N, 4, 4) from Q0[i] with restarts ``starts[i]`` (N, m, n)
     (m ≥ max_searches − 1); results in row i of best_q (N, n), best_e (N, 6), best_J (N, 6, n), info (N, ·)."""
     for i in range(T_goals.shape[0]):
-        solve_goal(M, offset, lower, upper, dh_a, dh_d, base, tool, T_goals[i], w, Q0[i], starts[i], pos_tol,
-                   rot_tol, max_iterations, polish_iterations, max_searches, damping, best_q[i], best_e[i],
-                   best_J[i], info[i])
+        solve_goal(
+            M,
+            offset,
+            lower,
+            upper,
+            dh_a,
+            dh_d,
+            base,
+            tool,
+            T_goals[i],
+            w,
+            Q0[i],
+            starts[i],
+            pos_tol,
+            rot_tol,
+            max_iterations,
+            polish_iterations,
+            max_searches,
+            damping,
+            best_q[i],
+            best_e[i],
+            best_J[i],
+            info[i],
+        )

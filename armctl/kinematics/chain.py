@@ -21,8 +21,9 @@ if TYPE_CHECKING:
 __all__ = ["dh_transform", "chain_constants", "fk", "fk_all", "fk_and_jacobian", "jacobian"]
 
 
-def dh_transform(a: ArrayLike, alpha: ArrayLike, d: ArrayLike, theta: ArrayLike,
-                 convention: DHConvention | str = "standard") -> NDArray[np.float64]:
+def dh_transform(
+    a: ArrayLike, alpha: ArrayLike, d: ArrayLike, theta: ArrayLike, convention: DHConvention | str = "standard"
+) -> NDArray[np.float64]:
     """Link transform(s) (..., 4, 4) of DH parameters (broadcast together; m and rad).
 
     standard:  ``A = Rz(θ) · Tz(d) · Tx(a) · Rx(α)``
@@ -85,8 +86,9 @@ def _as_q(arm: Arm, q: ArrayLike) -> NDArray[np.float64]:
     return q
 
 
-def _chain(arm: Arm, q: NDArray[np.float64], keep_axes: bool
-           ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
+def _chain(
+    arm: Arm, q: NDArray[np.float64], keep_axes: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
     """Tool pose (..., 4, 4) and, if ``keep_axes``, every joint's axis z_i and a point P_i on it (..., n, 3).
 
     One configuration: the n factors ``Rz(θ_i)·M_i`` are built at once, then multiplied (few numpy calls).

@@ -32,8 +32,7 @@ if TYPE_CHECKING:
 
     from armctl.model.arm import Arm
 
-__all__ = ["IKStatus", "IKResult", "IKBatchResult", "solve", "solve_batch", "two_link_ik", "default_mask",
-           "pose_error"]
+__all__ = ["IKStatus", "IKResult", "IKBatchResult", "solve", "solve_batch", "two_link_ik", "default_mask", "pose_error"]
 
 
 class IKStatus(Enum):
@@ -84,9 +83,15 @@ class IKBatchResult:
         return len(self.q)
 
     def __getitem__(self, i: int) -> IKResult:
-        return IKResult(self.q[i], bool(self.success[i]), _STATUS_BY_CODE[self.status_codes[i]],
-                        int(self.iterations[i]), int(self.searches[i]), float(self.pos_err[i]),
-                        float(self.rot_err[i]))
+        return IKResult(
+            self.q[i],
+            bool(self.success[i]),
+            _STATUS_BY_CODE[self.status_codes[i]],
+            int(self.iterations[i]),
+            int(self.searches[i]),
+            float(self.pos_err[i]),
+            float(self.rot_err[i]),
+        )
 
 
 # ------------------------------------------------------------------------------------------ shared pieces
@@ -146,8 +151,9 @@ def _kernel() -> ModuleType:
     return _KERNEL
 
 
-def _classify_failure(arm: Arm, J: NDArray[np.float64], w: NDArray[np.float64], at_limit: bool,
-                      hit_iteration_cap: bool) -> IKStatus:
+def _classify_failure(
+    arm: Arm, J: NDArray[np.float64], w: NDArray[np.float64], at_limit: bool, hit_iteration_cap: bool
+) -> IKStatus:
     """Why a failed solve's best point (``J`` its Jacobian) is not a solution. ``at_limit``: the kernel found that
     the point's (almost) undamped step pushes a joint at a limit further out."""
     if at_limit:
@@ -163,28 +169,47 @@ def _all_finite(a: NDArray[np.float64]) -> bool:
     return all(map(math.isfinite, a.ravel().tolist()))
 
 
-def _options(pos_tol: float, rot_tol: float, max_iterations: int, polish_iterations: int, max_searches: int,
-             damping: float) -> tuple[float, float, int, int, int, float]:
+def _options(
+    pos_tol: float, rot_tol: float, max_iterations: int, polish_iterations: int, max_searches: int, damping: float
+) -> tuple[float, float, int, int, int, float]:
     """The solver options as the kernel takes them (exact Python types: one compiled signature)."""
     if max_iterations < 0 or polish_iterations < 0 or max_searches < 1:
-        raise ValueError("max_iterations and polish_iterations must be at least 0 and max_searches at least 1, got "
-                         f"{max_iterations}, {polish_iterations} and {max_searches}")
-    return float(pos_tol), float(rot_tol), int(max_iterations), int(polish_iterations), int(max_searches), \
-        float(damping)
+        raise ValueError(
+            "max_iterations and polish_iterations must be at least 0 and max_searches at least 1, got "
+            f"{max_iterations}, {polish_iterations} and {max_searches}"
+        )
+    return (
+        float(pos_tol),
+        float(rot_tol),
+        int(max_iterations),
+        int(polish_iterations),
+        int(max_searches),
+        float(damping),
+    )
 
 
 def _chain(arm: Arm) -> tuple[NDArray[np.float64], ...]:
     """The arm's arrays the kernel reads: chain constants, offsets, limits, DH a and d, base and tool."""
-    return (arm.chain_constants, arm.dh_theta_offset, arm.lower, arm.upper, arm.dh_a, arm.dh_d, arm.base,
-            arm.tool)
+    return (arm.chain_constants, arm.dh_theta_offset, arm.lower, arm.upper, arm.dh_a, arm.dh_d, arm.base, arm.tool)
 
 
 # ----------------------------------------------------------------------------------------------- single
 
 
-def solve(arm: Arm, T_goal: ArrayLike, q0: ArrayLike | None = None, mask: ArrayLike | None = None,
-          seed: int | None = None, *, pos_tol: float = 1e-6, rot_tol: float = 1e-6, max_iterations: int = 60,
-          polish_iterations: int = 10, max_searches: int = 200, damping: float = 1e-3) -> IKResult:
+def solve(
+    arm: Arm,
+    T_goal: ArrayLike,
+    q0: ArrayLike | None = None,
+    mask: ArrayLike | None = None,
+    seed: int | None = None,
+    *,
+    pos_tol: float = 1e-6,
+    rot_tol: float = 1e-6,
+    max_iterations: int = 60,
+    polish_iterations: int = 10,
+    max_searches: int = 200,
+    damping: float = 1e-3,
+) -> IKResult:
     """Solve ``fk(q) ≈ T_goal`` for one (4, 4) goal (m, rad).
 
     ``q0`` (n,) rad: the first start (default the home pose), e.g. the measured joints, so the nearest solution
@@ -217,10 +242,20 @@ def solve(arm: Arm, T_goal: ArrayLike, q0: ArrayLike | None = None, mask: ArrayL
         k.solve_goal(*chain, T_goal, w, q, starts, *opts, best_q, best_e, best_J, info)
     record = info.tolist()
     success = bool(record[k.CONVERGED])
-    status = IKStatus.CONVERGED if success else _classify_failure(arm, best_J, w, bool(record[k.AT_LIMIT]),
-                                                                   bool(record[k.CAPPED]))
-    return IKResult(best_q, success, status, int(record[k.ITERATIONS]), int(record[k.SEARCHES]),
-                    record[k.POS_ERR], record[k.ROT_ERR])
+    status = (
+        IKStatus.CONVERGED
+        if success
+        else _classify_failure(arm, best_J, w, bool(record[k.AT_LIMIT]), bool(record[k.CAPPED]))
+    )
+    return IKResult(
+        best_q,
+        success,
+        status,
+        int(record[k.ITERATIONS]),
+        int(record[k.SEARCHES]),
+        record[k.POS_ERR],
+        record[k.ROT_ERR],
+    )
 
 
 # ---------------------------------------------------------------------------------------------- batched
@@ -228,9 +263,20 @@ def solve(arm: Arm, T_goal: ArrayLike, q0: ArrayLike | None = None, mask: ArrayL
 _STARTS_PER_CHUNK = 1 << 20  # random numbers drawn at a time for solve_batch's restarts (8 MB)
 
 
-def solve_batch(arm: Arm, T_goals: ArrayLike, q0: ArrayLike | None = None, mask: ArrayLike | None = None,
-                seed: int | None = None, *, pos_tol: float = 1e-6, rot_tol: float = 1e-6, max_iterations: int = 60,
-                polish_iterations: int = 10, max_searches: int = 200, damping: float = 1e-3) -> IKBatchResult:
+def solve_batch(
+    arm: Arm,
+    T_goals: ArrayLike,
+    q0: ArrayLike | None = None,
+    mask: ArrayLike | None = None,
+    seed: int | None = None,
+    *,
+    pos_tol: float = 1e-6,
+    rot_tol: float = 1e-6,
+    max_iterations: int = 60,
+    polish_iterations: int = 10,
+    max_searches: int = 200,
+    damping: float = 1e-3,
+) -> IKBatchResult:
     """Solve N goals (N, 4, 4) at once in one compiled loop: the algorithm and options of :func:`solve`, per goal.
 
     ``q0``: (n,) for every goal or (N, n), default the home pose. Restarts draw from ``seed``: goal i takes the
@@ -259,15 +305,32 @@ def solve_batch(arm: Arm, T_goals: ArrayLike, q0: ArrayLike | None = None, mask:
     for lo in range(0, N, rows):
         hi = min(lo + rows, N)
         starts = rng.random((hi - lo, per_goal, n))
-        k.solve_goals(*chain, T_goals[lo:hi], w, Q0[lo:hi], starts, *opts, best_q[lo:hi], best_e[lo:hi],
-                      best_J[lo:hi], info[lo:hi])
+        k.solve_goals(
+            *chain,
+            T_goals[lo:hi],
+            w,
+            Q0[lo:hi],
+            starts,
+            *opts,
+            best_q[lo:hi],
+            best_e[lo:hi],
+            best_J[lo:hi],
+            info[lo:hi],
+        )
     success = info[:, k.CONVERGED] > 0
     codes = np.zeros(N, dtype=np.int8)
     for i in np.flatnonzero(~success):
         status = _classify_failure(arm, best_J[i], w, bool(info[i, k.AT_LIMIT]), bool(info[i, k.CAPPED]))
         codes[i] = _STATUS_BY_CODE.index(status)
-    return IKBatchResult(best_q, success, codes, info[:, k.ITERATIONS].astype(np.int64),
-                         info[:, k.SEARCHES].astype(np.int64), info[:, k.POS_ERR].copy(), info[:, k.ROT_ERR].copy())
+    return IKBatchResult(
+        best_q,
+        success,
+        codes,
+        info[:, k.ITERATIONS].astype(np.int64),
+        info[:, k.SEARCHES].astype(np.int64),
+        info[:, k.POS_ERR].copy(),
+        info[:, k.ROT_ERR].copy(),
+    )
 
 
 # --------------------------------------------------------------------------------------------- analytic

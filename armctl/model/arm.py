@@ -203,15 +203,27 @@ class Arm:
         """Geometric Jacobian at the tool point in the world frame, rows [v; ω]: (6, n), or (N, 6, n)."""
         return kinematics.jacobian(self, q)
 
-    def ik(self, T_goal: ArrayLike, q0: ArrayLike | None = None, mask: ArrayLike | None = None,
-           seed: int | None = None, **options: Any) -> IKResult:
+    def ik(
+        self,
+        T_goal: ArrayLike,
+        q0: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+        seed: int | None = None,
+        **options: Any,
+    ) -> IKResult:
         """Damped least-squares IK to a (4, 4) goal; see :func:`armctl.kinematics.ik.solve`."""
         from armctl.kinematics.ik import solve
 
         return solve(self, T_goal, q0=q0, mask=mask, seed=seed, **options)
 
-    def ik_batch(self, T_goals: ArrayLike, q0: ArrayLike | None = None, mask: ArrayLike | None = None,
-                 seed: int | None = None, **options: Any) -> IKBatchResult:
+    def ik_batch(
+        self,
+        T_goals: ArrayLike,
+        q0: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+        seed: int | None = None,
+        **options: Any,
+    ) -> IKBatchResult:
         """Batched IK to (N, 4, 4) goals; see :func:`armctl.kinematics.ik.solve_batch`."""
         from armctl.kinematics.ik import solve_batch
 

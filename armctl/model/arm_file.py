@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from armctl.errors import ConfigError
+from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
 from armctl.transforms import pose
@@ -94,8 +94,15 @@ def _parse_servo(t: _Table) -> Servo:
         raise t.error("secondary_zero_tick", "given without secondary_id")
     mode = t.choice("operating_mode", OperatingMode, OperatingMode.POSITION)
     t.finish()
-    return Servo(servo_id, model, zero_tick, direction, secondary_id,
-                 secondary_zero_tick if secondary_id is not None else None, mode)
+    return Servo(
+        servo_id,
+        model,
+        zero_tick,
+        direction,
+        secondary_id,
+        secondary_zero_tick if secondary_id is not None else None,
+        mode,
+    )
 
 
 def _parse_joint(t: _Table) -> Joint:
@@ -119,8 +126,19 @@ def _parse_joint(t: _Table) -> Joint:
     servo_table = t.table("servo")
     servo = _parse_servo(servo_table) if servo_table is not None else None
     t.finish()
-    return Joint(name, a, _deg(alpha), d, _deg(offset), _deg(lower), _deg(upper), _deg(max_velocity),
-                 _deg(max_acceleration), _deg(home), servo)
+    return Joint(
+        name,
+        a,
+        _deg(alpha),
+        d,
+        _deg(offset),
+        _deg(lower),
+        _deg(upper),
+        _deg(max_velocity),
+        _deg(max_acceleration),
+        _deg(home),
+        servo,
+    )
 
 
 def _parse_gripper(t: _Table) -> Gripper:
@@ -179,8 +197,11 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
     seen_names: dict[str, int] = {}
     for i, joint in enumerate(joints):
         if joint.name in seen_names:
-            raise ConfigError(path, f"joints[{i}].name", f"duplicate joint name {joint.name!r} "
-                                                         f"(also joints[{seen_names[joint.name]}])")
+            raise ConfigError(
+                path,
+                f"joints[{i}].name",
+                f"duplicate joint name {joint.name!r} (also joints[{seen_names[joint.name]}])",
+            )
         seen_names[joint.name] = i
     if gripper is not None and gripper.name in seen_names:
         raise ConfigError(path, "gripper.name", f"duplicate name {gripper.name!r} (also a joint)")
@@ -198,5 +219,15 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
                 raise ConfigError(path, f"{key}.{field}", f"duplicate servo id {servo_id} (also {seen_ids[servo_id]})")
             seen_ids[servo_id] = f"{key}.{field}"
 
-    return Arm(name=name, convention=convention, joints=joints, tool=tool, base=base, gripper=gripper, bus=bus,
-               description=description, source=source, path=path)
+    return Arm(
+        name=name,
+        convention=convention,
+        joints=joints,
+        tool=tool,
+        base=base,
+        gripper=gripper,
+        bus=bus,
+        description=description,
+        source=source,
+        path=path,
+    )

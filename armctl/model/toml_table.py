@@ -42,8 +42,14 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 def type_name(value: Any) -> str:
     """``value``'s TOML type in words ("an integer", "a table"...)."""
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-            dict: "a table"}.get(type(value), type(value).__name__)
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "an array",
+        dict: "a table",
+    }.get(type(value), type(value).__name__)
 
 
 def describe(value: Any) -> str:

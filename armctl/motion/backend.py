@@ -75,8 +75,9 @@ class Backend(ABC):
     def _check_command(self, command: GatedCommand) -> NDArray[np.float64]:
         """The command's joints, after refusing anything that did not come through the gate."""
         if not isinstance(command, GatedCommand):
-            raise TypeError(f"{type(self).__name__} accepts only GatedCommand (from SafetyGate), "
-                            f"got {type(command).__name__}")
+            raise TypeError(
+                f"{type(self).__name__} accepts only GatedCommand (from SafetyGate), got {type(command).__name__}"
+            )
         if command.q.shape != (self.arm.n,):
             raise ValueError(f"command has {command.q.shape} joints, arm {self.arm.name} has {self.arm.n}")
         return command.q
@@ -85,8 +86,9 @@ class Backend(ABC):
         self.connect()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
 

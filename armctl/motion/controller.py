@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armctl.errors import Interrupted
+from armctl.model.arm import Arm
 from armctl.motion.gate import GatedCommand, SafetyGate
 from armctl.motion.planning import joint_move, line_move, solve_goal
 from armctl.motion.trajectory import Trajectory, TrajectoryWriter, check_limits, limit_usage
-
-from armctl.model.arm import Arm
 
 if TYPE_CHECKING:
     from armctl.motion.backend import Backend
@@ -34,14 +34,6 @@ APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's f
 # most CATCH_UP_RAMP per tick (so the change of rate adds little acceleration of its own).
 MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
 Progress = Callable[[float], None]
-
-
-class Interrupted(Exception):
-    """Ctrl-C stopped a motion; the arm was brought to rest. ``report`` holds what was done."""
-
-    def __init__(self, report: RunReport) -> None:
-        super().__init__("interrupted")
-        self.report = report
 
 
 @dataclass
@@ -65,8 +57,15 @@ class Controller:
     speed and acceleration. ``recorder``: measured joints are written to it at every tick.
     """
 
-    def __init__(self, backend: Backend, *, rate_hz: float = 100.0, margin: float = 0.0, speed: float = 1.0,
-                 recorder: TrajectoryWriter | None = None) -> None:
+    def __init__(
+        self,
+        backend: Backend,
+        *,
+        rate_hz: float = 100.0,
+        margin: float = 0.0,
+        speed: float = 1.0,
+        recorder: TrajectoryWriter | None = None,
+    ) -> None:
         if not rate_hz > 0:
             raise ValueError(f"rate must be positive, got {rate_hz} Hz")
         if not 0 < speed <= 1:
@@ -117,8 +116,7 @@ class Controller:
             self.recorder.write(self.backend.measured_at - self._t0, self._q, self.backend.read_gripper())
         return command
 
-    def follow(self, trajectory: Trajectory, *, progress: Progress | None = None,
-               settle: bool = True) -> RunReport:
+    def follow(self, trajectory: Trajectory, *, progress: Progress | None = None, settle: bool = True) -> RunReport:
         """Stream ``trajectory`` (times relative to its first sample) through the gate, one sample per tick of
         ``dt``, on its own clock. A tick that comes late (a busy machine) sends the next sample, not the one then
         due — skipping ahead would make the arm chase a plan ahead of it, overshooting one that already brakes at
@@ -186,8 +184,9 @@ class Controller:
 
     # ------------------------------------------------------------------------------------------ motions
 
-    def plan_move(self, goal: ArrayLike, *, path: str = "line", duration: float | None = None,
-                  mask: ArrayLike | None = None) -> Trajectory:
+    def plan_move(
+        self, goal: ArrayLike, *, path: str = "line", duration: float | None = None, mask: ArrayLike | None = None
+    ) -> Trajectory:
         """Plan (not run) a move of the tool to ``goal`` (4, 4) from the measured joints; PlanningError if not
         possible. ``path``: "line" (straight Cartesian line) or "joint" (one IK, then a joint-space quintic)."""
         goal = np.asarray(goal, dtype=float)
@@ -198,23 +197,47 @@ class Controller:
             return joint_move(self.plan_arm, self._q, q_goal, dt=self.dt, speed=self.speed, duration=duration)
         raise ValueError(f"path must be 'line' or 'joint', got {path!r}")
 
-    def move_to(self, goal: ArrayLike, *, path: str = "line", duration: float | None = None,
-                mask: ArrayLike | None = None, progress: Progress | None = None) -> RunReport:
+    def move_to(
+        self,
+        goal: ArrayLike,
+        *,
+        path: str = "line",
+        duration: float | None = None,
+        mask: ArrayLike | None = None,
+        progress: Progress | None = None,
+    ) -> RunReport:
         """Plan, check, then run a move of the tool to ``goal`` (4, 4). Nothing moves if planning fails."""
         return self.follow(self.plan_move(goal, path=path, duration=duration, mask=mask), progress=progress)
 
-    def move_joints(self, q_goal: ArrayLike, *, speed: float | None = None, progress: Progress | None = None,
-                    gripper: float | None = None) -> RunReport:
+    def move_joints(
+        self,
+        q_goal: ArrayLike,
+        *,
+        speed: float | None = None,
+        progress: Progress | None = None,
+        gripper: float | None = None,
+    ) -> RunReport:
         """A joint-space quintic to ``q_goal`` (n,) rad from the measured joints at ``speed`` (default the
         controller's), the gripper moving to ``gripper`` rad alongside."""
-        plan = joint_move(self.plan_arm, self._q, np.asarray(q_goal, dtype=float), dt=self.dt,
-                          speed=self.speed if speed is None else speed)
+        plan = joint_move(
+            self.plan_arm,
+            self._q,
+            np.asarray(q_goal, dtype=float),
+            dt=self.dt,
+            speed=self.speed if speed is None else speed,
+        )
         if gripper is not None:
             plan = Trajectory(plan.t, plan.q, np.full(len(plan), gripper))
         return self.follow(plan, progress=progress)
 
-    def replay(self, trajectory: Trajectory, *, speed: float = 1.0, source: str = "trajectory",
-               progress: Progress | None = None) -> RunReport:
+    def replay(
+        self,
+        trajectory: Trajectory,
+        *,
+        speed: float = 1.0,
+        source: str = "trajectory",
+        progress: Progress | None = None,
+    ) -> RunReport:
         """Approach the first sample slowly from wherever the arm is, then stream ``trajectory`` at its recorded
         timing played ``speed`` times as fast. Checked against the limits before anything moves."""
         if not speed > 0:
@@ -250,6 +273,10 @@ class Controller:
 
 def _narrowed(arm: Arm, margin: float) -> Arm:
     """``arm`` with every joint's limits (and home) pulled ``margin`` rad inwards."""
-    joints = tuple(dataclasses.replace(j, lower=j.lower + margin, upper=j.upper - margin,
-                                       home=min(max(j.home, j.lower + margin), j.upper - margin)) for j in arm.joints)
+    joints = tuple(
+        dataclasses.replace(
+            j, lower=j.lower + margin, upper=j.upper - margin, home=min(max(j.home, j.lower + margin), j.upper - margin)
+        )
+        for j in arm.joints
+    )
     return dataclasses.replace(arm, joints=joints)

@@ -51,8 +51,15 @@ class SafetyGate:
     velocity limit times ``dt``. Call :meth:`reset` with the measured joints before the first command.
     """
 
-    def __init__(self, arm: Arm, dt: float, *, margin: float = 0.0, velocity_scale: float = 1.0,
-                 max_step: float | ArrayLike | None = None) -> None:
+    def __init__(
+        self,
+        arm: Arm,
+        dt: float,
+        *,
+        margin: float = 0.0,
+        velocity_scale: float = 1.0,
+        max_step: float | ArrayLike | None = None,
+    ) -> None:
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
         if not 0 < velocity_scale <= 1:
@@ -64,8 +71,11 @@ class SafetyGate:
         self.upper = arm.upper - margin
         self.max_velocity = arm.max_velocity * velocity_scale
         self.max_acceleration = arm.max_acceleration.copy()
-        self.max_step = self.max_velocity * self.dt if max_step is None else np.broadcast_to(
-            np.asarray(max_step, dtype=float), (arm.n,)).copy()
+        self.max_step = (
+            self.max_velocity * self.dt
+            if max_step is None
+            else np.broadcast_to(np.asarray(max_step, dtype=float), (arm.n,)).copy()
+        )
         g = arm.gripper
         self._gripper_limits = None if g is None else (g.lower, g.upper, g.max_velocity * velocity_scale * self.dt)
         self._q: NDArray[np.float64] | None = None
@@ -115,7 +125,8 @@ class SafetyGate:
         distance = target - self._q
         # one braking-speed evaluation for three distances: to the target, and to each limit
         brake_target, brake_lower, brake_upper = self._braking_speed(
-            np.stack([np.abs(distance), self._q - self.lower, self.upper - self._q]))
+            np.stack([np.abs(distance), self._q - self.lower, self.upper - self._q])
+        )
         v = distance / dt
         # a target that holds still is a place to stop: arrive no faster than the joint can still stop by it
         # (a moving target is a stream of samples to track, not to stop at)
@@ -132,7 +143,8 @@ class SafetyGate:
         self._t += dt
         gripper_cmd = self._gate_gripper(gripper)
         limited = float(np.max(np.abs(q - desired))) > 1e-12 or (
-            gripper is not None and gripper_cmd is not None and not math.isclose(gripper_cmd, gripper, abs_tol=1e-12))
+            gripper is not None and gripper_cmd is not None and not math.isclose(gripper_cmd, gripper, abs_tol=1e-12)
+        )
         sent = q.copy()
         sent.setflags(write=False)
         return GatedCommand(sent, self._t, gripper_cmd, bool(limited), _GATE_TOKEN)

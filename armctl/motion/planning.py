@@ -17,13 +17,23 @@ from numpy.typing import ArrayLike, NDArray
 from armctl.errors import PlanningError
 from armctl.kinematics.ik import IKResult, IKStatus, default_mask
 from armctl.motion.trajectory import Trajectory, retime_factor
+from armctl.text import fmt_xyz_mm
 from armctl.transforms import matrix_from_rotvec, pose, rotvec_from_matrix
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["quintic", "joint_move", "line_move", "solve_goal", "relative_goal", "start_within_limits", "track_poses",
-           "TrackFailure", "MIN_DURATION"]
+__all__ = [
+    "quintic",
+    "joint_move",
+    "line_move",
+    "solve_goal",
+    "relative_goal",
+    "start_within_limits",
+    "track_poses",
+    "TrackFailure",
+    "MIN_DURATION",
+]
 
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
 # A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
@@ -57,8 +67,9 @@ def _ticks(duration: float, dt: float) -> NDArray[np.float64]:
     return np.arange(steps + 1) * dt
 
 
-def joint_move(arm: Arm, q_start: ArrayLike, q_goal: ArrayLike, *, dt: float, speed: float = 1.0,
-               duration: float | None = None) -> Trajectory:
+def joint_move(
+    arm: Arm, q_start: ArrayLike, q_goal: ArrayLike, *, dt: float, speed: float = 1.0, duration: float | None = None
+) -> Trajectory:
     """A synchronised quintic move from ``q_start`` to ``q_goal`` (n,) rad, sampled every ``dt`` s.
 
     The duration defaults to the shortest that keeps every joint within its speed and acceleration limits
@@ -69,15 +80,18 @@ def joint_move(arm: Arm, q_start: ArrayLike, q_goal: ArrayLike, *, dt: float, sp
         raise PlanningError("joint move: the goal is outside the joint limits")
     shortest = _quintic_duration(arm, q_goal - q_start, speed)
     if duration is not None and duration < shortest - 1e-9:
-        raise PlanningError(f"joint move: {duration:.3f} s is too fast for the joint limits (shortest {shortest:.3f} s)")
+        raise PlanningError(
+            f"joint move: {duration:.3f} s is too fast for the joint limits (shortest {shortest:.3f} s)"
+        )
     T = shortest if duration is None else duration
     t = _ticks(T, dt)
     s = quintic(t / t[-1])
     return Trajectory(t, q_start + s[:, None] * (q_goal - q_start))
 
 
-def relative_goal(arm: Arm, current: NDArray[np.float64], translation: ArrayLike, rotation_rpy: ArrayLike,
-                  frame: str = "base") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def relative_goal(
+    arm: Arm, current: NDArray[np.float64], translation: ArrayLike, rotation_rpy: ArrayLike, frame: str = "base"
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The goal pose (4, 4) and task mask of a relative move from the tool pose ``current`` (4, 4).
 
     ``translation`` (3,) m and ``rotation_rpy`` (3,) rad are along/about the base axes (``frame="base"``,
@@ -107,31 +121,39 @@ def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
     beyond = np.maximum(arm.lower - q, q - arm.upper)
     if np.any(beyond > START_TOLERANCE):
         j = int(np.argmax(beyond))
-        raise PlanningError(f"{arm.joint_names[j]} is {math.degrees(beyond[j]):.1f} deg beyond its limit: "
-                            f"bring it back within [{math.degrees(arm.lower[j]):.1f}, "
-                            f"{math.degrees(arm.upper[j]):.1f}] deg first")
+        raise PlanningError(
+            f"{arm.joint_names[j]} is {math.degrees(beyond[j]):.1f} deg beyond its limit: "
+            f"bring it back within [{math.degrees(arm.lower[j]):.1f}, "
+            f"{math.degrees(arm.upper[j]):.1f}] deg first"
+        )
     return np.clip(q, arm.lower, arm.upper)
 
 
-def solve_goal(arm: Arm, goal: NDArray[np.float64], q_seed: NDArray[np.float64], mask: ArrayLike | None,
-               seed: int = 0) -> IKResult:
+def solve_goal(
+    arm: Arm, goal: NDArray[np.float64], q_seed: NDArray[np.float64], mask: ArrayLike | None, seed: int = 0
+) -> IKResult:
     """IK for a move's goal from the measured joints; :class:`PlanningError` (with the closest point) if it fails."""
     r = arm.ik(goal, q0=q_seed, mask=mask, seed=seed)
     if not r.success:
         closest = arm.fk(r.q)[:3, 3]
         raise PlanningError(
             f"goal {fmt_xyz_mm(goal[:3, 3])} is not reachable ({r.status.value}): the closest pose found is "
-            f"{r.pos_err * 1000:.1f} mm and {math.degrees(r.rot_err):.1f} deg away, at {fmt_xyz_mm(closest)}")
+            f"{r.pos_err * 1000:.1f} mm and {math.degrees(r.rot_err):.1f} deg away, at {fmt_xyz_mm(closest)}"
+        )
     return r
 
 
-def fmt_xyz_mm(p: NDArray[np.float64]) -> str:
-    """A point (3,) m as "(x, y, z) mm" for messages."""
-    return "(" + ", ".join(f"{v * 1000:.1f}" for v in p) + ") mm"
-
-
-def line_move(arm: Arm, q_start: ArrayLike, goal: ArrayLike, *, dt: float, speed: float = 1.0,
-              mask: ArrayLike | None = None, duration: float | None = None, max_passes: int = 5) -> Trajectory:
+def line_move(
+    arm: Arm,
+    q_start: ArrayLike,
+    goal: ArrayLike,
+    *,
+    dt: float,
+    speed: float = 1.0,
+    mask: ArrayLike | None = None,
+    duration: float | None = None,
+    max_passes: int = 5,
+) -> Trajectory:
     """A straight Cartesian line from the tool pose at ``q_start`` to ``goal`` (4, 4), orientation by slerp.
 
     The tool follows ``p(s) = p0 + s·(p1 − p0)``, ``R(s) = R0·exp(s·log(R0ᵀR1))`` with the quintic ``s(τ)``;
@@ -160,22 +182,29 @@ def line_move(arm: Arm, q_start: ArrayLike, goal: ArrayLike, *, dt: float, speed
         if failures:
             f, k = failures[0], failures[0].index + 1
             if f.status is not None:
-                raise PlanningError(f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
-                                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value}); try --path joint")
+                raise PlanningError(
+                    f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
+                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value}); try --path joint"
+                )
             assert f.joint is not None
-            raise PlanningError(f"the straight line passes a singularity at {s[k]:.0%} of the way: "
-                                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg; "
-                                "try --path joint")
+            raise PlanningError(
+                f"the straight line passes a singularity at {s[k]:.0%} of the way: "
+                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg; "
+                "try --path joint"
+            )
         plan = Trajectory(t, np.vstack([q_start[None], solved]))
         factor = retime_factor(arm, plan.scaled(1.0 / speed))
         if factor <= 1.0:
             return plan
         if duration is not None:
-            raise PlanningError(f"line move: {duration:.3f} s is too fast for the joint limits "
-                                f"(needs about {duration * factor:.2f} s)")
+            raise PlanningError(
+                f"line move: {duration:.3f} s is too fast for the joint limits (needs about {duration * factor:.2f} s)"
+            )
         if factor > _SINGULAR_SLOWDOWN:
-            raise PlanningError(f"the straight line passes too close to a singularity: the joints would need "
-                                f"{factor:.0f}× their speed limits; try --path joint")
+            raise PlanningError(
+                f"the straight line passes too close to a singularity: the joints would need "
+                f"{factor:.0f}× their speed limits; try --path joint"
+            )
         T *= factor * 1.05
     raise PlanningError(f"line move: could not time the path within the joint limits in {max_passes} passes")
 
@@ -215,14 +244,26 @@ class TrackFailure:
                 away += f" and {math.degrees(self.rot_err):.1f} deg"
             return f"not reachable ({self.status.value}), the closest pose found is {away} away"
         assert self.joint is not None
-        return (f"{arm.joint_names[self.joint]} would jump {math.degrees(self.jump):.0f} deg "
-                f"(a branch change or a singularity)")
+        return (
+            f"{arm.joint_names[self.joint]} would jump {math.degrees(self.jump):.0f} deg "
+            f"(a branch change or a singularity)"
+        )
 
 
-def track_poses(arm: Arm, targets: ArrayLike, q_start: ArrayLike, mask: ArrayLike | None = None, *,
-                reference: ArrayLike | None = None, retries: int = 0, stop_at_first: bool = False,
-                check_first: bool = True, branch_jump: float = _BRANCH_JUMP, pos_tol: float = 1e-6,
-                rot_tol: float = 1e-6) -> tuple[NDArray[np.float64], list[TrackFailure]]:
+def track_poses(
+    arm: Arm,
+    targets: ArrayLike,
+    q_start: ArrayLike,
+    mask: ArrayLike | None = None,
+    *,
+    reference: ArrayLike | None = None,
+    retries: int = 0,
+    stop_at_first: bool = False,
+    check_first: bool = True,
+    branch_jump: float = _BRANCH_JUMP,
+    pos_tol: float = 1e-6,
+    rot_tol: float = 1e-6,
+) -> tuple[NDArray[np.float64], list[TrackFailure]]:
     """Follow tool poses ``targets`` (N, 4, 4) by IK, sample by sample, from joints ``q_start`` (n,) rad.
 
     Sample k is solved with one search seeded by its prediction: the solution of sample k − 1 (``q_start`` for
@@ -258,8 +299,9 @@ def track_poses(arm: Arm, targets: ArrayLike, q_start: ArrayLike, mask: ArrayLik
         predicted = prev if ref is None or k == 0 else prev + (ref[k] - ref[k - 1])
         r = arm.ik(T[k], q0=predicted, mask=w, max_searches=1, pos_tol=pos_tol, rot_tol=rot_tol)
         if not r.success and retries > 0:
-            again = arm.ik(T[k], q0=predicted, mask=w, max_searches=1 + retries, seed=k, pos_tol=pos_tol,
-                           rot_tol=rot_tol)
+            again = arm.ik(
+                T[k], q0=predicted, mask=w, max_searches=1 + retries, seed=k, pos_tol=pos_tol, rot_tol=rot_tol
+            )
             if again.success and np.max(np.abs(again.q - predicted)) <= branch_jump:
                 r = again
         jump = np.abs(r.q - predicted)

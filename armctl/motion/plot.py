@@ -16,9 +16,16 @@ if TYPE_CHECKING:
 __all__ = ["plot_trajectory"]
 
 
-def plot_trajectory(arm: Arm, trajectory: Trajectory, path: str | Path, *, title: str | None = None,
-                    compare: Trajectory | None = None, labels: tuple[str, str] = ("path", "compared"),
-                    nets: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]] = ()) -> Path:
+def plot_trajectory(
+    arm: Arm,
+    trajectory: Trajectory,
+    path: str | Path,
+    *,
+    title: str | None = None,
+    compare: Trajectory | None = None,
+    labels: tuple[str, str] = ("path", "compared"),
+    nets: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]] = (),
+) -> Path:
     """Write a PNG with the joint angles (deg) against time (s) and the tool path (mm) in 3-D; returns its path.
 
     ``compare``: a second trajectory of the same arm (e.g. an edited copy), drawn with it: its joints dashed,
@@ -36,7 +43,7 @@ def plot_trajectory(arm: Arm, trajectory: Trajectory, path: str | Path, *, title
     fig = plt.figure(figsize=(12, 5), dpi=100)
     ax = fig.add_subplot(1, 2, 1)
     for j, name in enumerate(arm.joint_names):
-        line, = ax.plot(trajectory.t, np.degrees(trajectory.q[:, j]), label=name)
+        (line,) = ax.plot(trajectory.t, np.degrees(trajectory.q[:, j]), label=name)
         if compare is not None:
             ax.plot(compare.t, np.degrees(compare.q[:, j]), "--", color=line.get_color())
     if trajectory.gripper is not None and arm.gripper is not None:
@@ -46,8 +53,14 @@ def plot_trajectory(arm: Arm, trajectory: Trajectory, path: str | Path, *, title
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small", loc="best")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-    ax3.plot(tool[:, 0], tool[:, 1], tool[:, 2], color="tab:orange", linewidth=2,
-              label=labels[0] if compare is not None else None)
+    ax3.plot(
+        tool[:, 0],
+        tool[:, 1],
+        tool[:, 2],
+        color="tab:orange",
+        linewidth=2,
+        label=labels[0] if compare is not None else None,
+    )
     if other is not None:
         ax3.plot(other[:, 0], other[:, 1], other[:, 2], color="tab:blue", linewidth=2, label=labels[1])
     extent = [tool] + ([other] if other is not None else [])

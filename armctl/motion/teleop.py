@@ -29,8 +29,7 @@ if TYPE_CHECKING:
     from armctl.motion.controller import Controller
     from armctl.motion.trajectory import Trajectory
 
-__all__ = ["Action", "Binding", "Frame", "KEYMAP", "STEP_LADDER", "DEFAULT_STEP", "SETTLE_TIMEOUT", "Status",
-           "Teleop"]
+__all__ = ["Action", "Binding", "Frame", "KEYMAP", "STEP_LADDER", "DEFAULT_STEP", "SETTLE_TIMEOUT", "Status", "Teleop"]
 
 
 class Action(Enum):
@@ -61,24 +60,55 @@ AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 # Top row +, home row −, column by column: w/s x, r/f z, u/j roll, i/k pitch, o/l yaw; a/d y (a = +y, to the left
 # of +x). Arrow keys and page up/down alias x, y and z.
 KEYMAP: dict[str, Binding] = {
-    **{key: Binding(Action.STEP, axis, sign) for key, axis, sign in (
-        ("w", 0, 1), ("s", 0, -1), ("a", 1, 1), ("d", 1, -1), ("r", 2, 1), ("f", 2, -1),
-        ("u", 3, 1), ("j", 3, -1), ("i", 4, 1), ("k", 4, -1), ("o", 5, 1), ("l", 5, -1),
-        ("up", 0, 1), ("down", 0, -1), ("left", 1, 1), ("right", 1, -1), ("pageup", 2, 1), ("pagedown", 2, -1))},
-    "+": Binding(Action.STEP_UP), "=": Binding(Action.STEP_UP),
-    "-": Binding(Action.STEP_DOWN), "_": Binding(Action.STEP_DOWN),
+    **{
+        key: Binding(Action.STEP, axis, sign)
+        for key, axis, sign in (
+            ("w", 0, 1),
+            ("s", 0, -1),
+            ("a", 1, 1),
+            ("d", 1, -1),
+            ("r", 2, 1),
+            ("f", 2, -1),
+            ("u", 3, 1),
+            ("j", 3, -1),
+            ("i", 4, 1),
+            ("k", 4, -1),
+            ("o", 5, 1),
+            ("l", 5, -1),
+            ("up", 0, 1),
+            ("down", 0, -1),
+            ("left", 1, 1),
+            ("right", 1, -1),
+            ("pageup", 2, 1),
+            ("pagedown", 2, -1),
+        )
+    },
+    "+": Binding(Action.STEP_UP),
+    "=": Binding(Action.STEP_UP),
+    "-": Binding(Action.STEP_DOWN),
+    "_": Binding(Action.STEP_DOWN),
     "t": Binding(Action.FRAME),
-    "v": Binding(Action.GRIPPER_OPEN), "c": Binding(Action.GRIPPER_CLOSE),
+    "v": Binding(Action.GRIPPER_OPEN),
+    "c": Binding(Action.GRIPPER_CLOSE),
     "h": Binding(Action.HOME),
     "space": Binding(Action.STOP),
-    "q": Binding(Action.QUIT), "ctrl-c": Binding(Action.QUIT),
+    "q": Binding(Action.QUIT),
+    "ctrl-c": Binding(Action.QUIT),
 }
-HELP = ("w/s ±x  a/d ±y  r/f ±z  u/j ±roll  i/k ±pitch  o/l ±yaw  arrows, PgUp/PgDn: xyz",
-        "t frame  -/+ step  v/c gripper open/close  h home  space stop  q quit")
+HELP = (
+    "w/s ±x  a/d ±y  r/f ±z  u/j ±roll  i/k ±pitch  o/l ±yaw  arrows, PgUp/PgDn: xyz",
+    "t frame  -/+ step  v/c gripper open/close  h home  space stop  q quit",
+)
 
 # (translation mm, rotation deg) per step-size level, smallest first
-STEP_LADDER: tuple[tuple[float, float], ...] = ((1.0, 0.5), (2.0, 1.0), (5.0, 2.0), (10.0, 5.0), (20.0, 10.0),
-                                                 (50.0, 15.0))
+STEP_LADDER: tuple[tuple[float, float], ...] = (
+    (1.0, 0.5),
+    (2.0, 1.0),
+    (5.0, 2.0),
+    (10.0, 5.0),
+    (20.0, 10.0),
+    (50.0, 15.0),
+)
 DEFAULT_STEP = 3  # 10 mm / 5 deg
 SETTLE_TIMEOUT = 1.0  # s: a finished motion holds its last sample this long at most, waiting for the arm to settle
 # the last goal stands in for the measured pose as the next step's start when the arm is this close to it (m,
@@ -115,8 +145,9 @@ class _Motion:
 class Teleop:
     """Keyboard teleoperation of the arm behind ``controller``; start at step level ``step`` of ``ladder``."""
 
-    def __init__(self, controller: Controller, *, ladder: tuple[tuple[float, float], ...] = STEP_LADDER,
-                 step: int = DEFAULT_STEP) -> None:
+    def __init__(
+        self, controller: Controller, *, ladder: tuple[tuple[float, float], ...] = STEP_LADDER, step: int = DEFAULT_STEP
+    ) -> None:
         if not ladder or not 0 <= step < len(ladder):
             raise ValueError(f"step level must index the ladder (0..{len(ladder) - 1}), got {step}")
         self.controller = controller
@@ -151,11 +182,17 @@ class Teleop:
         T = self.arm.fk(q)
         gripper = self.controller.backend.read_gripper()
         mm, deg = self.ladder[self.level]
-        return Status(tuple(float(v) * 1000.0 for v in T[:3, 3]),
-                      tuple(math.degrees(float(v)) for v in rpy_from_matrix(T[:3, :3])),
-                      tuple((name, math.degrees(float(v))) for name, v in zip(self.arm.joint_names, q)),
-                      None if gripper is None else math.degrees(gripper), self.frame, mm, deg,
-                      None if self._motion is None else self._motion.label, self.message)
+        return Status(
+            tuple(float(v) * 1000.0 for v in T[:3, 3]),
+            tuple(math.degrees(float(v)) for v in rpy_from_matrix(T[:3, :3])),
+            tuple((name, math.degrees(float(v))) for name, v in zip(self.arm.joint_names, q)),
+            None if gripper is None else math.degrees(gripper),
+            self.frame,
+            mm,
+            deg,
+            None if self._motion is None else self._motion.label,
+            self.message,
+        )
 
     # ------------------------------------------------------------------------------------------- keys
 
@@ -197,9 +234,11 @@ class Teleop:
         return f"{mm:g} mm / {deg:g} deg"
 
     def _step(self, axis: int, sign: int) -> None:
-        label = (f"{'+' if sign > 0 else '-'}{AXES[axis]} "
-                 + (f"{self.ladder[self.level][0]:g} mm" if axis < 3 else f"{self.ladder[self.level][1]:g} deg")
-                 + f" ({self.frame.value})")
+        label = (
+            f"{'+' if sign > 0 else '-'}{AXES[axis]} "
+            + (f"{self.ladder[self.level][0]:g} mm" if axis < 3 else f"{self.ladder[self.level][1]:g} deg")
+            + f" ({self.frame.value})"
+        )
         if self._motion is not None:
             self.message = f"{label} ignored: busy with {self._motion.label} (space stops)"
             return

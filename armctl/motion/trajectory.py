@@ -31,14 +31,25 @@ from typing import IO, TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armctl._version import __version__
 from armctl.errors import TrajectoryError
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Trajectory", "TrajectoryWriter", "read_trajectory", "write_trajectory", "check_limits", "retime",
-           "limit_usage",
-           "retime_factor", "write_trajectory_atomic", "ACCEL_WINDOW", "LIMIT_TOLERANCE"]
+__all__ = [
+    "Trajectory",
+    "TrajectoryWriter",
+    "read_trajectory",
+    "write_trajectory",
+    "check_limits",
+    "retime",
+    "limit_usage",
+    "retime_factor",
+    "write_trajectory_atomic",
+    "ACCEL_WINDOW",
+    "LIMIT_TOLERANCE",
+]
 
 # A recorded sample this far (rad) beyond a limit — about 3 encoder ticks, a servo or the twin pressing on its
 # limit — is clamped to the limit; farther is refused.
@@ -126,22 +137,24 @@ class TrajectoryWriter:
     every sample taken. Use as a context manager."""
 
     def __init__(self, path: str | Path, arm: Arm, *, rate_hz: float | None = None, with_gripper: bool = False) -> None:
-        from armctl import __version__
 
         self.path = Path(path)
         self.arm = arm
         self.with_gripper = with_gripper and arm.gripper is not None
         self.count = 0
         try:
-            self._file: IO[str] = open(self.path, "w", encoding="utf-8", newline="\n")
+            self._file: IO[str] = open(self.path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 (open while recording; close() ends it)
         except OSError as exc:
             raise TrajectoryError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
         header = [_MAGIC, f"arm: {arm.name}", f"joints: {', '.join(arm.joint_names)}"]
         if self.with_gripper:
             header.append(f"gripper: {arm.gripper.name}")  # type: ignore[union-attr]
-        header += ["units: rad, s", f"rate_hz: {rate_hz:g}" if rate_hz else "rate_hz: variable",
-                   f"armctl_version: {__version__}",
-                   f"created: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}"]
+        header += [
+            "units: rad, s",
+            f"rate_hz: {rate_hz:g}" if rate_hz else "rate_hz: variable",
+            f"armctl_version: {__version__}",
+            f"created: {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}",
+        ]
         columns = ["t", *arm.joint_names] + ([arm.gripper.name] if self.with_gripper else [])  # type: ignore[union-attr]
         self._file.write("".join(f"# {line}\n" for line in header) + ",".join(columns) + "\n")
         self._file.flush()
@@ -266,8 +279,11 @@ def read_trajectory(path: str | Path, arm: Arm) -> Trajectory:
     gripper_name = arm.gripper.name if arm.gripper is not None else None
     with_gripper = len(columns) == len(expected) + 1 and gripper_name is not None and columns[-1] == gripper_name
     if columns[: len(expected)] != expected or len(columns) not in (len(expected), len(expected) + with_gripper):
-        raise error(header_line, f"columns are {','.join(columns)!r}; expected {','.join(expected)!r}"
-                                 + (f" (optionally ,{gripper_name})" if gripper_name else ""))
+        raise error(
+            header_line,
+            f"columns are {','.join(columns)!r}; expected {','.join(expected)!r}"
+            + (f" (optionally ,{gripper_name})" if gripper_name else ""),
+        )
     width = len(columns)
     rows: list[list[float]] = []
     line_numbers: list[int] = []
@@ -304,8 +320,12 @@ def read_trajectory(path: str | Path, arm: Arm) -> Trajectory:
     if np.any(below | above):
         i, j = map(int, np.argwhere(below | above)[0])
         limit = arm.lower[j] if below[i, j] else arm.upper[j]
-        raise error(line_numbers[i], f"{arm.joint_names[j]} = {math.degrees(q[i, j]):.2f} deg is beyond its "
-                                     f"{'lower' if below[i, j] else 'upper'} limit {math.degrees(limit):.2f} deg", j + 2)
+        raise error(
+            line_numbers[i],
+            f"{arm.joint_names[j]} = {math.degrees(q[i, j]):.2f} deg is beyond its "
+            f"{'lower' if below[i, j] else 'upper'} limit {math.degrees(limit):.2f} deg",
+            j + 2,
+        )
     q = np.clip(q, arm.lower, arm.upper)
     gripper = None
     if with_gripper:
@@ -315,8 +335,12 @@ def read_trajectory(path: str | Path, arm: Arm) -> Trajectory:
         bad = (gripper < g.lower - LIMIT_TOLERANCE) | (gripper > g.upper + LIMIT_TOLERANCE)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
-            raise error(line_numbers[i], f"gripper = {math.degrees(gripper[i]):.2f} deg is outside "
-                                         f"[{math.degrees(g.lower):.2f}, {math.degrees(g.upper):.2f}] deg", width)
+            raise error(
+                line_numbers[i],
+                f"gripper = {math.degrees(gripper[i]):.2f} deg is outside "
+                f"[{math.degrees(g.lower):.2f}, {math.degrees(g.upper):.2f}] deg",
+                width,
+            )
         gripper = np.clip(gripper, g.lower, g.upper)
     return Trajectory(t, q, gripper)
 
@@ -331,12 +355,16 @@ def check_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajectory"
     a = np.abs(trajectory.accelerations()) * speed**2 / arm.max_acceleration
     if v.size and v.max() >= (a.max() if a.size else 0.0) ** 0.5:
         i, j = np.unravel_index(int(np.argmax(v)), v.shape)
-        what = f"{arm.joint_names[j]} moves at {math.degrees(v[i, j] * arm.max_velocity[j]):.1f} deg/s " \
-               f"(limit {math.degrees(arm.max_velocity[j]):.1f}) at t = {trajectory.t[i]:.3f} s"
+        what = (
+            f"{arm.joint_names[j]} moves at {math.degrees(v[i, j] * arm.max_velocity[j]):.1f} deg/s "
+            f"(limit {math.degrees(arm.max_velocity[j]):.1f}) at t = {trajectory.t[i]:.3f} s"
+        )
     else:
         i, j = np.unravel_index(int(np.argmax(a)), a.shape)
-        what = f"{arm.joint_names[j]} accelerates at {math.degrees(a[i, j] * arm.max_acceleration[j]):.0f} deg/s² " \
-               f"(limit {math.degrees(arm.max_acceleration[j]):.0f})"
+        what = (
+            f"{arm.joint_names[j]} accelerates at {math.degrees(a[i, j] * arm.max_acceleration[j]):.0f} deg/s² "
+            f"(limit {math.degrees(arm.max_acceleration[j]):.0f})"
+        )
     raise TrajectoryError(f"{source}: too fast: {what}; --retime would slow it {factor:.2f}×")
 
 

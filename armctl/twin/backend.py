@@ -31,12 +31,12 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.errors import BackendError
-from armctl.motion.gate import GatedCommand
-from armctl.twin.mjcf import load_model
-from armctl.twin.feedforward import GoalRate, motion_torque
 from armctl.dynamics.bodies import finger_opening
+from armctl.errors import BackendError
 from armctl.motion.backend import Backend
+from armctl.motion.gate import GatedCommand
+from armctl.twin.feedforward import GoalRate, motion_torque
+from armctl.twin.mjcf import load_model
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -59,8 +59,15 @@ class MujocoBackend(Backend):
     """Simulated arm. ``timestep`` s of physics per step; ``realtime`` paces :meth:`wait` to the wall clock;
     ``torque`` is the torque state after :meth:`connect`; ``servo_loop`` as in :class:`ServoLoop`."""
 
-    def __init__(self, arm: Arm, *, timestep: float = 0.002, realtime: bool = False, torque: bool = True,
-                 servo_loop: ServoLoop | str = ServoLoop.TUNED) -> None:
+    def __init__(
+        self,
+        arm: Arm,
+        *,
+        timestep: float = 0.002,
+        realtime: bool = False,
+        torque: bool = True,
+        servo_loop: ServoLoop | str = ServoLoop.TUNED,
+    ) -> None:
         if not timestep > 0:
             raise ValueError(f"timestep must be positive, got {timestep} s")
         self.arm = arm
@@ -165,8 +172,7 @@ class MujocoBackend(Backend):
         velocity, acceleration, period = self._rate.update(q, command.t)
         damping = self._emf_damping[: self.arm.n] + self._friction  # joint actuators come first
         data.ctrl[self._cadr + VEL] = velocity
-        data.ctrl[self._cadr + FF] = motion_torque(model, data, self._dadr, velocity, acceleration, damping,
-                                                   self._mass)
+        data.ctrl[self._cadr + FF] = motion_torque(model, data, self._dadr, velocity, acceleration, damping, self._mass)
         if period > 0:  # first-order hold: the goal ramps from where it is to q over one period (see wait)
             self._ramp = (data.ctrl[self._cadr + POS].copy(), q, data.time, period)
         else:
@@ -258,8 +264,10 @@ class MujocoBackend(Backend):
         q = np.clip(np.asarray(q_target, dtype=float), self.arm.lower, self.arm.upper)
         if q.shape != (self.arm.n,):
             raise ValueError(f"q_target must have shape ({self.arm.n},), got {q.shape}")
-        k = np.broadcast_to(HAND_STIFFNESS_FACTOR * self._kp[: self.arm.n] if stiffness is None
-                            else np.asarray(stiffness, dtype=float), (self.arm.n,))
+        k = np.broadcast_to(
+            HAND_STIFFNESS_FACTOR * self._kp[: self.arm.n] if stiffness is None else np.asarray(stiffness, dtype=float),
+            (self.arm.n,),
+        )
         mujoco.mj_fullM(model, data, self._mass)
         inertia = np.diag(self._mass)[self._dadr]
         model.jnt_stiffness[self._jnt] = k

@@ -40,10 +40,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.dynamixel.servo_map import Channel, Role, ServoMap
-from armctl.twin.mjcf import TIMESTEP, load_model
-from armctl.twin.feedforward import GoalRate, motion_torque
 from armctl.dynamics.bodies import finger_opening
+from armctl.dynamixel.servo_map import Channel, Role, ServoMap
+from armctl.twin.feedforward import GoalRate, motion_torque
+from armctl.twin.mjcf import TIMESTEP, load_model
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -61,8 +61,16 @@ class TwinPhysics:
     """The twin of ``arm`` as a physics hook; see the module docstring. ``q0`` (n,) rad and ``gripper`` (rad) are
     the power-up pose; ``timestep`` s the physics step."""
 
-    def __init__(self, arm: Arm, *, q0: ArrayLike | None = None, gripper: float | None = None,
-                 timestep: float = TIMESTEP, max_chunk: int = 50, max_lag: float = 0.5) -> None:
+    def __init__(
+        self,
+        arm: Arm,
+        *,
+        q0: ArrayLike | None = None,
+        gripper: float | None = None,
+        timestep: float = TIMESTEP,
+        max_chunk: int = 50,
+        max_lag: float = 0.5,
+    ) -> None:
         import mujoco
 
         self._mj = mujoco
@@ -115,8 +123,9 @@ class TwinPhysics:
         self._rate = {i: GoalRate(SAME_GOAL) for i in range(arm.n)}
         # index -> (last arrival, its stream time, mean period, periods seen)
         self._clock: dict[int, tuple[float, float, float, int]] = {}
-        self._fdamp = {i: float(self._damping[self._adr[i][0]] + model.dof_damping[self._adr[i][2]])
-                       for i in range(arm.n)}
+        self._fdamp = {
+            i: float(self._damping[self._adr[i][0]] + model.dof_damping[self._adr[i][2]]) for i in range(arm.n)
+        }
         self._mass = np.zeros((model.nv, model.nv))
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -261,8 +270,9 @@ class TwinPhysics:
         bit = 1 << actuator
         was_on = not model.opt.disableactuator & bit
         ctrl = self._ctrl[actuator]
-        driven = (index < self.arm.n and self._inputs[actuator] >= 3
-                  and any(self._ffon[i] for i in servos if self._on[i]))
+        driven = (
+            index < self.arm.n and self._inputs[actuator] >= 3 and any(self._ffon[i] for i in servos if self._on[i])
+        )
         if active:
             goal = math.fsum(active) / len(active)
             if not was_on:
@@ -270,7 +280,7 @@ class TwinPhysics:
                 model.actuator_damping[actuator] = self._damping[actuator]
             if driven != (index in self._drive) or not was_on:
                 self._drive.pop(index, None)
-                data.ctrl[ctrl + 1:ctrl + self._inputs[actuator]] = 0.0
+                data.ctrl[ctrl + 1 : ctrl + self._inputs[actuator]] = 0.0
                 if driven:
                     self._rate[index].reset()
                     self._clock.pop(index, None)
@@ -287,7 +297,7 @@ class TwinPhysics:
             model.opt.disableactuator |= bit
             model.actuator_damping[actuator] = 0.0  # open windings: no back-EMF braking
             self._drive.pop(index, None)
-            data.ctrl[ctrl + 1:ctrl + self._inputs[actuator]] = 0.0
+            data.ctrl[ctrl + 1 : ctrl + self._inputs[actuator]] = 0.0
 
     def _new_goal(self, index: int, goal: float) -> None:
         """A goal for feed-forward joint ``index``: ramp to it from the present desired position over the time
@@ -338,8 +348,7 @@ class TwinPhysics:
             else:
                 data.ctrl[ctrl + POS] = goal
             velocity[k], acceleration[k] = v, a
-        torque = motion_torque(model, data, dofs, velocity, acceleration,
-                               [self._fdamp[i] for i in indices], self._mass)
+        torque = motion_torque(model, data, dofs, velocity, acceleration, [self._fdamp[i] for i in indices], self._mass)
         torque += data.qfrc_bias[dofs]  # gravity and the velocity-dependent bias of the present state
         for k, index in enumerate(indices):
             ctrl = self._ctrl[self._adr[index][0]]

@@ -48,8 +48,15 @@ class GoalRate:
         return velocity, acceleration, period
 
 
-def motion_torque(model: Any, data: Any, dofs: ArrayLike, velocity: ArrayLike, acceleration: ArrayLike,
-                  damping: ArrayLike, mass: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+def motion_torque(
+    model: Any,
+    data: Any,
+    dofs: ArrayLike,
+    velocity: ArrayLike,
+    acceleration: ArrayLike,
+    damping: ArrayLike,
+    mass: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """Torque (N·m) at ``dofs`` for the desired ``velocity``/``acceleration`` there: ``damping`` (N·m·s/rad, per
     dof) × velocity + (mass matrix at the present pose × acceleration) at those dofs. ``mass`` is an optional
     (nv, nv) scratch buffer. Gravity is not included (the caller adds its own compensation)."""

@@ -78,8 +78,17 @@ def test_format_report_lists_every_arm_and_row(report_without_peer: dict) -> Non
     assert "peer: none" in text
     for name in ("wx250s", "open_manipulator_x"):
         assert name in text
-    for label in ("FK single, median", "FK batch", "IK success", "IK median", "IK p90", "IK mean iterations",
-                  "IK batch", "jog median iterations", "jog median"):
+    for label in (
+        "FK single, median",
+        "FK batch",
+        "IK success",
+        "IK median",
+        "IK p90",
+        "IK mean iterations",
+        "IK batch",
+        "jog median iterations",
+        "jog median",
+    ):
         assert label in text
     assert "DHRobot.fkine (µs" not in text  # a peer-only row is left out when there is no peer
     header = next(line for line in text.splitlines() if line.strip().startswith("metric"))

@@ -16,14 +16,14 @@ import pytest
 
 pytest.importorskip("dynamixel_sdk")
 
-import armctl  # noqa: E402
-from armctl.dynamixel.backend import DynamixelBackend  # noqa: E402
-from armctl.motion.gate import SafetyGate  # noqa: E402
-from armctl.dynamixel.protocol2 import HardwareError  # noqa: E402
-from armctl.dynamixel.virtual_bus import VirtualBus  # noqa: E402
-
-from tests.conftest import ROOT, load  # noqa: E402
-from tests.cli.test_cli import armctl as run, assert_clean_error, command_line  # noqa: E402
+import armctl
+from armctl.dynamixel.backend import DynamixelBackend
+from armctl.dynamixel.protocol2 import HardwareError
+from armctl.dynamixel.virtual_bus import VirtualBus
+from armctl.motion.gate import SafetyGate
+from tests.cli.test_cli import armctl as run
+from tests.cli.test_cli import assert_clean_error, command_line
+from tests.conftest import ROOT, load
 
 OMX = str(ROOT / "hardware_configs" / "open_manipulator_x.toml")
 
@@ -43,8 +43,9 @@ def sim_bus():
     started = []
 
     def factory(*args: str):
-        process = subprocess.Popen([*command_line(), "sim-bus", *args], stdout=subprocess.PIPE,
-                                   stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        process = subprocess.Popen(
+            [*command_line(), "sim-bus", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+        )
         started.append(process)
         port = _readline(process.stdout)
         assert port.startswith("/dev/"), (port, process.stderr.read() if process.poll() is not None else "")
@@ -122,8 +123,9 @@ def test_reboot_clears_a_latched_hardware_error(omx_bus):
 
 def test_reboot_refuses_a_servo_holding_the_arm_without_force(omx_bus):
     omx_bus.servo(14).write("Torque Enable", 1)
-    assert_clean_error(run("reboot", OMX, "--port", omx_bus.port, "--id", "14"), 1, "servo 14 (joint4)",
-                       "torque on", "--force")
+    assert_clean_error(
+        run("reboot", OMX, "--port", omx_bus.port, "--id", "14"), 1, "servo 14 (joint4)", "torque on", "--force"
+    )
     assert omx_bus.servo(14).read("Torque Enable") == 1
     result = run("reboot", OMX, "--port", omx_bus.port, "--id", "14", "--force")
     assert result.returncode == 0 and omx_bus.servo(14).read("Torque Enable") == 0
@@ -163,8 +165,11 @@ def test_bus_benchmark_reports_the_wire_arithmetic_and_armctl_share():
     assert wire_bytes(6) == 154  # 44 (Sync Write) + 20 (Sync Read) + 6 × 15 (status packets)
     assert reference_arm().n == 6
     report = benchmark_bus(load("open_manipulator_x"), cycles=150, warmup=20)
-    assert report["servos"] == 5 and report["wire_bytes"] == wire_bytes(5) and report["wire_ms"] == pytest.approx(
-        wire_bytes(5) * 10 / 1e6 * 1e3)
+    assert (
+        report["servos"] == 5
+        and report["wire_bytes"] == wire_bytes(5)
+        and report["wire_ms"] == pytest.approx(wire_bytes(5) * 10 / 1e6 * 1e3)
+    )
     assert report["cycle_ms"] > 0 and report["sdk_cycle_ms"] > 0 and report["rate_hz"] > 50
     assert report["software_pct"] < 10.0, report  # armctl's own work: well under a tenth of the wire time
     assert report["sdk_failures"] == 0

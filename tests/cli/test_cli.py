@@ -76,8 +76,7 @@ def test_ik_position_only_on_a_four_joint_arm() -> None:
     result = armctl("ik", OMX, "--xyz", "0.2", "0.05", "0.15", "--json")
     data = json.loads(result.stdout)
     assert result.returncode == 0 and data["success"]
-    assert load("open_manipulator_x").fk(np.radians(data["q_deg"]))[:3, 3] == pytest.approx([0.2, 0.05, 0.15],
-                                                                                            abs=1e-5)
+    assert load("open_manipulator_x").fk(np.radians(data["q_deg"]))[:3, 3] == pytest.approx([0.2, 0.05, 0.15], abs=1e-5)
 
 
 def test_unreachable_ik_exits_1_with_the_reason() -> None:

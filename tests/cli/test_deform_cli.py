@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 
 import armctl
-from armctl.motion import planning
 from armctl.cli import build_parser
 from armctl.deform import HierarchicalFFD, Lattice, MovingLattice, deform_poses
 from armctl.edit.deformation_file import GridFile, LatticeFile, load_deformation, parse_deformation
 from armctl.errors import ConfigError
+from armctl.motion import planning
 from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
-
+from tests.cli.test_cli import armctl as run
+from tests.cli.test_cli import assert_clean_error
 from tests.conftest import ROOT, load
-from tests.cli.test_cli import armctl as run, assert_clean_error
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 START = {"wx250s": [20, -10, 15, 10, 20, 5], "open_manipulator_x": [10, -10, 10, 20]}
@@ -41,12 +41,19 @@ def planned(name: str, path: Path, speed: float = 0.5) -> tuple[armctl.Arm, Traj
     return arm, read_trajectory(path, arm)
 
 
-def lattice_toml(origin: np.ndarray, size: np.ndarray, divisions: tuple[int, int, int] = (2, 2, 2),
-                 moves: dict[tuple[int, int, int], np.ndarray] | None = None, s: list[float] | None = None) -> str:
+def lattice_toml(
+    origin: np.ndarray,
+    size: np.ndarray,
+    divisions: tuple[int, int, int] = (2, 2, 2),
+    moves: dict[tuple[int, int, int], np.ndarray] | None = None,
+    s: list[float] | None = None,
+) -> str:
     """A [lattice] file: an axis-aligned box from ``origin`` of edge lengths ``size`` (m)."""
     S = s if s is not None else [float(size[0]), 0.0, 0.0]
-    text = (f"[lattice]\norigin = {list(map(float, origin))}\ns = {S}\nt = [0.0, {float(size[1])}, 0.0]\n"
-            f"u = [0.0, 0.0, {float(size[2])}]\ndivisions = {list(divisions)}\n")
+    text = (
+        f"[lattice]\norigin = {list(map(float, origin))}\ns = {S}\nt = [0.0, {float(size[1])}, 0.0]\n"
+        f"u = [0.0, 0.0, {float(size[2])}]\ndivisions = {list(divisions)}\n"
+    )
     for index, by in (moves or {}).items():
         text += f"[[lattice.move]]\nindex = {list(index)}\nby = {list(map(float, by))}\n"
     return text
@@ -64,8 +71,23 @@ def test_warp_writes_a_trajectory_whose_json_matches_its_fk(tmp_path: Path) -> N
     src, out = tmp_path / "a.csv", tmp_path / "w.csv"
     arm, traj = planned("wx250s", src)
     i = len(traj) // 2
-    result = run("warp", config("wx250s"), str(src), "--sample", str(i), "--by", "0", "10", "15", "--neighbours",
-                 "30", "--retime", "-o", str(out), "--json")
+    result = run(
+        "warp",
+        config("wx250s"),
+        str(src),
+        "--sample",
+        str(i),
+        "--by",
+        "0",
+        "10",
+        "15",
+        "--neighbours",
+        "30",
+        "--retime",
+        "-o",
+        str(out),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     warped = read_trajectory(out, arm)
@@ -78,8 +100,23 @@ def test_warp_writes_a_trajectory_whose_json_matches_its_fk(tmp_path: Path) -> N
     assert data["max_residual_m"] < 1e-6 and data["max_rotation_residual_deg"] < 1e-4
     assert data["retime_factor"] >= 1.0 and data["duration_s"] == pytest.approx(warped.duration, abs=1e-5)
     # --at picks the nearest sample: the same edit
-    again = run("warp", config("wx250s"), str(src), "--at", str(traj.t[i] + 0.004), "--by", "0", "10", "15",
-                "--neighbours", "30", "--retime", "-o", str(tmp_path / "w2.csv"), "--json")
+    again = run(
+        "warp",
+        config("wx250s"),
+        str(src),
+        "--at",
+        str(traj.t[i] + 0.004),
+        "--by",
+        "0",
+        "10",
+        "15",
+        "--neighbours",
+        "30",
+        "--retime",
+        "-o",
+        str(tmp_path / "w2.csv"),
+        "--json",
+    )
     assert json.loads(again.stdout)["sample"] == i
 
 
@@ -89,14 +126,16 @@ def test_deform_with_a_lattice_file_moves_the_path_inside_it(tmp_path: Path) -> 
     before = arm.fk(traj.q)[:, :3, 3]
     origin, size = box_around(before)
     lat.write_text(lattice_toml(origin, size, moves={(1, 1, 1): np.array([0.0, 0.0, 0.02])}))
-    result = run("deform", config("open_manipulator_x"), str(src), "--lattice", str(lat), "-o", str(out),
-                 "--retime")
+    result = run("deform", config("open_manipulator_x"), str(src), "--lattice", str(lat), "-o", str(out), "--retime")
     assert result.returncode == 0, result.stderr
     assert "largest change:" in result.stdout and f"wrote {len(traj)} samples" in result.stdout
     assert "position only" in result.stdout  # a 4-joint arm: orientation is not imposed
     after = arm.fk(read_trajectory(out, arm).q)[:, :3, 3]
-    expected = Lattice(origin, (size[0], 0, 0), (0, size[1], 0), (0, 0, size[2]), (2, 2, 2)).moved(
-        (1, 1, 1), (0.0, 0.0, 0.02)).apply(before)
+    expected = (
+        Lattice(origin, (size[0], 0, 0), (0, size[1], 0), (0, 0, size[2]), (2, 2, 2))
+        .moved((1, 1, 1), (0.0, 0.0, 0.02))
+        .apply(before)
+    )
     assert np.abs(after - expected).max() < 1e-6
     reported = float(result.stdout.split("largest change: ")[1].split(" mm")[0])
     assert reported == pytest.approx(np.linalg.norm(after - before, axis=1).max() * 1000, abs=0.01)
@@ -114,8 +153,23 @@ def test_taper_and_twist_of_no_effect_give_the_path_back(tmp_path: Path) -> None
 
 
 def test_deformation_steps_keep_their_command_line_order() -> None:
-    args = build_parser().parse_args(["deform", "C", "T", "--lattice", "a.toml", "--taper", "2", "--twist", "30",
-                                      "--lattice", "b.toml", "-o", "out.csv"])
+    args = build_parser().parse_args(
+        [
+            "deform",
+            "C",
+            "T",
+            "--lattice",
+            "a.toml",
+            "--taper",
+            "2",
+            "--twist",
+            "30",
+            "--lattice",
+            "b.toml",
+            "-o",
+            "out.csv",
+        ]
+    )
     assert args.steps == [("lattice", "a.toml"), ("taper", 2.0), ("twist", 30.0), ("lattice", "b.toml")]
 
 
@@ -125,10 +179,12 @@ def test_deformation_steps_keep_their_command_line_order() -> None:
 def test_an_unreachable_warp_exits_1_and_writes_nothing(tmp_path: Path) -> None:
     src, out, existing = tmp_path / "a.csv", tmp_path / "w.csv", tmp_path / "old.csv"
     _, traj = planned("wx250s", src)
-    result = run("warp", config("wx250s"), str(src), "--sample", "80", "--by", "800", "0", "0", "--retime",
-                 "-o", str(out))
-    assert_clean_error(result, 1, "cannot follow the edited path", f"of {len(traj)} samples", "not reachable",
-                       "mm", "more")
+    result = run(
+        "warp", config("wx250s"), str(src), "--sample", "80", "--by", "800", "0", "0", "--retime", "-o", str(out)
+    )
+    assert_clean_error(
+        result, 1, "cannot follow the edited path", f"of {len(traj)} samples", "not reachable", "mm", "more"
+    )
     assert not out.exists()
     existing.write_text("keep me\n")
     result = run("warp", config("wx250s"), str(src), "--sample", "80", "--by", "800", "0", "0", "-o", str(existing))
@@ -156,15 +212,32 @@ def test_a_bad_lattice_file_exits_2_naming_file_and_key(tmp_path: Path, kind: st
 def test_a_bad_trajectory_file_exits_2(tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("t,nope\n0,1\n")
-    for command in (["warp", config("wx250s"), str(bad), "--sample", "0", "--by", "0", "0", "1"],
-                    ["deform", config("wx250s"), str(bad), "--taper", "0.9"]):
+    for command in (
+        ["warp", config("wx250s"), str(bad), "--sample", "0", "--by", "0", "0", "1"],
+        ["deform", config("wx250s"), str(bad), "--taper", "0.9"],
+    ):
         result = run(*command, "-o", str(tmp_path / "o.csv"))
         assert_clean_error(result, 2, "bad.csv")
     assert not (tmp_path / "o.csv").exists()
     src = tmp_path / "a.csv"
     planned("wx250s", src)
-    assert_clean_error(run("warp", config("wx250s"), str(src), "--sample", "100000", "--by", "0", "0", "1", "-o",
-                           str(tmp_path / "o.csv")), 2, "--sample")
+    assert_clean_error(
+        run(
+            "warp",
+            config("wx250s"),
+            str(src),
+            "--sample",
+            "100000",
+            "--by",
+            "0",
+            "0",
+            "1",
+            "-o",
+            str(tmp_path / "o.csv"),
+        ),
+        2,
+        "--sample",
+    )
 
 
 def test_plot_draws_the_original_the_warped_path_and_the_lattice(tmp_path: Path) -> None:
@@ -173,10 +246,25 @@ def test_plot_draws_the_original_the_warped_path_and_the_lattice(tmp_path: Path)
     arm, traj = planned("open_manipulator_x", src)
     origin, size = box_around(arm.fk(traj.q)[:, :3, 3])
     lat.write_text(lattice_toml(origin, size, moves={(1, 1, 1): np.array([0.0, 0.0, 0.02])}))
-    assert run("deform", config("open_manipulator_x"), str(src), "--lattice", str(lat), "--retime", "-o",
-               str(out)).returncode == 0
-    result = run("plot", config("open_manipulator_x"), str(src), "--compare", str(out), "--lattice", str(lat),
-                 "--lattice", str(DATA / "grid_example.toml"), "-o", str(png))
+    assert (
+        run(
+            "deform", config("open_manipulator_x"), str(src), "--lattice", str(lat), "--retime", "-o", str(out)
+        ).returncode
+        == 0
+    )
+    result = run(
+        "plot",
+        config("open_manipulator_x"),
+        str(src),
+        "--compare",
+        str(out),
+        "--lattice",
+        str(lat),
+        "--lattice",
+        str(DATA / "grid_example.toml"),
+        "-o",
+        str(png),
+    )
     assert result.returncode == 0, result.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
@@ -204,17 +292,28 @@ def test_the_example_lattice_file_builds_the_hierarchy_and_its_motion() -> None:
     moved = spec(poses, times, "keep")[:, :3, 3]
     offsets = np.outer(times - 5.0, [0.0, 0.01, 0.0])
     hierarchy = HierarchicalFFD(parent, (child,))
-    expected = np.stack([hierarchy.apply((p - o)[None])[0] + o if rest.inside((p - o)[None])[0] else p
-                         for p, o in zip(P, offsets)])
+    expected = np.stack(
+        [hierarchy.apply((p - o)[None])[0] + o if rest.inside((p - o)[None])[0] else p for p, o in zip(P, offsets)]
+    )
     assert np.allclose(moved, expected, atol=1e-12)
     # without children a moving lattice is armctl.deform's MovingLattice.translating
-    single = parse_deformation({"lattice": {"origin": [0.1, -0.1, 0.05], "s": [0.2, 0, 0], "t": [0, 0.2, 0],
-                                            "u": [0, 0, 0.2], "divisions": [2, 2, 2],
-                                            "move": [{"index": [1, 1, 1], "by": [0, 0, 0.02]}],
-                                            "motion": {"velocity": [0.0, 0.01, 0.0]}}})
+    single = parse_deformation(
+        {
+            "lattice": {
+                "origin": [0.1, -0.1, 0.05],
+                "s": [0.2, 0, 0],
+                "t": [0, 0.2, 0],
+                "u": [0, 0, 0.2],
+                "divisions": [2, 2, 2],
+                "move": [{"index": [1, 1, 1], "by": [0, 0, 0.02]}],
+                "motion": {"velocity": [0.0, 0.01, 0.0]},
+            }
+        }
+    )
     assert isinstance(single.deformation, MovingLattice)
-    direct = deform_poses(poses, MovingLattice.translating(parent, lambda t: np.array([0.0, 0.01, 0.0]) * t),
-                          "rotate", times=times - 5.0)
+    direct = deform_poses(
+        poses, MovingLattice.translating(parent, lambda t: np.array([0.0, 0.01, 0.0]) * t), "rotate", times=times - 5.0
+    )
     assert np.allclose(single(poses, times, "rotate"), direct, atol=1e-12)
 
 
@@ -234,26 +333,35 @@ def test_the_example_grid_file_is_laid_around_the_path() -> None:
 LATTICE = {"origin": [0.1, -0.1, 0.05], "s": [0.2, 0, 0], "t": [0, 0.2, 0], "u": [0, 0, 0.2], "divisions": [2, 2, 2]}
 
 
-@pytest.mark.parametrize("change, key, words", [
-    ({"origin": None}, "lattice.origin", "missing required key"),
-    ({"s": [0.2, 0]}, "lattice.s", "3 numbers"),
-    ({"t": [0, "a", 0]}, "lattice.t[1]", "number"),
-    ({"divisions": [2, 2.5, 2]}, "lattice.divisions[1]", "integer"),
-    ({"divisions": [2, 2, 0]}, "lattice.divisions[2]", "≥ 1"),
-    ({"u": [0.2, 0, 0]}, "lattice.s, lattice.t, lattice.u", "coplanar"),
-    ({"colour": "red"}, "lattice.colour", "unknown key"),
-    ({"move": [{"index": [3, 0, 0], "by": [0, 0, 0.01]}]}, "lattice.move[0].index", "out of range"),
-    ({"move": [{"index": [1, 1, 1]}]}, "lattice.move[0]", "exactly one of by"),
-    ({"move": [{"index": [1, 1, 1], "by": [0, 0, 0.01], "to": [0, 0, 0]}]}, "lattice.move[0]", "exactly one"),
-    ({"move": [{"index": [1, 1, 1], "by": [0, 0, 0.01]}, {"index": [1, 1, 1], "to": [0, 0, 0]}]},
-     "lattice.move[1].index", "already moved by lattice.move[0]"),
-    ({"move": {"index": [1, 1, 1]}}, "lattice.move", "array of tables"),
-    ({"child": [{"cell": [2, 0, 0]}]}, "lattice.child[0].cell", "out of range"),
-    ({"child": [{"cell": [0, 0, 0], "move": [{"index": [2, 0, 0], "by": [0, 0, 0.01]}]}]},
-     "lattice.child[0].move[0].index", "out of range"),
-    ({"motion": {"velocity": [0, 0.01]}}, "lattice.motion.velocity", "3 numbers"),
-    ({"motion": {"speed": 1}}, "lattice.motion.velocity", "missing required key"),
-])
+@pytest.mark.parametrize(
+    "change, key, words",
+    [
+        ({"origin": None}, "lattice.origin", "missing required key"),
+        ({"s": [0.2, 0]}, "lattice.s", "3 numbers"),
+        ({"t": [0, "a", 0]}, "lattice.t[1]", "number"),
+        ({"divisions": [2, 2.5, 2]}, "lattice.divisions[1]", "integer"),
+        ({"divisions": [2, 2, 0]}, "lattice.divisions[2]", "≥ 1"),
+        ({"u": [0.2, 0, 0]}, "lattice.s, lattice.t, lattice.u", "coplanar"),
+        ({"colour": "red"}, "lattice.colour", "unknown key"),
+        ({"move": [{"index": [3, 0, 0], "by": [0, 0, 0.01]}]}, "lattice.move[0].index", "out of range"),
+        ({"move": [{"index": [1, 1, 1]}]}, "lattice.move[0]", "exactly one of by"),
+        ({"move": [{"index": [1, 1, 1], "by": [0, 0, 0.01], "to": [0, 0, 0]}]}, "lattice.move[0]", "exactly one"),
+        (
+            {"move": [{"index": [1, 1, 1], "by": [0, 0, 0.01]}, {"index": [1, 1, 1], "to": [0, 0, 0]}]},
+            "lattice.move[1].index",
+            "already moved by lattice.move[0]",
+        ),
+        ({"move": {"index": [1, 1, 1]}}, "lattice.move", "array of tables"),
+        ({"child": [{"cell": [2, 0, 0]}]}, "lattice.child[0].cell", "out of range"),
+        (
+            {"child": [{"cell": [0, 0, 0], "move": [{"index": [2, 0, 0], "by": [0, 0, 0.01]}]}]},
+            "lattice.child[0].move[0].index",
+            "out of range",
+        ),
+        ({"motion": {"velocity": [0, 0.01]}}, "lattice.motion.velocity", "3 numbers"),
+        ({"motion": {"speed": 1}}, "lattice.motion.velocity", "missing required key"),
+    ],
+)
 def test_every_bad_lattice_entry_is_named(change: dict, key: str, words: str) -> None:
     table = {k: v for k, v in {**LATTICE, **change}.items() if v is not None}
     with pytest.raises(ConfigError) as caught:
@@ -261,19 +369,28 @@ def test_every_bad_lattice_entry_is_named(change: dict, key: str, words: str) ->
     assert str(caught.value).startswith(f"bad.toml: {key}: ") and words in str(caught.value)
 
 
-@pytest.mark.parametrize("data, key, words", [
-    ({}, None, "a [lattice] or a [grid]"),
-    ({"latice": {}}, "latice", "unknown key"),
-    ({"lattice": LATTICE, "grid": {"divisions": [1, 1]}}, None, "found both"),
-    ({"lattice": [LATTICE]}, "lattice", "must be a table"),
-    ({"grid": {"divisions": [0, 1]}}, "grid.divisions[0]", "≥ 1"),
-    ({"grid": {"divisions": [1, 1], "margin": -0.1}}, "grid.margin", "≥ 0"),
-    ({"grid": {"divisions": [1, 1], "corners": [[0, 0, 0]] * 3}}, "grid.corners", "4 points"),
-    ({"grid": {"divisions": [1, 1], "corners": [[0, 0, 0]] * 4, "corners_by": [[0, 0, 0]] * 4}}, "grid.corners",
-     "not both"),
-    ({"grid": {"divisions": [1, 1], "move": [{"index": [2, 0], "by": [0, 0, 1]}]}}, "grid.move[0].index",
-     "out of range"),
-])
+@pytest.mark.parametrize(
+    "data, key, words",
+    [
+        ({}, None, "a [lattice] or a [grid]"),
+        ({"latice": {}}, "latice", "unknown key"),
+        ({"lattice": LATTICE, "grid": {"divisions": [1, 1]}}, None, "found both"),
+        ({"lattice": [LATTICE]}, "lattice", "must be a table"),
+        ({"grid": {"divisions": [0, 1]}}, "grid.divisions[0]", "≥ 1"),
+        ({"grid": {"divisions": [1, 1], "margin": -0.1}}, "grid.margin", "≥ 0"),
+        ({"grid": {"divisions": [1, 1], "corners": [[0, 0, 0]] * 3}}, "grid.corners", "4 points"),
+        (
+            {"grid": {"divisions": [1, 1], "corners": [[0, 0, 0]] * 4, "corners_by": [[0, 0, 0]] * 4}},
+            "grid.corners",
+            "not both",
+        ),
+        (
+            {"grid": {"divisions": [1, 1], "move": [{"index": [2, 0], "by": [0, 0, 1]}]}},
+            "grid.move[0].index",
+            "out of range",
+        ),
+    ],
+)
 def test_every_bad_file_entry_is_named(data: dict, key: str | None, words: str) -> None:
     with pytest.raises(ConfigError) as caught:
         parse_deformation(data, "bad.toml")
@@ -304,8 +421,9 @@ JOG_GOAL = {"wx250s": ["0.30", "0.10", "0.25"], "open_manipulator_x": ["0.20", "
 
 def recorded(name: str, path: Path) -> tuple[armctl.Arm, Trajectory]:
     """A straight-line jog on the twin from its home pose, recorded by ``armctl jog --record``."""
-    result = run("jog", config(name), "--to", *JOG_GOAL[name], "--path", "line", "--speed", "0.5",
-                 "--record", str(path))
+    result = run(
+        "jog", config(name), "--to", *JOG_GOAL[name], "--path", "line", "--speed", "0.5", "--record", str(path)
+    )
     assert result.returncode == 0, result.stderr
     arm = load(name)
     return arm, read_trajectory(path, arm)
@@ -317,8 +435,23 @@ def test_a_warped_path_replayed_on_the_twin_follows_the_warp(name: str, source: 
     src, warped_file, measured_file = tmp_path / "a.csv", tmp_path / "warped.csv", tmp_path / "b.csv"
     arm, traj = (recorded if source == "recorded" else planned)(name, src)
     i = len(traj) // 2
-    result = run("warp", config(name), str(src), "--sample", str(i), "--by", "0", "0", "20", "--neighbours", "30",
-                 "--retime", "-o", str(warped_file), "--json")
+    result = run(
+        "warp",
+        config(name),
+        str(src),
+        "--sample",
+        str(i),
+        "--by",
+        "0",
+        "0",
+        "20",
+        "--neighbours",
+        "30",
+        "--retime",
+        "-o",
+        str(warped_file),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     warped = read_trajectory(warped_file, arm)
     original_path = arm.fk(traj.q)[:, :3, 3]
@@ -329,8 +462,10 @@ def test_a_warped_path_replayed_on_the_twin_follows_the_warp(name: str, source: 
     ticks = json.loads(result.stdout)["ticks"]  # the replay proper; the rows before it are the approach
     measured = arm.fk(read_trajectory(measured_file, arm).q[-ticks:])[:, :3, 3]
     off_path = _polyline_distance(measured, warped_path)
-    print(f"{name}, {source}: measured tool within {off_path.max() * 1000:.3f} mm of the warped path "
-          f"({len(measured)} ticks, {warped.duration:.2f} s)")
+    print(
+        f"{name}, {source}: measured tool within {off_path.max() * 1000:.3f} mm of the warped path "
+        f"({len(measured)} ticks, {warped.duration:.2f} s)"
+    )
     assert off_path.max() < 1e-3
     # and it went all the way along it: through the warped sample and to the end
     assert np.linalg.norm(measured - warped_path[i], axis=1).min() < 1e-3

@@ -19,9 +19,9 @@ import armctl
 from armctl.motion.controller import APPROACH_SPEED
 from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
 from armctl.transforms import rpy_from_matrix
-
+from tests.cli.test_cli import armctl as run
+from tests.cli.test_cli import assert_clean_error, command_line
 from tests.conftest import CONFIG_IDS, ROOT, load
-from tests.cli.test_cli import armctl as run, assert_clean_error, command_line
 
 
 def config(name: str) -> str:
@@ -110,6 +110,7 @@ def _align(recorded: Trajectory, replayed: Trajectory, resolution: float = 0.001
 def test_align_finds_a_shift_between_ticks() -> None:
     """The comparison itself: a copy delayed by 2.1234 s (not a whole number of 10 ms ticks) aligns to within the
     search resolution (1 ms at up to 2 rad/s: 1e-3 rad), where a tick-sized grid would leave 3.4 ms of it."""
+
     def motion(t: np.ndarray) -> np.ndarray:
         return np.column_stack([np.sin(2.0 * t), np.cos(1.3 * t)])
 
@@ -124,8 +125,20 @@ def test_align_finds_a_shift_between_ticks() -> None:
 def test_record_then_replay_round_trip_on_the_twin(tmp_path: Path) -> None:
     arm = load("wx250s")
     first, second = tmp_path / "jog.csv", tmp_path / "replay.csv"
-    result = run("jog", config("wx250s"), "--to", "0.25", "0.15", "0.20", "--path", "joint", "--speed", "0.5",
-                 "--record", str(first))
+    result = run(
+        "jog",
+        config("wx250s"),
+        "--to",
+        "0.25",
+        "0.15",
+        "0.20",
+        "--path",
+        "joint",
+        "--speed",
+        "0.5",
+        "--record",
+        str(first),
+    )
     assert result.returncode == 0, result.stderr
     result = run("replay", config("wx250s"), str(first), "--record", str(second), "--json")
     assert result.returncode == 0, result.stderr
@@ -151,8 +164,12 @@ def test_replay_of_a_far_first_sample_approaches_slowly(tmp_path: Path) -> None:
 
 def test_sigint_during_record_keeps_every_sample(tmp_path: Path) -> None:
     out = tmp_path / "rec.csv"
-    proc = subprocess.Popen([*command_line(), "record", config("wx250s"), "--out", str(out), "--torque", "on",
-                             "--duration", "600"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*command_line(), "record", config("wx250s"), "--out", str(out), "--torque", "on", "--duration", "600"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and (not out.exists() or len(out.read_text().splitlines()) < 60):
         time.sleep(0.05)
@@ -171,8 +188,12 @@ def test_sigint_during_replay_stops_and_holds(tmp_path: Path) -> None:
     q = np.outer(0.3 * np.sin(2 * np.pi * t / 20.0), np.ones(arm.n)) + arm.home
     src = tmp_path / "long.csv"
     write_trajectory(src, arm, Trajectory(t, np.clip(q, arm.lower, arm.upper)), rate_hz=100)
-    proc = subprocess.Popen([*command_line(), "replay", config("wx250s"), str(src), "--realtime"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*command_line(), "replay", config("wx250s"), str(src), "--realtime"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(3.0)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from armctl.dynamixel.protocol2 import HardwareError
-from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
 from armctl.dynamixel.virtual_bus import VirtualBus
-
-from tests.conftest import ROOT, load
+from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
 from tests.cli.test_bus_cli import _readline
-from tests.cli.test_cli import armctl as run, assert_clean_error, command_line
+from tests.cli.test_cli import armctl as run
+from tests.cli.test_cli import assert_clean_error, command_line
 from tests.cli.test_jobs import _align
+from tests.conftest import ROOT, load
 
 NAME = "open_manipulator_x"
 CONFIG = str(ROOT / "hardware_configs" / f"{NAME}.toml")
@@ -30,8 +30,13 @@ CONFIG = str(ROOT / "hardware_configs" / f"{NAME}.toml")
 @pytest.fixture(scope="module")
 def twin_bus():
     """``armctl sim-bus CONFIG --physics twin`` for the whole module: one simulated arm, like hardware."""
-    process = subprocess.Popen([*command_line(), "sim-bus", CONFIG, "--physics", "twin"], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    process = subprocess.Popen(
+        [*command_line(), "sim-bus", CONFIG, "--physics", "twin"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     port = _readline(process.stdout)
     assert port.startswith("/dev/"), port
     yield port
@@ -69,8 +74,21 @@ def test_record_then_replay_round_trip_on_the_servos(twin_bus: str, tmp_path: Pa
     arm = load(NAME)
     assert on_bus(twin_bus, "jog", CONFIG, "--to", "0.20", "0.0", "0.20", "--path", "joint").returncode == 0
     first, second = tmp_path / "jog.csv", tmp_path / "replay.csv"
-    result = on_bus(twin_bus, "jog", CONFIG, "--to", "0.15", "0.12", "0.12", "--path", "joint", "--speed", "0.5",
-                    "--record", str(first))
+    result = on_bus(
+        twin_bus,
+        "jog",
+        CONFIG,
+        "--to",
+        "0.15",
+        "0.12",
+        "0.12",
+        "--path",
+        "joint",
+        "--speed",
+        "0.5",
+        "--record",
+        str(first),
+    )
     assert result.returncode == 0, result.stderr
     # the arm is now at the end of the recording: replay approaches its first sample slowly, then streams it
     result = on_bus(twin_bus, "replay", CONFIG, str(first), "--record", str(second))
@@ -83,13 +101,19 @@ def test_record_then_replay_round_trip_on_the_servos(twin_bus: str, tmp_path: Pa
 def test_a_servo_fault_during_replay_stops_the_stream(tmp_path: Path) -> None:
     arm = load(NAME)
     t = np.arange(0, 20, 0.02)
-    q = np.clip(arm.home + 0.4 * np.sin(2 * np.pi * t / 10.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]),
-                arm.lower, arm.upper)
+    q = np.clip(
+        arm.home + 0.4 * np.sin(2 * np.pi * t / 10.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]), arm.lower, arm.upper
+    )
     src = tmp_path / "slow.csv"
     write_trajectory(src, arm, Trajectory(t, q), rate_hz=50)
     with VirtualBus.from_arm(arm) as bus:
-        proc = subprocess.Popen([*command_line(), "replay", CONFIG, str(src), "--backend", "dynamixel", "--port",
-                                 bus.port], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        proc = subprocess.Popen(
+            [*command_line(), "replay", CONFIG, str(src), "--backend", "dynamixel", "--port", bus.port],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
         goal = arm.joints[1].servo.id
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and len(bus.writes_to("Goal Position", servo_id=goal)) < 150:
@@ -107,8 +131,7 @@ def test_a_replay_the_arm_did_not_follow_exits_1(tmp_path: Path) -> None:
     """joint1 jammed (something holds it at its start; no servo error): the stream ran, the arm did not."""
     arm = load(NAME)
     t = np.arange(0, 1.5, 0.02)
-    q = np.clip(arm.home + 0.3 * np.sin(np.pi * t / 3.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]),
-                arm.lower, arm.upper)
+    q = np.clip(arm.home + 0.3 * np.sin(np.pi * t / 3.0)[:, None] * np.array([1, 0.5, -0.5, 0.5]), arm.lower, arm.upper)
     src = tmp_path / "move.csv"
     write_trajectory(src, arm, Trajectory(t, q), rate_hz=50)
     with VirtualBus.from_arm(arm) as bus:

@@ -18,14 +18,14 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 
-from armctl.motion.backend import make_backend
 from armctl.cli.teleop_cmd import decode_keys, readout
+from armctl.motion.backend import make_backend
 from armctl.motion.controller import Controller
 from armctl.motion.teleop import STEP_LADDER, Frame, Teleop
 from armctl.transforms import rotation_angle, rpy_to_matrix
-
+from tests.cli.test_cli import armctl as run
+from tests.cli.test_cli import assert_clean_error, command_line
 from tests.conftest import ROOT, load
-from tests.cli.test_cli import armctl as run, assert_clean_error, command_line
 
 WX = str(ROOT / "hardware_configs" / "wx250s.toml")
 TILTED = np.radians([30.0, 10.0, -30.0, 20.0, 40.0, -10.0])  # wx250s, tool frame well away from the base's
@@ -68,8 +68,19 @@ def press(teleop: Teleop, *keys: str) -> None:
 # ------------------------------------------------------------------------------------------ steps
 
 
-@pytest.mark.parametrize(("key", "axis", "sign"), [("w", 0, 1), ("s", 0, -1), ("a", 1, 1), ("d", 1, -1),
-                                                   ("r", 2, 1), ("f", 2, -1), ("up", 0, 1), ("pagedown", 2, -1)])
+@pytest.mark.parametrize(
+    ("key", "axis", "sign"),
+    [
+        ("w", 0, 1),
+        ("s", 0, -1),
+        ("a", 1, 1),
+        ("d", 1, -1),
+        ("r", 2, 1),
+        ("f", 2, -1),
+        ("up", 0, 1),
+        ("pagedown", 2, -1),
+    ],
+)
 def test_a_key_steps_the_tool_along_its_base_axis(session, key: str, axis: int, sign: int) -> None:
     teleop = session(q=TILTED)
     T0 = teleop.controller.pose()
@@ -261,14 +272,25 @@ def test_readout_shows_the_pose_in_mm_and_deg_and_the_joints_in_deg(session) -> 
 
 def test_terminal_bytes_decode_to_key_names() -> None:
     assert decode_keys(b"wA \x1b[A\x1b[D\x1bOB\x1b[5~\x1b[6~\x03+") == [
-        "w", "a", "space", "up", "left", "down", "pageup", "pagedown", "ctrl-c", "+"]
+        "w",
+        "a",
+        "space",
+        "up",
+        "left",
+        "down",
+        "pageup",
+        "pagedown",
+        "ctrl-c",
+        "+",
+    ]
     assert decode_keys(b"\x1b[1;5Cq") == ["unknown", "q"]
     assert decode_keys(b"\x1b") == ["esc"]
 
 
 def test_teleop_without_a_terminal_exits_2_in_one_line() -> None:
-    result = subprocess.run([*command_line(), "teleop", WX], stdin=subprocess.DEVNULL, capture_output=True,
-                            text=True, cwd=ROOT, timeout=60)
+    result = subprocess.run(
+        [*command_line(), "teleop", WX], stdin=subprocess.DEVNULL, capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
     assert_clean_error(result, 2, "not a terminal")
     assert_clean_error(run("teleop", WX, "--speed", "2"), 2, "--speed")
 
@@ -284,8 +306,9 @@ class _Tmux:
         self("new-session", "-d", "-s", "t", "-x", "110", "-y", "30", "-c", str(ROOT), command)
 
     def __call__(self, *args: str) -> str:
-        return subprocess.run(["tmux", "-L", self.socket, *args], check=True, capture_output=True, text=True,
-                              timeout=10).stdout
+        return subprocess.run(
+            ["tmux", "-L", self.socket, *args], check=True, capture_output=True, text=True, timeout=10
+        ).stdout
 
     def screen(self) -> str:
         return self("capture-pane", "-p", "-t", "t")
@@ -326,9 +349,11 @@ def terminal() -> Iterator[Callable[[str], _Tmux]]:
     def start(name: str) -> _Tmux:
         # after armctl exits, print its exit code and whether the terminal is back in canonical, echoing mode
         # (the shell traps SIGINT so that Ctrl-C ends only armctl, whose exit code it then reports)
-        script = (f"trap : INT; {shlex.join([*command_line(), 'teleop', WX])}; echo teleop-exit=$?; "
-                  "echo tty: $(stty -a | tr ' ;' '\\n\\n' | grep -x -e icanon -e -icanon -e echo -e -echo) "
-                  "tty-end; sleep 60")
+        script = (
+            f"trap : INT; {shlex.join([*command_line(), 'teleop', WX])}; echo teleop-exit=$?; "
+            "echo tty: $(stty -a | tr ' ;' '\\n\\n' | grep -x -e icanon -e -icanon -e echo -e -echo) "
+            "tty-end; sleep 60"
+        )
         session = _Tmux(name, script)
         sessions.append(session)
         return session

@@ -11,7 +11,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.deform import (
-    DeformError,
     HierarchicalFFD,
     Lattice,
     MovingLattice,
@@ -20,7 +19,7 @@ from armctl.deform import (
     child_lattice,
     compose,
 )
-from armctl.errors import ArmctlError
+from armctl.errors import ArmctlError, DeformError
 
 seeds = st.integers(0, 2**32 - 1)
 divs = st.tuples(st.integers(1, 4), st.integers(1, 4), st.integers(1, 4))
@@ -154,7 +153,7 @@ def test_composition_is_sequential_and_order_matters() -> None:
 def test_hierarchy_applies_the_child_in_a_parent_cell_first() -> None:
     parent = Lattice.box((0, 0, 0), (1, 2, 1), (2, 2, 2)).moved((1, 1, 1), (0.2, 0.1, -0.1))
     child = child_lattice(parent, (1, 0, 1), (2, 2, 2))
-    assert child.origin == pytest.approx([0.5, 0, 0.5]) and child.T == pytest.approx([0, 1, 0])
+    assert child.origin == pytest.approx([0.5, 0, 0.5]) and pytest.approx([0, 1, 0]) == child.T
     child = child.moved((1, 1, 1), (0.05, 0.05, 0.1))
     h = HierarchicalFFD(parent, [child])
     x = np.random.default_rng(5).uniform([0.51, 0.01, 0.51], [0.99, 0.99, 0.99], (100, 3))  # in the refined cell
@@ -180,9 +179,13 @@ def test_moving_lattice_bends_only_the_samples_it_meets() -> None:
     assert np.array_equal(out[~region], path[~region])
     assert np.all(out[strictly, 2] > 1e-6)  # the bump lifts the tool while the region passes over it
     for n in np.flatnonzero(region)[::5]:  # the batched evaluation agrees with the lattice at each sample's time
-        assert np.allclose(out[n], moving.at(t[n]).apply(path[n:n + 1])[0], rtol=0, atol=1e-15)
-        assert np.allclose(moving.jacobian(path[n:n + 1], t[n:n + 1])[0], moving.at(t[n]).jacobian(path[n:n + 1])[0],
-                           rtol=0, atol=1e-13)
+        assert np.allclose(out[n], moving.at(t[n]).apply(path[n : n + 1])[0], rtol=0, atol=1e-15)
+        assert np.allclose(
+            moving.jacobian(path[n : n + 1], t[n : n + 1])[0],
+            moving.at(t[n]).jacobian(path[n : n + 1])[0],
+            rtol=0,
+            atol=1e-13,
+        )
     general = MovingLattice(moving.at)  # the same motion through the general path (one lattice per time)
     assert np.allclose(general.apply(path, t), out, rtol=0, atol=1e-15)
 
@@ -197,8 +200,9 @@ def test_keyframed_lattice_interpolates_control_points() -> None:
     assert np.allclose(moving.at(2.0).control_points, (keys[1] + keys[2]) / 2, atol=1e-15)
     assert np.array_equal(moving.at(9).control_points, keys[2])
     x = np.full((3, 3), 0.5)
-    assert np.allclose(moving.apply(x, [0.0, 0.5, 3.0]), [[0.5, 0.5, 0.5], [0.5, 0.5, 0.55], [0.7, 0.5, 0.5]],
-                       atol=1e-14)
+    assert np.allclose(
+        moving.apply(x, [0.0, 0.5, 3.0]), [[0.5, 0.5, 0.5], [0.5, 0.5, 0.55], [0.7, 0.5, 0.5]], atol=1e-14
+    )
     rng = np.random.default_rng(7)
     lat2 = Lattice.box((0, 0, 0), (1, 1, 1), (2, 3, 2))
     bent = lat2.control_points + rng.normal(scale=0.05, size=(4, *lat2.control_points.shape))
@@ -211,25 +215,28 @@ def test_keyframed_lattice_interpolates_control_points() -> None:
         MovingLattice.keyframed(lat, [0.0, 0.0, 1.0], keys)
 
 
-@pytest.mark.parametrize("make", [
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0)),  # coplanar edges
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 1e-12)),  # nearly coplanar
-    lambda: Lattice((0, 0, 0), (0, 0, 0), (0, 1, 0), (0, 0, 1)),  # zero edge
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 1, 1)),  # zero divisions
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2, -1, 1)),
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2.0, 1, 1)),  # not an integer
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2, 1)),
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1), np.zeros((2, 2, 3, 3))),
-    lambda: Lattice((0, np.nan, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)),
-    lambda: Lattice((0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)),
-    lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, np.inf)),
-    lambda: Lattice.box((0, 0, 0), (1, 1, 1)).apply([0.5, 0.5, 0.5]),  # one point must be (1, 3)
-    lambda: Lattice.box((0, 0, 0), (1, 1, 1)).apply([[0.5, np.nan, 0.5]]),
-    lambda: Lattice.box((0, 0, 0), (1, 1, 1)).moved((2, 0, 0), (0, 0, 1)),
-    lambda: Lattice.box((0, 0, 0), (1, 1, 1)).moved((0, 0, 0), (0, 0, np.nan)),
-    lambda: Lattice.box((0, 0, 0), (1, 1, 1)).with_control_points(np.full((2, 2, 2, 3), np.nan)),
-    lambda: compose(Lattice.box((0, 0, 0), (1, 1, 1)), "not a deformation"),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0)),  # coplanar edges
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 1e-12)),  # nearly coplanar
+        lambda: Lattice((0, 0, 0), (0, 0, 0), (0, 1, 0), (0, 0, 1)),  # zero edge
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 1, 1)),  # zero divisions
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2, -1, 1)),
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2.0, 1, 1)),  # not an integer
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2, 1)),
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1), np.zeros((2, 2, 3, 3))),
+        lambda: Lattice((0, np.nan, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)),
+        lambda: Lattice((0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)),
+        lambda: Lattice((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, np.inf)),
+        lambda: Lattice.box((0, 0, 0), (1, 1, 1)).apply([0.5, 0.5, 0.5]),  # one point must be (1, 3)
+        lambda: Lattice.box((0, 0, 0), (1, 1, 1)).apply([[0.5, np.nan, 0.5]]),
+        lambda: Lattice.box((0, 0, 0), (1, 1, 1)).moved((2, 0, 0), (0, 0, 1)),
+        lambda: Lattice.box((0, 0, 0), (1, 1, 1)).moved((0, 0, 0), (0, 0, np.nan)),
+        lambda: Lattice.box((0, 0, 0), (1, 1, 1)).with_control_points(np.full((2, 2, 2, 3), np.nan)),
+        lambda: compose(Lattice.box((0, 0, 0), (1, 1, 1)), "not a deformation"),
+    ],
+)
 def test_bad_input_raises_deform_error(make) -> None:
     with pytest.raises(DeformError) as info:
         make()

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl.deform import DeformError, Grid2D, plane_frame
+from armctl.deform import Grid2D, plane_frame
+from armctl.errors import DeformError
 from armctl.transforms import matrix_from_rotvec
 
 seeds = st.integers(0, 2**32 - 1)
@@ -133,19 +134,22 @@ def test_vertex_edits_and_offsets() -> None:
     assert np.array_equal(grid.vertices, rest)  # the editors return new grids
 
 
-@pytest.mark.parametrize("make", [
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]], (0, 1)),
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]], (1.5, 1)),
-    lambda: Grid2D(np.eye(4), [[0, 0], [0, 1]]),  # zero-width rectangle
-    lambda: Grid2D(np.eye(4) * 2, [[0, 1], [0, 1]]),  # not a rigid frame
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]], (1, 1), np.zeros((3, 2, 3))),
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, np.nan]]),
-    lambda: Grid2D.around([[0, 0, 0], [1, 0, 0], [2, 0, 0]]),  # collinear, no margin: zero height
-    lambda: Grid2D.around([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0.1]], plane_tol=0.01),
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]]).apply([[0.5, 0.5]]),
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]]).moved((2, 0), (0.1, 0)),
-    lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]]).with_corners(np.zeros((3, 3))),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]], (0, 1)),
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]], (1.5, 1)),
+        lambda: Grid2D(np.eye(4), [[0, 0], [0, 1]]),  # zero-width rectangle
+        lambda: Grid2D(np.eye(4) * 2, [[0, 1], [0, 1]]),  # not a rigid frame
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]], (1, 1), np.zeros((3, 2, 3))),
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, np.nan]]),
+        lambda: Grid2D.around([[0, 0, 0], [1, 0, 0], [2, 0, 0]]),  # collinear, no margin: zero height
+        lambda: Grid2D.around([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0.1]], plane_tol=0.01),
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]]).apply([[0.5, 0.5]]),
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]]).moved((2, 0), (0.1, 0)),
+        lambda: Grid2D(np.eye(4), [[0, 1], [0, 1]]).with_corners(np.zeros((3, 3))),
+    ],
+)
 def test_bad_input_raises_deform_error(make) -> None:
     with pytest.raises(DeformError):
         make()

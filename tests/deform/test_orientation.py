@@ -7,7 +7,6 @@ import pytest
 
 from armctl.deform import (
     AffineDeformation,
-    DeformError,
     FunctionDeformation,
     Lattice,
     MovingLattice,
@@ -16,6 +15,7 @@ from armctl.deform import (
     deform_poses,
     polar_rotation,
 )
+from armctl.errors import DeformError
 from armctl.transforms import matrix_from_rotvec, rotation_angle
 
 
@@ -82,14 +82,17 @@ def test_timed_poses_and_single_pose() -> None:
     assert np.allclose(fd, one, atol=1e-8)
 
 
-@pytest.mark.parametrize("call", [
-    lambda: deform_poses(np.tile(np.eye(4), (2, 1, 1)), Twist(1.0), orientation="spin"),
-    lambda: deform_poses(np.zeros((2, 3, 4)), Twist(1.0)),
-    lambda: deform_poses(np.zeros((2, 4, 4)), Twist(1.0)),  # last row not [0, 0, 0, 1]
-    lambda: deform_poses(np.tile(np.eye(4), (2, 1, 1)), "twist"),
-    lambda: deform_poses(np.tile(np.eye(4), (2, 1, 1)), Twist(1.0), times=[0.0, 1.0]),  # not time-varying
-    lambda: polar_rotation(np.zeros((2, 2))),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: deform_poses(np.tile(np.eye(4), (2, 1, 1)), Twist(1.0), orientation="spin"),
+        lambda: deform_poses(np.zeros((2, 3, 4)), Twist(1.0)),
+        lambda: deform_poses(np.zeros((2, 4, 4)), Twist(1.0)),  # last row not [0, 0, 0, 1]
+        lambda: deform_poses(np.tile(np.eye(4), (2, 1, 1)), "twist"),
+        lambda: deform_poses(np.tile(np.eye(4), (2, 1, 1)), Twist(1.0), times=[0.0, 1.0]),  # not time-varying
+        lambda: polar_rotation(np.zeros((2, 2))),
+    ],
+)
 def test_bad_input_raises_deform_error(call) -> None:
     with pytest.raises(DeformError):
         call()

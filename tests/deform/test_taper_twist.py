@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl.deform import DeformError, Taper, Twist, taper, taper_matrix, taper_scale, twist, twist_matrix
+from armctl.deform import Taper, Twist, taper, taper_matrix, taper_scale, twist, twist_matrix
+from armctl.errors import DeformError
 from armctl.transforms import matrix_from_rotvec
 
 seeds = st.integers(0, 2**32 - 1)
@@ -48,7 +49,7 @@ def test_taper_is_m_of_p_times_p_and_follows_its_frame() -> None:
     assert np.allclose(taper(x, -0.5, 0.8, 0.3), np.einsum("nij,nj->ni", M, x), atol=1e-15)
     F = random_frame(rng)
     local = (x - F[:3, 3]) @ F[:3, :3]
-    want = (local * np.c_[taper_scale(local[:, 2], -0.5, 0.8, 0.3)[0][:, None].repeat(2, 1), np.ones(100)])
+    want = local * np.c_[taper_scale(local[:, 2], -0.5, 0.8, 0.3)[0][:, None].repeat(2, 1), np.ones(100)]
     assert np.allclose(taper(x, -0.5, 0.8, 0.3, frame=F), want @ F[:3, :3].T + F[:3, 3], atol=1e-14)
 
 
@@ -76,13 +77,16 @@ def test_twist_about_another_axis_keeps_distance_to_it_and_position_along_it() -
     assert np.allclose(along(y), along(x), atol=1e-14) and np.allclose(radial(y), radial(x), atol=1e-14)
 
 
-@pytest.mark.parametrize("make", [
-    lambda F: Taper(-0.4, 0.6),
-    lambda F: Taper(-0.4, 0.6, factor=2.5, frame=F),
-    lambda F: Taper(-0.2, 0.3, factor=0.4, clamp=True, frame=F),
-    lambda F: Twist(2.7),
-    lambda F: Twist(-5.0, frame=F),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda F: Taper(-0.4, 0.6),
+        lambda F: Taper(-0.4, 0.6, factor=2.5, frame=F),
+        lambda F: Taper(-0.2, 0.3, factor=0.4, clamp=True, frame=F),
+        lambda F: Twist(2.7),
+        lambda F: Twist(-5.0, frame=F),
+    ],
+)
 def test_analytic_jacobians_match_central_differences(make) -> None:
     rng = np.random.default_rng(2)
     F = random_frame(rng)
@@ -94,11 +98,19 @@ def test_analytic_jacobians_match_central_differences(make) -> None:
     assert np.max(np.abs(d.jacobian(x) - central_differences(d.apply, x))) < 1e-8
 
 
-@pytest.mark.parametrize("make", [
-    lambda: Taper(1.0, 1.0), lambda: Taper(1.0, 0.0), lambda: Taper(0.0, np.nan), lambda: Taper(0, 1, "x"),
-    lambda: Twist(np.inf), lambda: Twist(1.0, frame=np.eye(3)), lambda: twist([[0, 0, np.nan]], 1.0),
-    lambda: taper(np.zeros((2, 2)), 0, 1),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: Taper(1.0, 1.0),
+        lambda: Taper(1.0, 0.0),
+        lambda: Taper(0.0, np.nan),
+        lambda: Taper(0, 1, "x"),
+        lambda: Twist(np.inf),
+        lambda: Twist(1.0, frame=np.eye(3)),
+        lambda: twist([[0, 0, np.nan]], 1.0),
+        lambda: taper(np.zeros((2, 2)), 0, 1),
+    ],
+)
 def test_bad_input_raises_deform_error(make) -> None:
     with pytest.raises(DeformError):
         make()

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl.deform import DeformError, attenuated_warp, attenuated_warp_poses, attenuation
+from armctl.deform import attenuated_warp, attenuated_warp_poses, attenuation
+from armctl.errors import DeformError
 from armctl.transforms import pose
 
 ks = st.floats(-6, 6, allow_nan=False)
@@ -53,11 +54,20 @@ def test_warp_poses_moves_positions_only() -> None:
     assert np.array_equal(W[:, :3, 3], attenuated_warp(T[:, :3, 3], 4, [0, 0, 0.05], 2, 1.0))
 
 
-@pytest.mark.parametrize("args", [
-    (5, (0, 0, 1), -1, 1.0), (5, (0, 0, 1), 2.0, 1.0), (5, (0, 0, 1), True, 1.0),  # bad n
-    (10, (0, 0, 1), 2, 1.0), (-1, (0, 0, 1), 2, 1.0), (1.0, (0, 0, 1), 2, 1.0),  # bad i
-    (5, (0, np.nan, 1), 2, 1.0), (5, (0, 1), 2, 1.0), (5, (0, 0, 1), 2, np.inf),  # bad delta, k
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        (5, (0, 0, 1), -1, 1.0),
+        (5, (0, 0, 1), 2.0, 1.0),
+        (5, (0, 0, 1), True, 1.0),  # bad n
+        (10, (0, 0, 1), 2, 1.0),
+        (-1, (0, 0, 1), 2, 1.0),
+        (1.0, (0, 0, 1), 2, 1.0),  # bad i
+        (5, (0, np.nan, 1), 2, 1.0),
+        (5, (0, 1), 2, 1.0),
+        (5, (0, 0, 1), 2, np.inf),  # bad delta, k
+    ],
+)
 def test_bad_input_raises_deform_error(args) -> None:
     i, delta, n, k = args
     with pytest.raises(DeformError):

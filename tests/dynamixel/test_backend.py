@@ -18,23 +18,22 @@ import pytest
 
 pytest.importorskip("dynamixel_sdk")
 
-import armctl  # noqa: E402
-from armctl.dynamixel import control_table_data as ctd  # noqa: E402
-from armctl.model.arm import OperatingMode  # noqa: E402
-from armctl.dynamixel import backend as dxl  # noqa: E402
-from armctl.dynamixel.backend import CloseAction, DynamixelBackend, Feedback, LatencyTimerWarning  # noqa: E402
-from armctl.dynamixel.link import CommunicationError, Link, PortLost, usb_latency_timer  # noqa: E402
-from armctl.dynamixel.preflight import profile_units  # noqa: E402
-from armctl.dynamixel.calibration import Calibration, calibration_path, load_calibration  # noqa: E402
-from armctl.errors import BackendError, ConfigError  # noqa: E402
-from armctl.motion.gate import SafetyGate  # noqa: E402
-from armctl.dynamixel.protocol2 import HardwareError, Instruction  # noqa: E402
-from armctl.model.servos import SERVO_MODELS  # noqa: E402
-from armctl.dynamixel.servo_map import ServoMap  # noqa: E402
-from armctl.dynamixel.virtual_bus import VirtualBus  # noqa: E402
-
-from tests.backend_contract import CONTROL_DT, BackendContract  # noqa: E402
-from tests.conftest import ROOT, load  # noqa: E402
+import armctl
+from armctl.dynamixel import backend as dxl
+from armctl.dynamixel import control_table_data as ctd
+from armctl.dynamixel.backend import CloseAction, DynamixelBackend, Feedback, LatencyTimerWarning
+from armctl.dynamixel.calibration import Calibration, calibration_path, load_calibration
+from armctl.dynamixel.link import Link, usb_latency_timer
+from armctl.dynamixel.preflight import profile_units
+from armctl.dynamixel.protocol2 import HardwareError, Instruction
+from armctl.dynamixel.servo_map import ServoMap
+from armctl.dynamixel.virtual_bus import VirtualBus
+from armctl.errors import BackendError, CommunicationError, ConfigError, PortLost
+from armctl.model.arm import OperatingMode
+from armctl.model.servos import SERVO_MODELS
+from armctl.motion.gate import SafetyGate
+from tests.backend_contract import CONTROL_DT, BackendContract
+from tests.conftest import ROOT, load
 
 TICKS_PER_RAD = 4096 / (2 * math.pi)
 
@@ -84,8 +83,7 @@ def first_write(bus, item, servo_id, data=None):
     assert records, f"nothing wrote {item} to servo {servo_id}"
     record = next(r for r in records if data is None or r.data == data)
     for k, packet in enumerate(bus.log):
-        if packet.time == record.time and packet.instruction == record.instruction and (
-                record.data in packet.params):
+        if packet.time == record.time and packet.instruction == record.instruction and (record.data in packet.params):
             return k
     raise AssertionError("record not in the log")
 
@@ -100,8 +98,13 @@ def assert_halted(backend, bus, t_fault):
     """After a fault: every call refuses and nothing at all reaches the bus, close() included."""
     gate = SafetyGate(backend.arm, CONTROL_DT)
     gate.reset(backend.arm.home)
-    for call in (lambda: backend.command_positions(gate(backend.arm.home)), backend.read_positions,
-                 lambda: backend.set_torque(False), lambda: backend.wait(0.01), backend.read_gripper):
+    for call in (
+        lambda: backend.command_positions(gate(backend.arm.home)),
+        backend.read_positions,
+        lambda: backend.set_torque(False),
+        lambda: backend.wait(0.01),
+        backend.read_gripper,
+    ):
         with pytest.raises(BackendError, match="halted after a fault"):
             call()
     backend.close()
@@ -152,8 +155,11 @@ def test_connect_sets_up_every_servo(rig):
         s = bus.servo(c.servo_id)
         assert s.read("Operating Mode") == 3 and s.read("Return Delay Time") == 0
         assert (s.read("Min Position Limit"), s.read("Max Position Limit")) == c.tick_range
-        limits = (arm.max_velocity[c.index], arm.max_acceleration[c.index]) if c.index < arm.n else (
-            arm.gripper.max_velocity, 4 * arm.gripper.max_velocity)
+        limits = (
+            (arm.max_velocity[c.index], arm.max_acceleration[c.index])
+            if c.index < arm.n
+            else (arm.gripper.max_velocity, 4 * arm.gripper.max_velocity)
+        )
         assert (s.read("Profile Velocity"), s.read("Profile Acceleration")) == profile_units(*limits)
         assert s.read("Bus Watchdog") == 5 and s.read("Torque Enable") == 1
         # joint servos get the feed-forward gains (non-zero), the gripper keeps the factory 0
@@ -309,9 +315,11 @@ def test_an_isolated_timeout_or_corrupt_reply_is_absorbed(rig):
 @pytest.mark.parametrize("fault", ["timeout", "corrupt", "vanished"])
 def test_persistent_communication_faults_latch(rig, fault):
     bus, backend = rig(load("open_manipulator_x"))
-    inject = {"timeout": lambda: bus.drop_replies(50, servo_id=13),
-              "corrupt": lambda: bus.corrupt_replies(50, servo_id=13),
-              "vanished": lambda: bus.remove_servo(13)}[fault]
+    inject = {
+        "timeout": lambda: bus.drop_replies(50, servo_id=13),
+        "corrupt": lambda: bus.corrupt_replies(50, servo_id=13),
+        "vanished": lambda: bus.remove_servo(13),
+    }[fault]
     inject()
     with pytest.raises(CommunicationError) as info:
         backend.read_positions()
@@ -419,21 +427,20 @@ def test_close_holds_by_default_or_turns_torque_off(rig):
 def test_ctrl_c_mid_transaction_still_ends_in_a_clean_close(rig, monkeypatch):
     arm = load("open_manipulator_x")
     bus, backend = rig(arm, connect=False)
-    with pytest.raises(KeyboardInterrupt):
-        with backend:
-            ph = backend.link.ph
-            real = ph.rxPacket
-            calls = []
+    with pytest.raises(KeyboardInterrupt), backend:
+        ph = backend.link.ph
+        real = ph.rxPacket
+        calls = []
 
-            def interrupted(port, fast):
-                if not calls:
-                    calls.append(1)
-                    raise KeyboardInterrupt  # Ctrl-C inside the SDK's receive loop
-                return real(port, fast)
+        def interrupted(port, fast):
+            if not calls:
+                calls.append(1)
+                raise KeyboardInterrupt  # Ctrl-C inside the SDK's receive loop
+            return real(port, fast)
 
-            monkeypatch.setattr(ph, "rxPacket", interrupted)
-            t_interrupt = time.monotonic()
-            backend.read_positions()
+        monkeypatch.setattr(ph, "rxPacket", interrupted)
+        t_interrupt = time.monotonic()
+        backend.read_positions()
     assert not backend.connected and backend.fault is None
     assert bus.writes_to("Bus Watchdog", since=t_interrupt)  # close() still reached the servos
     assert all(s.read("Torque Enable") == 1 for s in bus.servos)
@@ -581,7 +588,8 @@ def test_calibration_file_round_trip_and_errors(tmp_path):
     assert load_calibration(arm) is None
     path = calibration_path(config)
     assert path.name == "wx250s.calibration.json" and calibration_path(config, "left").name == (
-        "wx250s.left.calibration.json")
+        "wx250s.left.calibration.json"
+    )
     calibration = _calibrated(arm, {2: 2051, 3: 2040})
     calibration.save(path)
     loaded, where = load_calibration(arm)

@@ -10,10 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from armctl.dynamixel.servo_map import Channel, Role, ServoMap, rad_to_tick, tick_to_rad
 from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
-from armctl.dynamixel.servo_map import Channel, Role, ServoMap, rad_to_tick, tick_to_rad
-
 from tests.conftest import load
 
 XM = SERVO_MODELS["XM430-W350"]
@@ -66,8 +65,12 @@ def test_wx250s_servo_map_roles_signs_and_order():
 
 def test_goal_ticks_follow_direction_zero_and_mirror():
     arm = load("wx250s")
-    joints = [dataclasses.replace(j, servo=dataclasses.replace(j.servo, zero_tick=2000 + 10 * i, direction=-1))
-              if i == 2 else j for i, j in enumerate(arm.joints)]
+    joints = [
+        dataclasses.replace(j, servo=dataclasses.replace(j.servo, zero_tick=2000 + 10 * i, direction=-1))
+        if i == 2
+        else j
+        for i, j in enumerate(arm.joints)
+    ]
     arm = dataclasses.replace(arm, joints=tuple(joints))
     smap = ServoMap.from_arm(arm)
     q = np.radians([10.0, 20.0, -30.0, 40.0, -50.0, 60.0])

@@ -35,8 +35,9 @@ from hypothesis import strategies as st
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel import protocol2 as p2
 from armctl.dynamixel.protocol2 import ErrorCode, HardwareError, Instruction
+from armctl.dynamixel.virtual_bus import VirtualBus, VirtualServoSpec
+from armctl.errors import ServoError
 from armctl.model.servos import SERVO_MODELS, control_table
-from armctl.dynamixel.virtual_bus import ServoError, VirtualBus, VirtualServoSpec
 
 XM = "XM430-W350"
 XL = "XL430-W250"
@@ -52,7 +53,7 @@ class PatientPort(PortHandler):
 
     MIN_TIMEOUT_MS = 250.0
 
-    def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
+    def setPacketTimeout(self, packet_length):
         super().setPacketTimeout(packet_length)
         self.packet_timeout = max(self.packet_timeout, self.MIN_TIMEOUT_MS)
 

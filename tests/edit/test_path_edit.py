@@ -8,20 +8,12 @@ import numpy as np
 import pytest
 
 import armctl
-from armctl.motion import planning
 from armctl.deform import Lattice
-from armctl.errors import PlanningError
-from armctl.edit.path_edit import (
-    UnreachableError,
-    edit_trajectory,
-    gate_dry_run,
-    tool_poses,
-    track_poses,
-    warp_edit,
-)
+from armctl.edit.path_edit import edit_trajectory, gate_dry_run, tool_poses, track_poses, warp_edit
+from armctl.errors import PlanningError, UnreachableError
+from armctl.motion import planning
 from armctl.motion.trajectory import Trajectory, check_limits, retime_factor
 from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
-
 from tests.conftest import load
 
 ARMS = ["wx250s", "open_manipulator_x"]

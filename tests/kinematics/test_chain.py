@@ -12,7 +12,6 @@ import pytest
 import armctl
 from armctl import parse_arm
 from armctl.kinematics.chain import dh_transform
-
 from tests.conftest import load
 
 
@@ -42,17 +41,27 @@ def test_dh_transform_is_the_product_of_elementary_transforms() -> None:
     rng = np.random.default_rng(0)
     for a, alpha, d, theta in rng.uniform(-2, 2, size=(50, 4)):
         assert dh_transform(a, alpha, d, theta, "standard") == pytest.approx(
-            Rz(theta) @ Tz(d) @ Tx(a) @ Rx(alpha), abs=1e-14)
+            Rz(theta) @ Tz(d) @ Tx(a) @ Rx(alpha), abs=1e-14
+        )
         assert dh_transform(a, alpha, d, theta, "modified") == pytest.approx(
-            Rx(alpha) @ Tx(a) @ Rz(theta) @ Tz(d), abs=1e-14)
+            Rx(alpha) @ Tx(a) @ Rz(theta) @ Tz(d), abs=1e-14
+        )
 
 
 def _puma560() -> armctl.Arm:
     # Unimation PUMA 560, standard DH as in Corke's Robotics Toolbox model `p560` (after Paul & Zhang).
-    rows = [(0.0, 90.0, 0.0), (0.4318, 0.0, 0.0), (0.0203, -90.0, 0.15005), (0.0, 90.0, 0.4318),
-            (0.0, -90.0, 0.0), (0.0, 0.0, 0.0)]
-    joints = [{"name": f"j{i + 1}", "a": a, "alpha": al, "d": d, "lower": -180.0, "upper": 180.0,
-               "max_velocity": 90.0} for i, (a, al, d) in enumerate(rows)]
+    rows = [
+        (0.0, 90.0, 0.0),
+        (0.4318, 0.0, 0.0),
+        (0.0203, -90.0, 0.15005),
+        (0.0, 90.0, 0.4318),
+        (0.0, -90.0, 0.0),
+        (0.0, 0.0, 0.0),
+    ]
+    joints = [
+        {"name": f"j{i + 1}", "a": a, "alpha": al, "d": d, "lower": -180.0, "upper": 180.0, "max_velocity": 90.0}
+        for i, (a, al, d) in enumerate(rows)
+    ]
     return parse_arm({"name": "puma560", "dh": "standard", "joints": joints})
 
 
@@ -72,8 +81,9 @@ def test_planar_two_link_matches_the_hand_derivation() -> None:
     rng = np.random.default_rng(1)
     for q1, q2 in arm.random_q(rng, 100):
         T = arm.fk([q1, q2])
-        assert T[:3, 3] == pytest.approx([math.cos(q1) + math.cos(q1 + q2), math.sin(q1) + math.sin(q1 + q2), 0],
-                                         abs=1e-12)
+        assert T[:3, 3] == pytest.approx(
+            [math.cos(q1) + math.cos(q1 + q2), math.sin(q1) + math.sin(q1 + q2), 0], abs=1e-12
+        )
         assert T[:3, :3] == pytest.approx(Rz(q1 + q2)[:3, :3], abs=1e-12)
 
 
@@ -93,12 +103,18 @@ def test_textbook_ball_and_socket_chain_follows_its_table() -> None:
     LA, LB, LC = 1.0, 0.8, 0.5
     rng = np.random.default_rng(3)
     for tA, tB1, tB2, tB3, tC in arm.random_q(rng, 100):
-        V = (Rz(tA)
-             @ Tx(LA) @ Rx(math.pi / 2) @ Rz(tB1)
-             @ Rx(math.pi / 2) @ Rz(math.pi / 2 + tB2)
-             @ Rz(tB3)
-             @ Tx(LB) @ Rz(tC)
-             @ Tx(LC))
+        V = (
+            Rz(tA)
+            @ Tx(LA)
+            @ Rx(math.pi / 2)
+            @ Rz(tB1)
+            @ Rx(math.pi / 2)
+            @ Rz(math.pi / 2 + tB2)
+            @ Rz(tB3)
+            @ Tx(LB)
+            @ Rz(tC)
+            @ Tx(LC)
+        )
         assert arm.fk([tA, tB1, tB2, tB3, tC]) == pytest.approx(V, abs=1e-12)
     # a ball joint has no length: the joint centre B stays LA from A whatever B1..B3 do
     frames = arm.fk_all(arm.random_q(rng, 20))
@@ -118,7 +134,7 @@ def test_single_batched_and_frame_by_frame_fk_agree(arm: armctl.Arm) -> None:
         assert F[0] == pytest.approx(arm.base, abs=1e-15)
         assert arm.fk_all(q) == pytest.approx(F, abs=1e-13)
         R = T[:3, :3]
-        assert R @ R.T == pytest.approx(np.eye(3), abs=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+        assert pytest.approx(np.eye(3), abs=1e-12) == R @ R.T and np.linalg.det(R) == pytest.approx(1.0)
 
 
 def _numeric_jacobian(arm: armctl.Arm, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -141,8 +157,8 @@ def test_jacobian_matches_central_finite_differences(arm: armctl.Arm) -> None:
     for q, Jb in zip(Q, J_batch):
         J = arm.jacobian(q)
         assert J.shape == (6, arm.n)
-        assert J == pytest.approx(Jb, abs=1e-13)
-        assert J == pytest.approx(_numeric_jacobian(arm, q), abs=1e-8)
+        assert pytest.approx(Jb, abs=1e-13) == J
+        assert pytest.approx(_numeric_jacobian(arm, q), abs=1e-8) == J
 
 
 def test_jacobian_columns_are_joint_axes_cross_lever_arms() -> None:

@@ -12,13 +12,14 @@ from hypothesis import strategies as st
 import armctl
 from armctl import parse_arm
 from armctl.kinematics.ik import IKStatus, default_mask, pose_error, two_link_ik
-
 from tests.conftest import CONFIG_IDS, load
 
 POS_TOL, ROT_TOL = 1e-5, 1e-4  # the benchmark's success criterion
 
 
-def _check_result_is_honest(arm: armctl.Arm, goal: np.ndarray, r: armctl.kinematics.ik.IKResult, mask: np.ndarray) -> None:
+def _check_result_is_honest(
+    arm: armctl.Arm, goal: np.ndarray, r: armctl.kinematics.ik.IKResult, mask: np.ndarray
+) -> None:
     """The returned q is within limits, and the reported errors are those of fk(q) on the masked components."""
     assert arm.within_limits(r.q)
     e = pose_error(goal, arm.fk(r.q)) * (mask > 0)
@@ -85,7 +86,7 @@ def test_numeric_ik_agrees_with_the_analytic_two_link_solution() -> None:
 def test_two_link_ik_edge_cases() -> None:
     assert two_link_ik(1.0, 1.0, 2.5, 0.0) == []  # out of reach
     assert two_link_ik(1.0, 0.5, 0.2, 0.0) == []  # inside the inner hole |l1 - l2|
-    (q1, q2), = two_link_ik(1.0, 1.0, 2.0, 0.0)  # fully stretched: one solution
+    ((q1, q2),) = two_link_ik(1.0, 1.0, 2.0, 0.0)  # fully stretched: one solution
     assert (q1, q2) == pytest.approx((0.0, 0.0), abs=1e-6)
 
 
@@ -100,9 +101,10 @@ def test_unreachable_goal_is_a_result_not_an_exception() -> None:
 
 
 def test_goal_reachable_only_beyond_the_limits_reports_joint_limits() -> None:
-    joints = [{"name": "shoulder", "a": 1.0, "alpha": 0.0, "d": 0.0, "lower": -180.0, "upper": 180.0,
-               "max_velocity": 90.0},
-              {"name": "elbow", "a": 1.0, "alpha": 0.0, "d": 0.0, "lower": 0.0, "upper": 60.0, "max_velocity": 90.0}]
+    joints = [
+        {"name": "shoulder", "a": 1.0, "alpha": 0.0, "d": 0.0, "lower": -180.0, "upper": 180.0, "max_velocity": 90.0},
+        {"name": "elbow", "a": 1.0, "alpha": 0.0, "d": 0.0, "lower": 0.0, "upper": 60.0, "max_velocity": 90.0},
+    ]
     arm = parse_arm({"name": "stiff_elbow", "dh": "standard", "joints": joints})
     goal = armctl.pose([1.0, 0.0, 0.0])  # needs |elbow| = 120°
     r = arm.ik(goal, seed=1)

@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 
 import armctl
-from armctl.kinematics import ik
 from armctl.kinematics import _ik_kernel as ik_kernel
+from armctl.kinematics import ik
 from armctl.kinematics.chain import fk_and_jacobian
-
 from tests.conftest import CONFIG_IDS, load
 
 
@@ -27,8 +26,9 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 def test_fk_and_jacobian_match_kinematics(name: str) -> None:
     arm = load(name)
     rng = np.random.default_rng(1)
-    Q = np.vstack([arm.random_q(rng, 200), rng.uniform(-4 * math.pi, 4 * math.pi, (50, arm.n)), arm.home,
-                   arm.lower, arm.upper])
+    Q = np.vstack(
+        [arm.random_q(rng, 200), rng.uniform(-4 * math.pi, 4 * math.pi, (50, arm.n)), arm.home, arm.lower, arm.upper]
+    )
     for q in Q:
         T, J = ik_kernel.chain_fk_jacobian(arm.chain_constants, arm.dh_theta_offset, q)
         T_ref, J_ref = fk_and_jacobian(arm, q)
@@ -109,8 +109,18 @@ def test_resuming_for_restarts_gives_the_answer_of_one_call_with_every_start() -
         best_q, best_e, best_J, info = np.empty(n), np.empty(6), np.empty((6, n)), np.zeros(k.INFO_SIZE)
         info[k.COST] = math.inf
         starts = np.random.default_rng(i).random((5, n))
-        status = k.solve_goal(*ik._chain(arm), goal, ik.default_mask(arm), q0, starts,
-                              *ik._options(1e-6, 1e-6, 60, 10, 6, 1e-3), best_q, best_e, best_J, info)
+        status = k.solve_goal(
+            *ik._chain(arm),
+            goal,
+            ik.default_mask(arm),
+            q0,
+            starts,
+            *ik._options(1e-6, 1e-6, 60, 10, 6, 1e-3),
+            best_q,
+            best_e,
+            best_J,
+            info,
+        )
         assert status == k.DONE
         assert np.array_equal(best_q, r.q)
         assert (int(info[k.ITERATIONS]), int(info[k.SEARCHES])) == (r.iterations, r.searches)

@@ -121,13 +121,42 @@ WX250S = VendorArm(
     config="wx250s.toml",
     joints=(
         VendorJoint("waist", (0.0, 0.0, 0.072), ZERO, Z_AXIS, -_WX_PI, _WX_PI, math.pi, 1, "XM430-W350"),
-        VendorJoint("shoulder", (0.0, 0.0, 0.03865), ZERO, Y_AXIS, math.radians(-108), math.radians(114), math.pi,
-                    2, "XM430-W350", secondary_id=3),
-        VendorJoint("elbow", (0.04975, 0.0, 0.25), ZERO, Y_AXIS, math.radians(-123), math.radians(92), math.pi,
-                    4, "XM430-W350", secondary_id=5),
+        VendorJoint(
+            "shoulder",
+            (0.0, 0.0, 0.03865),
+            ZERO,
+            Y_AXIS,
+            math.radians(-108),
+            math.radians(114),
+            math.pi,
+            2,
+            "XM430-W350",
+            secondary_id=3,
+        ),
+        VendorJoint(
+            "elbow",
+            (0.04975, 0.0, 0.25),
+            ZERO,
+            Y_AXIS,
+            math.radians(-123),
+            math.radians(92),
+            math.pi,
+            4,
+            "XM430-W350",
+            secondary_id=5,
+        ),
         VendorJoint("forearm_roll", (0.175, 0.0, 0.0), ZERO, X_AXIS, -_WX_PI, _WX_PI, math.pi, 6, "XM430-W350"),
-        VendorJoint("wrist_angle", (0.075, 0.0, 0.0), ZERO, Y_AXIS, math.radians(-100), math.radians(123), math.pi,
-                    7, "XM430-W350"),
+        VendorJoint(
+            "wrist_angle",
+            (0.075, 0.0, 0.0),
+            ZERO,
+            Y_AXIS,
+            math.radians(-100),
+            math.radians(123),
+            math.pi,
+            7,
+            "XM430-W350",
+        ),
         VendorJoint("wrist_rotate", (0.065, 0.0, 0.0), ZERO, X_AXIS, -_WX_PI, _WX_PI, math.pi, 8, "XL430-W250"),
     ),
     tool_chain=(((0.043, 0.0, 0.0), ZERO), (ZERO, ZERO), ((0.023, 0.0, 0.0), ZERO), ((0.027575, 0.0, 0.0), ZERO)),
@@ -141,20 +170,24 @@ WX250S = VendorArm(
 
 # mr_descriptions.py, class wx250s: home pose of ee_gripper_link in base_link, and the space-frame screw axes
 # (one row per joint: omega, v).
-WX250S_M = np.array([
-    [1.0, 0.0, 0.0, 0.458325],
-    [0.0, 1.0, 0.0, 0.0],
-    [0.0, 0.0, 1.0, 0.36065],
-    [0.0, 0.0, 0.0, 1.0],
-])
-WX250S_SLIST = np.array([
-    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0, -0.11065, 0.0, 0.0],
-    [0.0, 1.0, 0.0, -0.36065, 0.0, 0.04975],
-    [1.0, 0.0, 0.0, 0.0, 0.36065, 0.0],
-    [0.0, 1.0, 0.0, -0.36065, 0.0, 0.29975],
-    [1.0, 0.0, 0.0, 0.0, 0.36065, 0.0],
-])
+WX250S_M = np.array(
+    [
+        [1.0, 0.0, 0.0, 0.458325],
+        [0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.36065],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+)
+WX250S_SLIST = np.array(
+    [
+        [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0, -0.11065, 0.0, 0.0],
+        [0.0, 1.0, 0.0, -0.36065, 0.0, 0.04975],
+        [1.0, 0.0, 0.0, 0.0, 0.36065, 0.0],
+        [0.0, 1.0, 0.0, -0.36065, 0.0, 0.29975],
+        [1.0, 0.0, 0.0, 0.0, 0.36065, 0.0],
+    ]
+)
 
 # config/wx250s.yaml Min/Max_Position_Limit (ticks, 2048 = 0 rad, 4096 per turn) of the limited joints.
 WX250S_TICK_LIMITS = {"shoulder": (819, 3345), "elbow": (648, 3094), "wrist_angle": (910, 3447)}

@@ -11,7 +11,6 @@ import pytest
 
 import armctl
 from armctl import ConfigError
-
 from tests.conftest import CONFIGS, ROOT
 
 VALID = """\
@@ -107,8 +106,12 @@ MALFORMED = [
     ("home_outside", _edit("max_velocity = 60.0", "max_velocity = 60.0\nhome = 50.0"), "joints[1].home", "outside"),
     ("duplicate_joint_name", _edit('name = "j2"', 'name = "j1"'), "joints[1].name", "duplicate"),
     ("duplicate_servo_id", _edit("id = 2", "id = 1"), "joints[1].servo.id", "duplicate"),
-    ("secondary_id_clash", _edit("direction = -1", "direction = -1\nsecondary_id = 1"),
-     "joints[1].servo.secondary_id", "duplicate"),
+    (
+        "secondary_id_clash",
+        _edit("direction = -1", "direction = -1\nsecondary_id = 1"),
+        "joints[1].servo.secondary_id",
+        "duplicate",
+    ),
     ("unknown_servo_model", _edit('model = "XM430-W350"', 'model = "XM999"'), "joints[0].servo.model", "known"),
     ("bad_direction", _edit("direction = -1", "direction = 0"), "joints[1].servo.direction", "1"),
     ("servo_id_range", _edit("id = 2", "id = 300"), "joints[1].servo.id", "252"),
@@ -118,17 +121,24 @@ MALFORMED = [
     ("unknown_tool_key", _edit("[tool]\n", "[tool]\nscale = 2\n"), "tool.scale", "unknown"),
     ("bad_protocol", VALID + "[bus]\nprotocol = 1.0\n", "bus.protocol", "2.0"),
     ("bad_baudrate", VALID + "[bus]\nbaudrate = 12\n", "bus.baudrate", "must be in"),
-    ("unknown_operating_mode", _edit("direction = -1", 'direction = -1\noperating_mode = "wheel"'),
-     "joints[1].servo.operating_mode", "position"),
+    (
+        "unknown_operating_mode",
+        _edit("direction = -1", 'direction = -1\noperating_mode = "wheel"'),
+        "joints[1].servo.operating_mode",
+        "position",
+    ),
     ("gripper_open_eq_closed", VALID + "[gripper]\nopen = 10.0\nclosed = 10.0\n", "gripper.closed", "differ"),
-    ("joint_is_array", _edit("[joints.servo]\nid = 1", "servo = [1]\n[joints.extra]\nid = 1"),
-     "joints[0].servo", "table"),
+    (
+        "joint_is_array",
+        _edit("[joints.servo]\nid = 1", "servo = [1]\n[joints.extra]\nid = 1"),
+        "joints[0].servo",
+        "table",
+    ),
 ]
 
 
 @pytest.mark.parametrize("text,key,word", [c[1:] for c in MALFORMED], ids=[c[0] for c in MALFORMED])
-def test_malformed_config_is_refused_naming_file_and_key(tmp_path: Path, text: str, key: str | None,
-                                                         word: str) -> None:
+def test_malformed_config_is_refused_naming_file_and_key(tmp_path: Path, text: str, key: str | None, word: str) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(ConfigError) as info:

@@ -13,13 +13,12 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import armctl
-from armctl.twin.backend import MujocoBackend
-from armctl.motion.controller import Controller, Interrupted, RunReport
-from armctl.errors import PlanningError, TrajectoryError
+from armctl.errors import Interrupted, PlanningError, TrajectoryError
+from armctl.motion.controller import Controller, RunReport
 from armctl.motion.gate import GatedCommand
 from armctl.motion.planning import joint_move
 from armctl.motion.trajectory import Trajectory, TrajectoryWriter, read_trajectory
-
+from armctl.twin.backend import MujocoBackend
 from tests.conftest import load
 
 
@@ -41,15 +40,21 @@ def _narrowed(arm: armctl.Arm, rng: np.random.Generator) -> armctl.Arm:
     for j in arm.joints:
         lower = j.home - rng.uniform(0.2, 1.0) * (j.home - j.lower) - 1e-3
         upper = j.home + rng.uniform(0.2, 1.0) * (j.upper - j.home) + 1e-3
-        joints.append(dataclasses.replace(j, lower=max(lower, j.lower), upper=min(upper, j.upper),
-                                          max_velocity=j.max_velocity * rng.uniform(0.2, 1.0),
-                                          max_acceleration=j.max_acceleration * rng.uniform(0.2, 1.0)))
+        joints.append(
+            dataclasses.replace(
+                j,
+                lower=max(lower, j.lower),
+                upper=min(upper, j.upper),
+                max_velocity=j.max_velocity * rng.uniform(0.2, 1.0),
+                max_acceleration=j.max_acceleration * rng.uniform(0.2, 1.0),
+            )
+        )
     return dataclasses.replace(arm, joints=tuple(joints))
 
 
 def _assert_commands_within_limits(arm: armctl.Arm, sent: list[GatedCommand], dt: float) -> None:
     Q = np.array([c.q for c in sent])
-    assert np.all(Q >= arm.lower - 1e-12) and np.all(Q <= arm.upper + 1e-12)
+    assert np.all(arm.lower - 1e-12 <= Q) and np.all(arm.upper + 1e-12 >= Q)
     steps = np.abs(np.diff(Q, axis=0))
     assert np.all(steps <= arm.max_velocity * dt * (1 + 1e-9) + 1e-12)
 
@@ -130,7 +135,7 @@ def test_a_margin_keeps_plans_and_commands_inside_the_limits() -> None:
         report = controller.move_to(arm.fk(q_goal), path="joint")
         assert report.limited_ticks == 0
         Q = np.array([c.q for c in backend.sent])
-        assert np.all(Q >= arm.lower + margin - 1e-12) and np.all(Q <= arm.upper - margin + 1e-12)
+        assert np.all(arm.lower + margin - 1e-12 <= Q) and np.all(arm.upper - margin + 1e-12 >= Q)
 
 
 class StallingBackend(MujocoBackend):
@@ -154,8 +159,12 @@ class StallingBackend(MujocoBackend):
         return q
 
 
-def _recorded_move(tmp_path: Path, at: int | None, stall: float = 0.0, speed: float = 1.0,
-                   ) -> tuple[Trajectory, RunReport, StallingBackend]:
+def _recorded_move(
+    tmp_path: Path,
+    at: int | None,
+    stall: float = 0.0,
+    speed: float = 1.0,
+) -> tuple[Trajectory, RunReport, StallingBackend]:
     """A joint move of the OM-X on the twin at ``speed`` × its limits, recorded, with the loop stalled after
     read ``at`` (or never)."""
     arm = load("open_manipulator_x")
@@ -179,8 +188,8 @@ def test_a_sample_is_stamped_when_it_was_measured_not_when_the_loop_got_to_it(tm
     stalled, _, _ = _recorded_move(tmp_path, stall_at, STALL)
     k = stall_at - 2  # that sample's row (rows start at tick 1)
     # lockstep physics is deterministic: up to and including the stalled sample, both runs are the same motion
-    assert np.array_equal(stalled.q[:k + 1], reference.q[:k + 1])
-    assert np.allclose(stalled.t[:k + 1], reference.t[:k + 1], atol=1e-9)
+    assert np.array_equal(stalled.q[: k + 1], reference.q[: k + 1])
+    assert np.allclose(stalled.t[: k + 1], reference.t[: k + 1], atol=1e-9)
     assert stalled.t[k + 1] - stalled.t[k] > 0.01 + STALL - 0.002  # the gap comes after it
 
 
@@ -204,7 +213,7 @@ def test_a_stall_never_makes_the_arm_chase_or_overshoot_its_plan(tmp_path: Path,
         assert report.limited_ticks == 0  # every command is the plan's own sample: on the path, within limits
         Q, R = np.array(report.commanded), np.array(ref_report.commanded)
         lo, hi = R.min(axis=0), R.max(axis=0)
-        assert np.all(Q >= lo - 1e-12) and np.all(Q <= hi + 1e-12)  # a monotonic move stays monotonic
+        assert np.all(lo - 1e-12 <= Q) and np.all(hi + 1e-12 >= Q)  # a monotonic move stays monotonic
         assert np.all(np.diff(Q, axis=0) * np.sign(R[-1] - R[0]) >= -1e-12)
         _assert_commands_within_limits(backend.arm, backend.sent, 0.01)
 

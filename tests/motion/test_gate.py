@@ -9,7 +9,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.motion.gate import GatedCommand, SafetyGate
-
 from tests.conftest import CONFIG_IDS, load
 
 TOL = 1e-9
@@ -17,8 +16,12 @@ TOL = 1e-9
 
 @pytest.mark.parametrize("name", CONFIG_IDS)
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), dt=st.sampled_from([0.002, 0.01, 0.02]),
-       scale=st.floats(0.05, 1.0), margin_deg=st.floats(0.0, 5.0))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    dt=st.sampled_from([0.002, 0.01, 0.02]),
+    scale=st.floats(0.05, 1.0),
+    margin_deg=st.floats(0.0, 5.0),
+)
 def test_gate_output_respects_every_limit(name: str, seed: int, dt: float, scale: float, margin_deg: float) -> None:
     arm = load(name)
     rng = np.random.default_rng(seed)
@@ -36,7 +39,7 @@ def test_gate_output_respects_every_limit(name: str, seed: int, dt: float, scale
     Q = np.array(sent)
     v = np.diff(Q, axis=0) / dt
     a = np.diff(v, axis=0) / dt
-    assert np.all(Q >= arm.lower + margin - TOL) and np.all(Q <= arm.upper - margin + TOL)
+    assert np.all(arm.lower + margin - TOL <= Q) and np.all(arm.upper - margin + TOL >= Q)
     assert np.all(np.abs(v) <= arm.max_velocity * scale * (1 + 1e-9) + TOL)
     assert np.all(np.abs(a) <= arm.max_acceleration * (1 + 1e-6) + 1e-6)
     assert np.all(np.abs(np.diff(Q, axis=0)) <= gate.max_step + TOL)

@@ -19,7 +19,6 @@ from armctl.motion.trajectory import (
     retime_factor,
     write_trajectory,
 )
-
 from tests.conftest import load
 
 ARM = load("wx250s")
@@ -71,12 +70,18 @@ def _bad_cases() -> list[tuple[str, object, str]]:
         ("comments_only", b"# armctl trajectory\n# arm: wx250s\n", "no column header"),
         ("wrong_joint_names", ("rows", good, "t," + NAMES.replace("elbow", "knee")), "columns"),
         ("wrong_column_count", good[:5] + [good[5] + ",0.1"] + good[6:], "expected"),
-        ("text_in_a_number", good[:3] + [good[3].replace(",", ",abc,", 1).replace(",abc,", ",abc", 1)] + good[4:],
-         "not a number"),
+        (
+            "text_in_a_number",
+            good[:3] + [good[3].replace(",", ",abc,", 1).replace(",abc,", ",abc", 1)] + good[4:],
+            "not a number",
+        ),
         ("nan", good[:7] + [good[7].rsplit(",", 1)[0] + ",nan"] + good[8:], "not finite"),
         ("time_backwards", good[:9] + ["0.001000" + good[9][8:]] + good[10:], "backwards"),
-        ("duplicate_time", good[:9] + [good[8].split(",", 1)[0] + "," + good[9].split(",", 1)[1]] + good[10:],
-         "repeats"),
+        (
+            "duplicate_time",
+            good[:9] + [good[8].split(",", 1)[0] + "," + good[9].split(",", 1)[1]] + good[10:],
+            "repeats",
+        ),
         ("beyond_limits", above, "beyond"),
         ("truncated_last_line", ("raw", good[:-1] + [good[-1][: len(good[-1]) // 2]]), "truncated"),
         ("binary_junk", bytes(range(256)) * 4, "not a text file"),

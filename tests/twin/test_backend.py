@@ -11,13 +11,12 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-import armctl  # noqa: E402
-from armctl.twin.backend import MujocoBackend, ServoLoop  # noqa: E402
-from armctl.errors import BackendError  # noqa: E402
-from armctl.motion.gate import SafetyGate  # noqa: E402
-
-from tests.backend_contract import CONTROL_DT, BackendContract  # noqa: E402
-from tests.conftest import load  # noqa: E402
+import armctl
+from armctl.errors import BackendError
+from armctl.motion.gate import SafetyGate
+from armctl.twin.backend import MujocoBackend, ServoLoop
+from tests.backend_contract import CONTROL_DT, BackendContract
+from tests.conftest import load
 
 
 class TestMujocoContract(BackendContract):

@@ -19,10 +19,9 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 import armctl  # noqa: E402
-from armctl.twin import mjcf as twin  # noqa: E402
-from armctl.transforms import rotation_angle  # noqa: E402
 from armctl.dynamics.bodies import FINGER_CLOSED, FINGER_OPEN, drives, finger_opening, load_bounds  # noqa: E402
-
+from armctl.transforms import rotation_angle  # noqa: E402
+from armctl.twin import mjcf as twin  # noqa: E402
 from tests.conftest import CONFIGS, ROOT, load  # noqa: E402
 
 SIM = ROOT / "sim"
@@ -247,9 +246,9 @@ def read_png(path: Path) -> np.ndarray:
     assert blob[:8] == b"\x89PNG\r\n\x1a\n"
     pos, idat, size = 8, b"", None
     while pos < len(blob):
-        length = int.from_bytes(blob[pos: pos + 4], "big")
-        kind, body = blob[pos + 4: pos + 8], blob[pos + 8: pos + 8 + length]
-        assert zlib.crc32(kind + body) == int.from_bytes(blob[pos + 8 + length: pos + 12 + length], "big")
+        length = int.from_bytes(blob[pos : pos + 4], "big")
+        kind, body = blob[pos + 4 : pos + 8], blob[pos + 8 : pos + 8 + length]
+        assert zlib.crc32(kind + body) == int.from_bytes(blob[pos + 8 + length : pos + 12 + length], "big")
         if kind == b"IHDR":
             size = (int.from_bytes(body[:4], "big"), int.from_bytes(body[4:8], "big"))
             assert body[8:10] == b"\x08\x02"
@@ -282,8 +281,10 @@ def test_render_shows_the_arm(tmp_path: Path) -> None:
 
 
 def test_import_armctl_needs_no_mujoco() -> None:
-    code = ("import sys, armctl, armctl.twin.mjcf, armctl.bench.twin, armctl.dynamics.bodies; "
-            "assert 'mujoco' not in sys.modules, 'mujoco imported at import time'")
+    code = (
+        "import sys, armctl, armctl.twin.mjcf, armctl.bench.twin, armctl.dynamics.bodies; "
+        "assert 'mujoco' not in sys.modules, 'mujoco imported at import time'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 

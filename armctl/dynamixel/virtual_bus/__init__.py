@@ -52,13 +52,8 @@ memory map and write checks), :mod:`~armctl.dynamixel.virtual_bus.profile` (``Ph
 from armctl.dynamixel.virtual_bus.bus import VirtualBus
 from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord
 from armctl.dynamixel.virtual_bus.profile import PhysicsHook
-from armctl.dynamixel.virtual_bus.servo import (
-    AMBIENT_TEMPERATURE_C,
-    FIRMWARE_VERSION,
-    ServoError,
-    VirtualServo,
-    VirtualServoSpec,
-)
+from armctl.dynamixel.virtual_bus.servo import AMBIENT_TEMPERATURE_C, FIRMWARE_VERSION, VirtualServo, VirtualServoSpec
+from armctl.errors import ServoError
 
 __all__ = [
     "VirtualServoSpec",
@@ -69,4 +64,5 @@ __all__ = [
     "VirtualServo",
     "VirtualBus",
     "FIRMWARE_VERSION",
+    "AMBIENT_TEMPERATURE_C",
 ]

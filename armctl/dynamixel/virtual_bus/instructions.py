@@ -134,9 +134,7 @@ def _h_read(bus: VirtualBus, packet: p2.RawPacket, now: float) -> list[_Reply]:
 def _h_write(bus: VirtualBus, packet: p2.RawPacket, now: float, register: bool = False) -> list[_Reply]:
     answering, everyone = _addressed(bus, packet.id, now)
     if len(packet.params) < 3:
-        return (
-            [_status(answering, ErrorCode.DATA_LENGTH)] if answering and answering.may_answer("write") else []
-        )
+        return [_status(answering, ErrorCode.DATA_LENGTH)] if answering and answering.may_answer("write") else []
     address = packet.params[0] | packet.params[1] << 8
     data = packet.params[2:]
     replies = []

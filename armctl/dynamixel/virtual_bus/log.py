@@ -8,7 +8,6 @@ from armctl.dynamixel.protocol2 import Instruction
 from armctl.dynamixel.virtual_bus.instructions import _bulk_write_records, _sync_write_records
 
 
-
 @dataclass(frozen=True)
 class LoggedPacket:
     """A valid instruction packet seen on the bus (``time`` from ``time.monotonic()``)."""

@@ -12,8 +12,8 @@ import math
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from armctl.dynamixel import control_table_data as ctd
-from armctl.model.servos import ServoModel
 from armctl.dynamixel.virtual_bus.memory import _POSITION_MODES
+from armctl.model.servos import ServoModel
 
 if TYPE_CHECKING:
     from armctl.dynamixel.virtual_bus.bus import VirtualBus

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel import protocol2 as p2
 from armctl.dynamixel.protocol2 import ErrorCode
-from armctl.model.servos import ServoModel, servo_model
 from armctl.dynamixel.virtual_bus.memory import (
     _GOAL_ITEMS,
     _POSITION_MODES,
@@ -25,6 +24,8 @@ from armctl.dynamixel.virtual_bus.memory import (
     _to_bytes,
 )
 from armctl.dynamixel.virtual_bus.profile import _INF, SERVO_SETTINGS, _ProfileMotion
+from armctl.errors import ServoError
+from armctl.model.servos import ServoModel, servo_model
 
 if TYPE_CHECKING:
     from armctl.dynamixel.virtual_bus.bus import VirtualBus
@@ -45,14 +46,6 @@ class VirtualServoSpec:
     model_name: str
     initial_position_tick: int = 2048
     overrides: Mapping[str, int] = field(default_factory=dict)
-
-
-class ServoError(Exception):
-    """A register write refused the way the servo would refuse it (``code`` is the status error number)."""
-
-    def __init__(self, code: ErrorCode, message: str):
-        super().__init__(f"{code.name}: {message}")
-        self.code = code
 
 
 class VirtualServo(_ControlTableMemory, _ProfileMotion):
