@@ -130,7 +130,8 @@ def _add_output_options(p: argparse.ArgumentParser, *, orientation: bool) -> Non
 
 
 def _load(args: argparse.Namespace) -> tuple[Arm, Any]:
-    from armctl.motion.trajectory import check_limits, read_trajectory
+    from armctl.motion.trajectory import check_limits
+    from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
@@ -212,7 +213,7 @@ def _finish(
 ) -> int:
     from armctl.edit.path_edit import edit_trajectory
     from armctl.errors import DeformError
-    from armctl.motion.trajectory import write_trajectory_atomic
+    from armctl.motion.trajectory_file import write_trajectory_atomic
 
     try:
         result = edit_trajectory(

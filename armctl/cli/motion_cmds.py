@@ -135,7 +135,7 @@ def _session(
     """Connect the chosen backend, build a controller (recording if asked), and always close both."""
     from armctl.motion.backend import make_backend
     from armctl.motion.controller import Controller
-    from armctl.motion.trajectory import TrajectoryWriter
+    from armctl.motion.trajectory_file import TrajectoryWriter
 
     if not args.rate > 0:
         raise UsageError(f"--rate must be positive, got {args.rate}")
@@ -296,7 +296,7 @@ def run_record(args: argparse.Namespace) -> int:
         bar.done()
         dt = controller.dt
     # count what the file holds: a Ctrl-C can land between a row reaching the file and any counter
-    from armctl.motion.trajectory import count_samples
+    from armctl.motion.trajectory_file import count_samples
 
     count = count_samples(out)
     interrupted = args.duration is not None and count * dt < args.duration - 1e-9
@@ -309,7 +309,8 @@ def run_record(args: argparse.Namespace) -> int:
 
 def run_replay(args: argparse.Namespace) -> int:
     from armctl.errors import Interrupted
-    from armctl.motion.trajectory import check_limits, read_trajectory, retime
+    from armctl.motion.trajectory import check_limits, retime
+    from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
     speed = _check_speed(args)

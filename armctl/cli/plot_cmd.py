@@ -34,7 +34,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from armctl.motion.trajectory import read_trajectory
+    from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
     trajectory = read_trajectory(args.file, arm)

@@ -4,13 +4,14 @@ The pipeline of :func:`edit_trajectory`:
 
 1. the tool path of the trajectory, :func:`tool_poses` (batched FK, (N, 4, 4));
 2. an *edit* maps those poses (and the sample times) to new target poses — see the adapters below;
-3. :func:`armctl.motion.planning.track_poses` re-solves IK sample by sample, each seeded by the previous solution plus
-   the original trajectory's own joint step, refusing branch jumps (> the planning module's threshold, 20 deg)
-   between consecutive samples (the first sample is seeded by the original's first, not checked against it);
-   every sample that cannot be followed is collected, and any failure raises :class:`UnreachableError` (a
-   :class:`~armctl.errors.PlanningError`) listing them — nothing is returned, so nothing gets written;
+3. :func:`armctl.motion.tracking.track_poses` re-solves IK sample by sample, each seeded by the previous solution
+   plus the original trajectory's own joint step, refusing branch jumps (more than
+   :data:`~armctl.motion.tracking.BRANCH_JUMP`, 20 deg) between consecutive samples (the first sample is seeded
+   by the original's first, not checked against it); every sample that cannot be followed is collected, and any
+   failure raises :class:`~armctl.errors.UnreachableError` (a :class:`~armctl.errors.PlanningError`) listing
+   them — nothing is returned, so nothing gets written;
 4. the replay validation: :func:`~armctl.motion.trajectory.check_limits` (speeds and accelerations; with
-   ``retime=True`` the trajectory is slowed uniformly instead, as ``armctl replay --retime`` does) and a
+   ``retime=True`` the trajectory is slowed uniformly instead, by :func:`~armctl.motion.trajectory.retime`) and a
    dry run of the :class:`~armctl.motion.gate.SafetyGate` (:func:`gate_dry_run`): streamed as
    :meth:`armctl.motion.controller.Controller.follow` would stream it, the gate must pass every command unchanged,
    or the replayed path would not be the edited one.
@@ -52,8 +53,8 @@ from armctl.deform.base import as_float, as_int
 from armctl.errors import DeformError, PlanningError, TrajectoryError, UnreachableError
 from armctl.kinematics.ik import default_mask
 from armctl.motion.gate import SafetyGate
-from armctl.motion.planning import TrackFailure, track_poses
-from armctl.motion.trajectory import Trajectory, check_limits
+from armctl.motion.tracking import TrackFailure, track_poses
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits
 from armctl.motion.trajectory import retime as retime_trajectory
 from armctl.text import fmt_xyz_mm
 from armctl.transforms import rotvec_from_matrix
@@ -64,10 +65,7 @@ if TYPE_CHECKING:
 __all__ = [
     "Edit",
     "EditResult",
-    "UnreachableError",
     "tool_poses",
-    "track_poses",
-    "TrackFailure",
     "edit_trajectory",
     "gate_dry_run",
     "control_period",
@@ -342,11 +340,11 @@ def edit_trajectory(
         try:
             check_limits(arm, result, source=source)
         except TrajectoryError as exc:
-            raise PlanningError(str(exc)) from None
+            raise PlanningError(str(exc), hint=exc.hint) from None
         try:
             gate_dry_run(arm, result, dt=period, source=source)
         except PlanningError as exc:
-            raise PlanningError(f"{exc}; --retime would slow it until the gate passes it") from None
+            raise PlanningError(str(exc), hint=RETIME_HINT) from None
 
     achieved = arm.fk(Q)
     change = np.linalg.norm(achieved[:, :3, 3] - original[:, :3, 3], axis=1)

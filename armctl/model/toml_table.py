@@ -3,13 +3,14 @@
 :func:`read_toml` turns a file into a dict or raises :class:`~armctl.errors.ConfigError` saying why not;
 :class:`TomlTable` reads one table of it with typed getters whose errors name the key path
 (``joints[2].upper``) and a :meth:`~TomlTable.finish` that refuses unknown keys. File formats subclass it
-for their own getters.
+for their own getters. :func:`read_text`, the step before parsing, also serves the trajectory files.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,22 +19,32 @@ from numpy.typing import NDArray
 
 from armctl.errors import ConfigError
 
-__all__ = ["read_toml", "TomlTable", "type_name", "describe"]
+__all__ = ["read_text", "read_toml", "TomlTable", "type_name", "describe"]
+
+
+def read_text(path: Path, error: Callable[[str], Exception], *, refuse_nul: bool = False) -> str:
+    """The UTF-8 text of the file at ``path``, else ``error(reason)`` raised: "no such file", "cannot read: ...",
+    "not UTF-8 text (byte k)", and with ``refuse_nul`` "not a text file (NUL byte at offset k)" (a format whose
+    parser would not say so itself). ``error`` builds the caller's own error class from the reason."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise error("no such file") from None
+    except OSError as exc:
+        raise error(f"cannot read: {exc.strerror or exc}") from None
+    nul = raw.find(b"\x00") if refuse_nul else -1
+    if nul >= 0:
+        raise error(f"not a text file (NUL byte at offset {nul})")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"not UTF-8 text (byte {exc.start})") from None
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The parsed TOML file at ``path``; :class:`ConfigError` if it is missing, unreadable, not UTF-8 or not TOML."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(path, None, "no such file") from None
-    except OSError as exc:
-        raise ConfigError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(path, None, f"not UTF-8 text (byte {exc.start})") from None
+    text = read_text(path, lambda reason: ConfigError(path, None, reason))
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -18,15 +18,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import Interrupted
-from armctl.model.arm import Arm
 from armctl.motion.gate import GatedCommand, SafetyGate
-from armctl.motion.planning import joint_move, line_move, solve_goal
-from armctl.motion.trajectory import Trajectory, TrajectoryWriter, check_limits, limit_usage
+from armctl.motion.planning import goal_joints, joint_move, line_move
+from armctl.motion.trajectory import Trajectory, check_limits, limit_usage
 
 if TYPE_CHECKING:
+    from armctl.model.arm import Arm
     from armctl.motion.backend import Backend
+    from armctl.motion.trajectory_file import TrajectoryWriter
 
-__all__ = ["Controller", "RunReport", "Interrupted", "APPROACH_SPEED"]
+__all__ = ["Controller", "RunReport", "APPROACH_SPEED"]
 
 APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's first sample
 # After a late tick a stream catches up with its own clock by playing faster — at most this many times as fast,
@@ -193,7 +194,7 @@ class Controller:
         if path == "line":
             return line_move(self.plan_arm, self._q, goal, dt=self.dt, speed=self.speed, mask=mask, duration=duration)
         if path == "joint":
-            q_goal = solve_goal(self.plan_arm, goal, self._q, mask).q
+            q_goal = goal_joints(self.plan_arm, goal, self._q, mask).q
             return joint_move(self.plan_arm, self._q, q_goal, dt=self.dt, speed=self.speed, duration=duration)
         raise ValueError(f"path must be 'line' or 'joint', got {path!r}")
 

@@ -8,14 +8,14 @@ Units: rad, m, s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import PlanningError
-from armctl.kinematics.ik import IKResult, IKStatus, default_mask
+from armctl.kinematics.ik import IKResult, default_mask
+from armctl.motion.tracking import track_poses
 from armctl.motion.trajectory import Trajectory, retime_factor
 from armctl.text import fmt_xyz_mm
 from armctl.transforms import matrix_from_rotvec, pose, rotvec_from_matrix
@@ -27,22 +27,22 @@ __all__ = [
     "quintic",
     "joint_move",
     "line_move",
-    "solve_goal",
+    "goal_joints",
     "relative_goal",
     "start_within_limits",
-    "track_poses",
-    "TrackFailure",
     "MIN_DURATION",
+    "START_TOLERANCE",
+    "JOINT_PATH_HINT",
 ]
 
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
 # A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
 # overshoots it a little (the twin: 0.3 deg after a stream clamped there). Farther out, something is wrong.
 START_TOLERANCE = math.radians(1.0)
-# A line sample whose IK solution jumps this far (rad) from the previous one has changed branch: no timing fixes that.
-_BRANCH_JUMP = math.radians(20.0)
 # A line whose joints need this many times their speed limits is hugging a singularity: refuse rather than crawl.
 _SINGULAR_SLOWDOWN = 50.0
+# The advice a straight line that cannot be followed carries (ArmctlError.hint): a joint-space move may still get there.
+JOINT_PATH_HINT = "plan in joint space"
 # Peak speed and acceleration of the quintic s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ over a move of duration T and length 1.
 _QUINTIC_PEAK_SPEED = 15.0 / 8.0
 _QUINTIC_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
@@ -129,10 +129,11 @@ def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
     return np.clip(q, arm.lower, arm.upper)
 
 
-def solve_goal(
+def goal_joints(
     arm: Arm, goal: NDArray[np.float64], q_seed: NDArray[np.float64], mask: ArrayLike | None, seed: int = 0
 ) -> IKResult:
-    """IK for a move's goal from the measured joints; :class:`PlanningError` (with the closest point) if it fails."""
+    """The joints (an :class:`IKResult`) that put the tool at ``goal`` (4, 4), solved from ``q_seed`` (n,) rad,
+    e.g. the measured joints; :class:`PlanningError` naming the closest pose found if IK fails."""
     r = arm.ik(goal, q0=q_seed, mask=mask, seed=seed)
     if not r.success:
         closest = arm.fk(r.q)[:3, 3]
@@ -157,16 +158,17 @@ def line_move(
     """A straight Cartesian line from the tool pose at ``q_start`` to ``goal`` (4, 4), orientation by slerp.
 
     The tool follows ``p(s) = p0 + s·(p1 − p0)``, ``R(s) = R0·exp(s·log(R0ᵀR1))`` with the quintic ``s(τ)``;
-    IK solves every sample seeded by the previous one (so the arm never flips branch); a sample that fails, or
-    whose joints jump from the previous one, stops the plan (the workspace edge, or a singularity). The duration is the shortest that keeps the joints within their limits (× ``speed``), found by
-    re-timing the sampled path. ``mask`` as in :func:`armctl.kinematics.ik.solve` (default: full pose with 6+ joints,
-    position only below).
+    :func:`~armctl.motion.tracking.track_poses` solves every sample seeded by the previous one (so the arm never
+    flips branch); a sample that fails, or whose joints jump from the previous one, stops the plan (the workspace
+    edge, or a singularity: a :class:`PlanningError` with :data:`JOINT_PATH_HINT`). The duration is the shortest
+    that keeps the joints within their limits (× ``speed``), found by re-timing the sampled path. ``mask`` as in
+    :func:`armctl.kinematics.ik.solve` (default: full pose with 6+ joints, position only below).
     """
     q_start = start_within_limits(arm, q_start)
     goal = np.asarray(goal, dtype=float)
     w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
     start_pose = arm.fk(q_start)
-    goal_q = solve_goal(arm, goal, q_start, w).q
+    goal_q = goal_joints(arm, goal, q_start, w).q
     p0, p1 = start_pose[:3, 3], goal[:3, 3]
     R0 = start_pose[:3, :3]
     rotation = rotvec_from_matrix(R0.T @ goal[:3, :3]) if np.any(w[3:] > 0) else np.zeros(3)
@@ -184,13 +186,14 @@ def line_move(
             if f.status is not None:
                 raise PlanningError(
                     f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
-                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value}); try --path joint"
+                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value})",
+                    hint=JOINT_PATH_HINT,
                 )
             assert f.joint is not None
             raise PlanningError(
                 f"the straight line passes a singularity at {s[k]:.0%} of the way: "
-                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg; "
-                "try --path joint"
+                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg",
+                hint=JOINT_PATH_HINT,
             )
         plan = Trajectory(t, np.vstack([q_start[None], solved]))
         factor = retime_factor(arm, plan.scaled(1.0 / speed))
@@ -203,115 +206,8 @@ def line_move(
         if factor > _SINGULAR_SLOWDOWN:
             raise PlanningError(
                 f"the straight line passes too close to a singularity: the joints would need "
-                f"{factor:.0f}× their speed limits; try --path joint"
+                f"{factor:.0f}× their speed limits",
+                hint=JOINT_PATH_HINT,
             )
         T *= factor * 1.05
     raise PlanningError(f"line move: could not time the path within the joint limits in {max_passes} passes")
-
-
-# ------------------------------------------------------------------------------------- path tracking by IK
-
-
-@dataclass(frozen=True)
-class TrackFailure:
-    """One sample :func:`track_poses` could not follow.
-
-    ``status`` is the IK status when the sample was not reached (``pos_err`` m and ``rot_err`` rad: how far the
-    best pose found stays from the target, over the masked components); None when IK converged but the solution
-    jumped: then ``joint`` (index) moved ``jump`` rad from the prediction, more than the branch-jump threshold.
-    ``q`` (n,) rad is the best solution found (tracking continued from it); ``target`` the (4, 4) goal.
-    """
-
-    index: int
-    target: NDArray[np.float64]
-    q: NDArray[np.float64]
-    status: IKStatus | None
-    pos_err: float = 0.0
-    rot_err: float = 0.0
-    joint: int | None = None
-    jump: float = 0.0
-
-    @property
-    def kind(self) -> str:
-        """``"unreachable"`` or ``"branch_jump"``."""
-        return "unreachable" if self.status is not None else "branch_jump"
-
-    def reason(self, arm: Arm) -> str:
-        """Why, in words: degrees and millimetres."""
-        if self.status is not None:
-            away = f"{self.pos_err * 1000:.1f} mm"
-            if self.rot_err > 0.0:
-                away += f" and {math.degrees(self.rot_err):.1f} deg"
-            return f"not reachable ({self.status.value}), the closest pose found is {away} away"
-        assert self.joint is not None
-        return (
-            f"{arm.joint_names[self.joint]} would jump {math.degrees(self.jump):.0f} deg "
-            f"(a branch change or a singularity)"
-        )
-
-
-def track_poses(
-    arm: Arm,
-    targets: ArrayLike,
-    q_start: ArrayLike,
-    mask: ArrayLike | None = None,
-    *,
-    reference: ArrayLike | None = None,
-    retries: int = 0,
-    stop_at_first: bool = False,
-    check_first: bool = True,
-    branch_jump: float = _BRANCH_JUMP,
-    pos_tol: float = 1e-6,
-    rot_tol: float = 1e-6,
-) -> tuple[NDArray[np.float64], list[TrackFailure]]:
-    """Follow tool poses ``targets`` (N, 4, 4) by IK, sample by sample, from joints ``q_start`` (n,) rad.
-
-    Sample k is solved with one search seeded by its prediction: the solution of sample k − 1 (``q_start`` for
-    the first), plus — when ``reference`` (N, n) rad, the joints the targets were made from, is given — the
-    reference's own step ``reference[k] − reference[k−1]``. A solution more than ``branch_jump`` rad from the
-    prediction in any joint has jumped branch (or passed a singularity) and is refused; the first sample is
-    checked against ``q_start`` only with ``check_first`` (``q_start`` is then the sample before the targets,
-    not merely a seed). ``retries`` > 0 lets a sample that fails its one search try that many random restarts
-    too; a restart's solution is accepted only if it stays within ``branch_jump`` of the prediction, so
-    continuity holds either way.
-
-    Returns the joints (N, n) rad and every failing sample (:class:`TrackFailure`, in order). After a failure the
-    tracking continues from the best solution found, so one pass reports every failing sample (the sample after
-    an unreachable one is not checked for a jump: the path is already broken there); with ``stop_at_first`` it
-    stops at the first (the rows from there on are then unset). ``mask`` as in
-    :func:`armctl.kinematics.ik.solve` (default: the full pose with 6+ joints, position only below); ``pos_tol`` m and
-    ``rot_tol`` rad the IK success thresholds.
-    """
-    T = np.asarray(targets, dtype=float)
-    if T.ndim != 3 or T.shape[1:] != (4, 4):
-        raise ValueError(f"targets must have shape (N, 4, 4), got {T.shape}")
-    prev = np.array(q_start, dtype=float)
-    if prev.shape != (arm.n,):
-        raise ValueError(f"q_start must have shape ({arm.n},), got {prev.shape}")
-    ref = None if reference is None else np.asarray(reference, dtype=float)
-    if ref is not None and ref.shape != (len(T), arm.n):
-        raise ValueError(f"reference must have shape ({len(T)}, {arm.n}), got {ref.shape}")
-    w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
-    Q = np.empty((len(T), arm.n))
-    failures: list[TrackFailure] = []
-    continuous = check_first  # whether the previous sample was reached, so a jump from it means something
-    for k in range(len(T)):
-        predicted = prev if ref is None or k == 0 else prev + (ref[k] - ref[k - 1])
-        r = arm.ik(T[k], q0=predicted, mask=w, max_searches=1, pos_tol=pos_tol, rot_tol=rot_tol)
-        if not r.success and retries > 0:
-            again = arm.ik(
-                T[k], q0=predicted, mask=w, max_searches=1 + retries, seed=k, pos_tol=pos_tol, rot_tol=rot_tol
-            )
-            if again.success and np.max(np.abs(again.q - predicted)) <= branch_jump:
-                r = again
-        jump = np.abs(r.q - predicted)
-        if not r.success:
-            failures.append(TrackFailure(k, T[k].copy(), r.q, r.status, r.pos_err, r.rot_err))
-        elif continuous and np.any(jump > branch_jump):
-            j = int(np.argmax(jump))
-            failures.append(TrackFailure(k, T[k].copy(), r.q, None, joint=j, jump=float(jump[j])))
-        continuous = r.success
-        if failures and stop_at_first:
-            break
-        Q[k] = prev = r.q
-    return Q, failures

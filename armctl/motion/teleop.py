@@ -248,7 +248,7 @@ class Teleop:
         try:
             plan = self.controller.plan_move(goal, path="line", mask=mask)
         except PlanningError as exc:
-            self.message = f"{label} refused, not moving: {str(exc).removesuffix('; try --path joint')}"
+            self.message = f"{label} refused, not moving: {exc}"  # (its hint, a joint-space move, is no teleop step)
             return
         self._start(_Motion(label, plan, goal, mask))
 

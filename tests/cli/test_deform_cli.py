@@ -16,7 +16,8 @@ from armctl.deform import HierarchicalFFD, Lattice, MovingLattice, deform_poses
 from armctl.edit.deformation_file import GridFile, LatticeFile, load_deformation, parse_deformation
 from armctl.errors import ConfigError
 from armctl.motion import planning
-from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
+from armctl.motion.trajectory import Trajectory
+from armctl.motion.trajectory_file import read_trajectory, write_trajectory
 from tests.cli.test_cli import armctl as run
 from tests.cli.test_cli import assert_clean_error
 from tests.conftest import ROOT, load

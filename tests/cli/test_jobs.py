@@ -17,7 +17,8 @@ import pytest
 
 import armctl
 from armctl.motion.controller import APPROACH_SPEED
-from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
+from armctl.motion.trajectory import Trajectory
+from armctl.motion.trajectory_file import read_trajectory, write_trajectory
 from armctl.transforms import rpy_from_matrix
 from tests.cli.test_cli import armctl as run
 from tests.cli.test_cli import assert_clean_error, command_line

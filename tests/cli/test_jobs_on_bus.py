@@ -16,7 +16,8 @@ import pytest
 
 from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
-from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
+from armctl.motion.trajectory import Trajectory
+from armctl.motion.trajectory_file import read_trajectory, write_trajectory
 from tests.cli.test_bus_cli import _readline
 from tests.cli.test_cli import armctl as run
 from tests.cli.test_cli import assert_clean_error, command_line

@@ -9,10 +9,10 @@ import pytest
 
 import armctl
 from armctl.deform import Lattice
-from armctl.edit.path_edit import edit_trajectory, gate_dry_run, tool_poses, track_poses, warp_edit
+from armctl.edit.path_edit import edit_trajectory, gate_dry_run, tool_poses, warp_edit
 from armctl.errors import PlanningError, UnreachableError
 from armctl.motion import planning
-from armctl.motion.trajectory import Trajectory, check_limits, retime_factor
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, retime_factor
 from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
 from tests.conftest import load
 
@@ -118,26 +118,13 @@ def test_samples_pushed_out_of_reach_are_all_listed() -> None:
     assert f"sample {first.index} at t = {traj.t[first.index]:.3f} s" in message and "mm" in message
 
 
-def test_a_branch_jump_is_refused_and_every_one_is_reported() -> None:
-    arm = load("wx250s")
-    q = np.radians(START["wx250s"]) + np.linspace(0.0, 0.1, 10)[:, None]
-    targets = arm.fk(q)
-    targets[5, :3, :3] = targets[5, :3, :3] @ matrix_from_rotvec([0.0, 0.0, math.radians(45.0)])  # a sudden twist
-    solved, failures = track_poses(arm, targets, q[0], retries=4)
-    assert [(f.index, f.kind) for f in failures] == [(5, "branch_jump"), (6, "branch_jump")]  # in, and back out
-    assert all(f.jump > planning._BRANCH_JUMP and "would jump" in f.reason(arm) for f in failures)
-    assert np.abs(arm.fk(solved[7:])[:, :3, 3] - targets[7:, :3, 3]).max() < 1e-6  # tracking went on
-    # with no jump at all, tracking the FK of a path gives the path back
-    solved, failures = track_poses(arm, arm.fk(q), q[0])
-    assert failures == [] and np.abs(solved - q).max() < 1e-6
-
-
 def test_a_warp_that_is_too_fast_is_refused_unless_retimed() -> None:
     arm, traj = plan("wx250s", speed=1.0)  # timed at the joint limits
     edit = warp_edit(len(traj) // 2, [0.0, 0.0, 0.03], 8, 0.0)
-    with pytest.raises(PlanningError, match=r"too fast: .* \(limit .*--retime would slow it") as caught:
+    with pytest.raises(PlanningError, match=r"too fast: .* \(limit .*needs to play .*× slower") as caught:
         edit_trajectory(arm, traj, edit)
     assert any(name in str(caught.value) for name in arm.joint_names)
+    assert caught.value.hint == RETIME_HINT and "--" not in str(caught.value)
     result = edit_trajectory(arm, traj, edit, retime=True)
     assert result.retime_factor > 1.0
     assert result.trajectory.duration == pytest.approx(traj.duration * result.retime_factor)
@@ -157,8 +144,9 @@ def test_the_gate_dry_run_catches_a_step_that_check_limits_lets_through() -> Non
     with pytest.raises(PlanningError, match="safety gate") as caught:
         gate_dry_run(arm, bad)
     assert "shoulder" in str(caught.value) and "t = 0.300 s" in str(caught.value)
-    with pytest.raises(PlanningError, match="safety gate"):  # so an edit of it is refused too
+    with pytest.raises(PlanningError, match="safety gate") as refused:  # so an edit of it is refused too
         edit_trajectory(arm, bad, lambda poses, times, orientation: poses)
+    assert refused.value.hint == RETIME_HINT and "--" not in str(refused.value)
     result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses, retime=True)
     gate_dry_run(arm, result.trajectory, dt=0.01)
     assert result.retime_factor > 1.0

@@ -17,7 +17,8 @@ from armctl.errors import Interrupted, PlanningError, TrajectoryError
 from armctl.motion.controller import Controller, RunReport
 from armctl.motion.gate import GatedCommand
 from armctl.motion.planning import joint_move
-from armctl.motion.trajectory import Trajectory, TrajectoryWriter, read_trajectory
+from armctl.motion.trajectory import Trajectory
+from armctl.motion.trajectory_file import TrajectoryWriter, read_trajectory
 from armctl.twin.backend import MujocoBackend
 from tests.conftest import load
 

@@ -1,132 +1,17 @@
-"""Trajectory files: round trip, and every kind of bad file refused with file, line and column before anything
-can move."""
+"""The trajectory value: sampling, and timing against the arm's speed and acceleration limits (check, re-time)."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from armctl import TrajectoryError
-from armctl.motion.trajectory import (
-    Trajectory,
-    TrajectoryWriter,
-    check_limits,
-    read_trajectory,
-    retime,
-    retime_factor,
-    write_trajectory,
-)
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, limit_usage, retime, retime_factor
 from tests.conftest import load
 
 ARM = load("wx250s")
-NAMES = ",".join(ARM.joint_names)
-
-
-def _good_rows(n: int = 50, dt: float = 0.01) -> list[str]:
-    t = np.arange(n) * dt
-    q = 0.2 * np.sin(np.outer(t, np.arange(1, ARM.n + 1)))
-    return [",".join([f"{ti:.6f}"] + [repr(float(v)) for v in row]) for ti, row in zip(t, q)]
-
-
-def _file(tmp_path: Path, rows: list[str], header: str | None = None, name: str = "t.csv") -> Path:
-    path = tmp_path / name
-    lines = ["# armctl trajectory", f"# arm: {ARM.name}", "# units: rad, s", header or f"t,{NAMES}"] + rows
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def test_write_then_read_round_trip_with_gripper(tmp_path: Path) -> None:
-    rng = np.random.default_rng(0)
-    t = np.arange(40) * 0.01
-    q = np.clip(ARM.home + 0.01 * np.cumsum(rng.normal(size=(40, ARM.n)), axis=0), ARM.lower, ARM.upper)
-    g = np.linspace(ARM.gripper.closed, ARM.gripper.open, 40)
-    path = tmp_path / "rec.csv"
-    write_trajectory(path, ARM, Trajectory(t, q, g), rate_hz=100)
-    text = path.read_text()
-    assert "# arm: wx250s" in text and "# units: rad, s" in text and "# rate_hz: 100" in text
-    assert f"t,{NAMES},gripper" in text
-    back = read_trajectory(path, ARM)
-    assert back.t == pytest.approx(t, abs=1e-6) and np.array_equal(back.q, q) and np.array_equal(back.gripper, g)
-
-
-def test_writer_flushes_every_row(tmp_path: Path) -> None:
-    path = tmp_path / "live.csv"
-    with TrajectoryWriter(path, ARM, rate_hz=100) as writer:
-        for k in range(3):
-            writer.write(k * 0.01, ARM.home)
-            assert len(read_trajectory(path, ARM)) == k + 1  # readable while still being written
-
-
-def _bad_cases() -> list[tuple[str, object, str]]:
-    good = _good_rows()
-    above = good[:10] + [good[10].rsplit(",", 1)[0] + ",4.0"] + good[11:]
-    fast = [",".join([f"{k * 0.01:.6f}"] + ["0.0"] * (ARM.n - 1) + [repr(0.5 * (k % 2))]) for k in range(20)]
-    return [
-        ("empty", b"", "empty"),
-        ("header_only", [], "no samples"),
-        ("comments_only", b"# armctl trajectory\n# arm: wx250s\n", "no column header"),
-        ("wrong_joint_names", ("rows", good, "t," + NAMES.replace("elbow", "knee")), "columns"),
-        ("wrong_column_count", good[:5] + [good[5] + ",0.1"] + good[6:], "expected"),
-        (
-            "text_in_a_number",
-            good[:3] + [good[3].replace(",", ",abc,", 1).replace(",abc,", ",abc", 1)] + good[4:],
-            "not a number",
-        ),
-        ("nan", good[:7] + [good[7].rsplit(",", 1)[0] + ",nan"] + good[8:], "not finite"),
-        ("time_backwards", good[:9] + ["0.001000" + good[9][8:]] + good[10:], "backwards"),
-        (
-            "duplicate_time",
-            good[:9] + [good[8].split(",", 1)[0] + "," + good[9].split(",", 1)[1]] + good[10:],
-            "repeats",
-        ),
-        ("beyond_limits", above, "beyond"),
-        ("truncated_last_line", ("raw", good[:-1] + [good[-1][: len(good[-1]) // 2]]), "truncated"),
-        ("binary_junk", bytes(range(256)) * 4, "not a text file"),
-        ("other_arm", ("arm", good), "recorded on arm"),
-        ("degrees", ("units", good), "units"),
-        ("not_utf8", b"t,\xff\xfe\n", "UTF-8"),
-    ] + [("too_fast", ("fast", fast), "too fast")]
-
-
-@pytest.mark.parametrize("kind,content,word", _bad_cases(), ids=[c[0] for c in _bad_cases()])
-def test_bad_trajectory_files_are_refused(tmp_path: Path, kind: str, content: object, word: str) -> None:
-    path = tmp_path / f"{kind}.csv"
-    if isinstance(content, bytes):
-        path.write_bytes(content)
-    elif isinstance(content, list):
-        path = _file(tmp_path, content, name=path.name)
-    else:
-        mode, rows, *rest = content  # type: ignore[misc]
-        if mode == "rows":
-            path = _file(tmp_path, rows, header=rest[0], name=path.name)
-        elif mode == "raw":  # no newline after the cut-off last line
-            path.write_text("\n".join([f"t,{NAMES}"] + rows))
-        elif mode == "arm":
-            path.write_text("# arm: some_other_arm\n" + "\n".join([f"t,{NAMES}"] + rows) + "\n")
-        elif mode == "units":
-            path.write_text("# units: deg, s\n" + "\n".join([f"t,{NAMES}"] + rows) + "\n")
-        elif mode == "fast":
-            path = _file(tmp_path, rows, name=path.name)
-    with pytest.raises(TrajectoryError) as info:
-        check_limits(ARM, read_trajectory(path, ARM), source=str(path))
-    message = str(info.value)
-    assert str(path) in message and word.lower() in message.lower(), message
-    assert "\n" not in message
-
-
-def test_errors_name_line_and_column(tmp_path: Path) -> None:
-    good = _good_rows()
-    bad = good[:3] + [good[3].rsplit(",", 1)[0] + ",oops"] + good[4:]
-    path = _file(tmp_path, bad)
-    with pytest.raises(TrajectoryError, match=rf"{path.name}:8:{ARM.n + 1}: 'oops' is not a number \(wrist_rotate\)"):
-        read_trajectory(path, ARM)
-
-
-def test_at_least_twelve_kinds_of_bad_file() -> None:
-    assert len(_bad_cases()) >= 12
 
 
 def test_retime_slows_just_enough() -> None:
@@ -148,3 +33,23 @@ def test_sample_interpolates_and_holds_the_ends() -> None:
     traj = Trajectory(np.array([0.0, 1.0]), np.array([[0.0] * ARM.n, [1.0] * ARM.n]))
     assert traj.sample(0.25)[0] == pytest.approx([0.25] * ARM.n)
     assert traj.sample(-1)[0] == pytest.approx([0.0] * ARM.n) and traj.sample(5)[0] == pytest.approx([1.0] * ARM.n)
+
+
+def test_a_trajectory_too_fast_for_the_limits_is_refused_with_advice_and_no_flag() -> None:
+    t = np.arange(20) * 0.01
+    q = np.zeros((20, ARM.n))
+    q[:, -1] = 0.5 * (np.arange(20) % 2)  # the wrist flips 0.5 rad every 10 ms
+    fast = Trajectory(t, q)
+    with pytest.raises(TrajectoryError, match=r"^fast.csv: too fast: wrist_rotate .*needs to play .*× slower") as info:
+        check_limits(ARM, fast, source="fast.csv")
+    assert info.value.hint == RETIME_HINT and "--" not in str(info.value)
+
+
+def test_limit_usage_is_the_time_scale_that_just_touches_a_limit() -> None:
+    t = np.arange(101) * 0.01
+    q = np.zeros((101, ARM.n))
+    q[:, 0] = 0.5 * ARM.max_velocity[0] * t  # constant speed at half the waist's limit
+    usage = limit_usage(ARM, Trajectory(t, q))
+    assert usage == pytest.approx(0.5)
+    assert retime_factor(ARM, Trajectory(t, q)) == 1.0
+    assert limit_usage(ARM, Trajectory(t, np.zeros((101, ARM.n)))) == 0.0

@@ -1,0 +1,131 @@
+"""Following a sequence of tool poses by IK, sample by sample, without changing branch: :func:`track_poses`.
+
+Shared by Cartesian line moves (:func:`armctl.motion.planning.line_move`) and path edits
+(:func:`armctl.edit.path_edit.edit_trajectory`). Each sample is seeded by the previous solution (plus, when given,
+the step of a reference trajectory); a solution that jumps from that prediction has changed branch or passed a
+singularity. Every sample that cannot be followed is reported as a :class:`TrackFailure`. Units: rad, m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armctl.kinematics.ik import IKStatus, default_mask
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = ["track_poses", "TrackFailure", "BRANCH_JUMP"]
+
+# A sample whose IK solution jumps this far (rad) from its prediction has changed branch: no timing fixes that.
+BRANCH_JUMP = math.radians(20.0)
+
+
+@dataclass(frozen=True)
+class TrackFailure:
+    """One sample :func:`track_poses` could not follow.
+
+    ``status`` is the IK status when the sample was not reached (``pos_err`` m and ``rot_err`` rad: how far the
+    best pose found stays from the target, over the masked components); None when IK converged but the solution
+    jumped: then ``joint`` (index) moved ``jump`` rad from the prediction, more than the branch-jump threshold.
+    ``q`` (n,) rad is the best solution found (tracking continued from it); ``target`` the (4, 4) goal.
+    """
+
+    index: int
+    target: NDArray[np.float64]
+    q: NDArray[np.float64]
+    status: IKStatus | None
+    pos_err: float = 0.0
+    rot_err: float = 0.0
+    joint: int | None = None
+    jump: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        """``"unreachable"`` or ``"branch_jump"``."""
+        return "unreachable" if self.status is not None else "branch_jump"
+
+    def reason(self, arm: Arm) -> str:
+        """Why, in words: degrees and millimetres."""
+        if self.status is not None:
+            away = f"{self.pos_err * 1000:.1f} mm"
+            if self.rot_err > 0.0:
+                away += f" and {math.degrees(self.rot_err):.1f} deg"
+            return f"not reachable ({self.status.value}), the closest pose found is {away} away"
+        assert self.joint is not None
+        return (
+            f"{arm.joint_names[self.joint]} would jump {math.degrees(self.jump):.0f} deg "
+            f"(a branch change or a singularity)"
+        )
+
+
+def track_poses(
+    arm: Arm,
+    targets: ArrayLike,
+    q_start: ArrayLike,
+    mask: ArrayLike | None = None,
+    *,
+    reference: ArrayLike | None = None,
+    retries: int = 0,
+    stop_at_first: bool = False,
+    check_first: bool = True,
+    branch_jump: float = BRANCH_JUMP,
+    pos_tol: float = 1e-6,
+    rot_tol: float = 1e-6,
+) -> tuple[NDArray[np.float64], list[TrackFailure]]:
+    """Follow tool poses ``targets`` (N, 4, 4) by IK, sample by sample, from joints ``q_start`` (n,) rad.
+
+    Sample k is solved with one search seeded by its prediction: the solution of sample k − 1 (``q_start`` for
+    the first), plus — when ``reference`` (N, n) rad, the joints the targets were made from, is given — the
+    reference's own step ``reference[k] − reference[k−1]``. A solution more than ``branch_jump`` rad from the
+    prediction in any joint has jumped branch (or passed a singularity) and is refused; the first sample is
+    checked against ``q_start`` only with ``check_first`` (``q_start`` is then the sample before the targets,
+    not merely a seed). ``retries`` > 0 lets a sample that fails its one search try that many random restarts
+    too; a restart's solution is accepted only if it stays within ``branch_jump`` of the prediction, so
+    continuity holds either way.
+
+    Returns the joints (N, n) rad and every failing sample (:class:`TrackFailure`, in order). After a failure the
+    tracking continues from the best solution found, so one pass reports every failing sample (the sample after
+    an unreachable one is not checked for a jump: the path is already broken there); with ``stop_at_first`` it
+    stops at the first (the rows from there on are then unset). ``mask`` as in
+    :func:`armctl.kinematics.ik.solve` (default: the full pose with 6+ joints, position only below); ``pos_tol`` m and
+    ``rot_tol`` rad the IK success thresholds.
+    """
+    T = np.asarray(targets, dtype=float)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ValueError(f"targets must have shape (N, 4, 4), got {T.shape}")
+    prev = np.array(q_start, dtype=float)
+    if prev.shape != (arm.n,):
+        raise ValueError(f"q_start must have shape ({arm.n},), got {prev.shape}")
+    ref = None if reference is None else np.asarray(reference, dtype=float)
+    if ref is not None and ref.shape != (len(T), arm.n):
+        raise ValueError(f"reference must have shape ({len(T)}, {arm.n}), got {ref.shape}")
+    w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
+    Q = np.empty((len(T), arm.n))
+    failures: list[TrackFailure] = []
+    continuous = check_first  # whether the previous sample was reached, so a jump from it means something
+    for k in range(len(T)):
+        predicted = prev if ref is None or k == 0 else prev + (ref[k] - ref[k - 1])
+        r = arm.ik(T[k], q0=predicted, mask=w, max_searches=1, pos_tol=pos_tol, rot_tol=rot_tol)
+        if not r.success and retries > 0:
+            again = arm.ik(
+                T[k], q0=predicted, mask=w, max_searches=1 + retries, seed=k, pos_tol=pos_tol, rot_tol=rot_tol
+            )
+            if again.success and np.max(np.abs(again.q - predicted)) <= branch_jump:
+                r = again
+        jump = np.abs(r.q - predicted)
+        if not r.success:
+            failures.append(TrackFailure(k, T[k].copy(), r.q, r.status, r.pos_err, r.rot_err))
+        elif continuous and np.any(jump > branch_jump):
+            j = int(np.argmax(jump))
+            failures.append(TrackFailure(k, T[k].copy(), r.q, None, joint=j, jump=float(jump[j])))
+        continuous = r.success
+        if failures and stop_at_first:
+            break
+        Q[k] = prev = r.q
+    return Q, failures
