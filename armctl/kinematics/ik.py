@@ -6,13 +6,17 @@ Pose error is ``e = [p_goal − p; rotvec(R_goal · Rᵀ)]`` in the world frame 
     (Jᵀ W² J + λ I) Δq = Jᵀ W² e,
 
 the n × n form of the damped pseudo-inverse ``Δq = Jᵀ(J Jᵀ + λ I)⁻¹ e``; λ adapts (Levenberg–Marquardt): it shrinks
-after a step that lowers the error and grows after one that does not (that step is rejected). Every iterate is
-projected onto the joint limits, and a joint pressed against a limit drops out of the step, so the returned ``q``
-is always within limits and its error is the one reported. Searches that stall restart from random in-limit
+after a step that lowers the error and grows after one that does not (that step is rejected).
+
+Each search runs in two phases. The free phase wraps the angles by whole turns but does not clip them, so it can
+pass beyond a limit on its way to a solution. If it converges outside the limits, the projected phase continues
+from the nearest in-limit point with every iterate projected onto the limits and a joint pressed against a limit
+dropped from the step; a free phase that stalls outside is judged at its nearest in-limit point. So the returned
+``q`` is always within limits and its error is the one reported. Searches that stall restart from random in-limit
 configurations (deterministic for a given ``seed``). Unreachable goals are a result, never an exception.
 
-The searches run compiled, in :mod:`armctl.kinematics._ik_kernel` (numba, imported on the first solve); this module validates
-the inputs, draws the random restarts from numpy's generator and names the outcome.
+The searches run compiled, in :mod:`armctl.kinematics._ik_kernel` (numba, imported on the first solve); this module
+validates the inputs, draws the random restarts from numpy's generator and names the outcome.
 """
 
 from __future__ import annotations
@@ -188,8 +192,9 @@ def _options(
     )
 
 
-def _chain(arm: Arm) -> tuple[NDArray[np.float64], ...]:
-    """The arm's arrays the kernel reads: chain constants, offsets, limits, DH a and d, base and tool."""
+def _kernel_arrays(arm: Arm) -> tuple[NDArray[np.float64], ...]:
+    """The arm's arrays the kernel takes, in its argument order: chain constants, offsets, limits, DH a and d,
+    base and tool."""
     return (arm.chain_constants, arm.dh_theta_offset, arm.lower, arm.upper, arm.dh_a, arm.dh_d, arm.base, arm.tool)
 
 
@@ -235,11 +240,11 @@ def solve(
     n = arm.n
     best_q, best_e, best_J, info = np.empty(n), np.empty(6), np.empty((6, n)), np.zeros(k.INFO_SIZE)
     info[k.COST] = math.inf
-    chain = _chain(arm)
+    arrays = _kernel_arrays(arm)
     # The restarts are drawn only when the first search fails: the common warm start never seeds a generator.
-    if k.solve_goal(*chain, T_goal, w, q, np.empty((0, n)), *opts, best_q, best_e, best_J, info) == k.NEEDS_STARTS:
+    if k.solve_goal(*arrays, T_goal, w, q, np.empty((0, n)), *opts, best_q, best_e, best_J, info) == k.NEEDS_STARTS:
         starts = np.random.default_rng(seed).random((opts[4] - 1, n))  # = arm.random_q(rng) draw by draw, scaled
-        k.solve_goal(*chain, T_goal, w, q, starts, *opts, best_q, best_e, best_J, info)
+        k.solve_goal(*arrays, T_goal, w, q, starts, *opts, best_q, best_e, best_J, info)
     record = info.tolist()
     success = bool(record[k.CONVERGED])
     status = (
@@ -298,7 +303,7 @@ def solve_batch(
     best_q, best_e, best_J = np.empty((N, n)), np.empty((N, 6)), np.empty((N, 6, n))
     info = np.zeros((N, k.INFO_SIZE))
     info[:, k.COST] = math.inf
-    chain = _chain(arm)
+    arrays = _kernel_arrays(arm)
     rng = np.random.default_rng(seed)
     per_goal = opts[4] - 1
     rows = max(1, _STARTS_PER_CHUNK // max(per_goal * n, 1))
@@ -306,7 +311,7 @@ def solve_batch(
         hi = min(lo + rows, N)
         starts = rng.random((hi - lo, per_goal, n))
         k.solve_goals(
-            *chain,
+            *arrays,
             T_goals[lo:hi],
             w,
             Q0[lo:hi],
@@ -350,7 +355,7 @@ def two_link_ik(l1: float, l2: float, x: float, y: float) -> list[tuple[float, f
     if c2 > 1.0 + 1e-12 or c2 < -1.0 - 1e-12 or r2 == 0.0:
         return []
     c2 = min(1.0, max(-1.0, c2))
-    solutions = []
+    solutions: list[tuple[float, float]] = []
     for sign in (1.0, -1.0):
         q2 = sign * math.acos(c2)
         q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))

@@ -110,7 +110,7 @@ def test_resuming_for_restarts_gives_the_answer_of_one_call_with_every_start() -
         info[k.COST] = math.inf
         starts = np.random.default_rng(i).random((5, n))
         status = k.solve_goal(
-            *ik._chain(arm),
+            *ik._kernel_arrays(arm),
             goal,
             ik.default_mask(arm),
             q0,
