@@ -168,6 +168,7 @@ def fk_and_jacobian(arm: Arm, q: ArrayLike) -> tuple[NDArray[np.float64], NDArra
     tool point, all in the world frame.
     """
     T, z, p = _chain(arm, _as_q(arm, q), keep_axes=True)  # z, p: (..., n, 3)
+    assert z is not None and p is not None  # kept: keep_axes=True
     r = T[..., None, :3, 3] - p
     J = np.empty(T.shape[:-2] + (6, arm.n))
     J[..., 0, :] = z[..., 1] * r[..., 2] - z[..., 2] * r[..., 1]

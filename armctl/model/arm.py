@@ -1,23 +1,26 @@
 """The arm description as immutable data: :class:`Arm` and its parts, in SI units (rad, m, s).
 
 An ``Arm`` comes from a TOML file through :func:`armctl.model.arm_file.load_arm`, which validates it; the ``Arm`` then
-answers kinematic questions by delegating to :mod:`armctl.kinematics.chain` and :mod:`armctl.kinematics.ik`.
+answers kinematic questions by delegating to :mod:`armctl.kinematics.chain` and :mod:`armctl.kinematics.ik`, imported
+when first asked (the data does not depend on the kinematics: the layers point the other way).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from functools import cache, cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.kinematics import chain as kinematics
 from armctl.model.servos import ServoModel
 
 if TYPE_CHECKING:
+    from types import ModuleType
+
     from armctl.kinematics.ik import IKBatchResult, IKResult
 
 __all__ = [
@@ -151,7 +154,6 @@ class Arm:
             ("home", [j.home for j in self.joints]),
         ):
             object.__setattr__(self, name, _frozen(values))
-        object.__setattr__(self, "chain_constants", _frozen(kinematics.chain_constants(self)))
 
     # Per-joint arrays, (n,), read-only, derived from ``joints`` in __post_init__.
     dh_a: NDArray[np.float64] = field(init=False, repr=False)
@@ -163,8 +165,12 @@ class Arm:
     max_velocity: NDArray[np.float64] = field(init=False, repr=False)
     max_acceleration: NDArray[np.float64] = field(init=False, repr=False)
     home: NDArray[np.float64] = field(init=False, repr=False)
-    # (n + 1, 4, 4): the constant factors of the chain, see kinematics.chain_constants.
-    chain_constants: NDArray[np.float64] = field(init=False, repr=False)
+
+    @cached_property
+    def chain_constants(self) -> NDArray[np.float64]:
+        """(n + 1, 4, 4), read-only: the constant factors of the chain (see
+        :func:`armctl.kinematics.chain.chain_constants`), computed on first use and kept."""
+        return _frozen(_kinematics().chain_constants(self))
 
     @property
     def n(self) -> int:
@@ -190,18 +196,19 @@ class Arm:
         shape = (self.n,) if size is None else (size, self.n)
         return rng.uniform(self.lower, self.upper, size=shape)
 
-    # Kinematics: thin delegations so ``arm.fk(q)`` reads like the maths.
+    # Kinematics: thin delegations so ``arm.fk(q)`` reads like the maths (the modules imported on first call).
     def fk(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tool pose in the world: q (n,) → (4, 4); Q (N, n) → (N, 4, 4). Radians in, metres out."""
-        return kinematics.fk(self, q)
+        return _kinematics().fk(self, q)
 
     def fk_all(self, q: ArrayLike) -> NDArray[np.float64]:
-        """Every frame in the world: (n + 2, 4, 4) = base frame, the n link frames, the tool frame."""
-        return kinematics.fk_all(self, q)
+        """Every frame in the world: (n + 2, 4, 4) = base frame, the n link frames, the tool frame (batched:
+        (N, n + 2, 4, 4))."""
+        return _kinematics().fk_all(self, q)
 
     def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """Geometric Jacobian at the tool point in the world frame, rows [v; ω]: (6, n), or (N, 6, n)."""
-        return kinematics.jacobian(self, q)
+        return _kinematics().jacobian(self, q)
 
     def ik(
         self,
@@ -228,3 +235,12 @@ class Arm:
         from armctl.kinematics.ik import solve_batch
 
         return solve_batch(self, T_goals, q0=q0, mask=mask, seed=seed, **options)
+
+
+@cache
+def _kinematics() -> ModuleType:
+    """:mod:`armctl.kinematics.chain`, imported on first use and kept (an import statement in every ``fk`` call
+    would cost 4 % of it): the arm as data does not depend on the kinematics, the kinematics depend on it."""
+    from armctl.kinematics import chain
+
+    return chain

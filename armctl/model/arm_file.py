@@ -72,10 +72,6 @@ class _Table(TomlTable):
         return self.numbers(value, name, (3,))
 
 
-def _deg(value: float) -> float:
-    return math.radians(value)
-
-
 def _parse_servo(t: _Table) -> Servo:
     model_name = t.string("model")
     if model_name not in SERVO_MODELS:
@@ -129,14 +125,14 @@ def _parse_joint(t: _Table) -> Joint:
     return Joint(
         name,
         a,
-        _deg(alpha),
+        math.radians(alpha),
         d,
-        _deg(offset),
-        _deg(lower),
-        _deg(upper),
-        _deg(max_velocity),
-        _deg(max_acceleration),
-        _deg(home),
+        math.radians(offset),
+        math.radians(lower),
+        math.radians(upper),
+        math.radians(max_velocity),
+        math.radians(max_acceleration),
+        math.radians(home),
         servo,
     )
 
@@ -152,7 +148,7 @@ def _parse_gripper(t: _Table) -> Gripper:
     servo_table = t.table("servo")
     servo = _parse_servo(servo_table) if servo_table is not None else None
     t.finish()
-    return Gripper(name, _deg(open_), _deg(closed), _deg(max_velocity), servo)
+    return Gripper(name, math.radians(open_), math.radians(closed), math.radians(max_velocity), servo)
 
 
 def _parse_transform(t: _Table | None) -> NDArray[np.float64]:
