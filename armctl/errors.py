@@ -9,6 +9,7 @@ class                  exit  what
 =====================  ====  =====================================================================
 ArmctlError            1     root: a runtime failure
 UsageError             2     bad command-line input argparse could not catch
+ParameterError         2     a parameter value a library call cannot take (also a ValueError)
 ConfigError            2     a malformed arm description (file and key path)
 TrajectoryError        2     a malformed or unsafe trajectory file (file, line, column)
 DeformError            2     bad input to a deformation
@@ -44,6 +45,7 @@ __all__ = [
     "DeformError",
     "Interrupted",
     "MissingDependencyError",
+    "ParameterError",
     "PeerMismatchError",
     "PlanningError",
     "PortLost",
@@ -72,6 +74,13 @@ class ArmctlError(Exception):
 
 class UsageError(ArmctlError):
     """Bad command-line input that argparse could not catch (e.g. the wrong number of joint angles)."""
+
+    exit_code = EXIT_USAGE
+
+
+class ParameterError(ArmctlError, ValueError):
+    """A parameter value a library call cannot take (a safety margin that leaves a joint no range, a control period
+    that is not positive...); the message names the parameter. Also a ValueError, which such checks used to raise."""
 
     exit_code = EXIT_USAGE
 

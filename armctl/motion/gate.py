@@ -17,10 +17,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armctl.errors import ParameterError
+
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["GatedCommand", "SafetyGate"]
+__all__ = ["GatedCommand", "SafetyGate", "check_margin"]
 
 _GATE_TOKEN = object()
 
@@ -43,6 +45,19 @@ class GatedCommand:
             raise TypeError("a GatedCommand comes only from SafetyGate: pass the command through the gate")
 
 
+def check_margin(arm: Arm, margin: float) -> float:
+    """``margin`` (rad) if it is one the gate can keep: non-negative, and leaving every joint of ``arm`` some
+    range; else :class:`~armctl.errors.ParameterError` (a ValueError) naming the narrowest joint, in degrees."""
+    span = arm.upper - arm.lower
+    if not margin >= 0 or np.any(span <= 2 * margin):
+        j = int(np.argmin(span))
+        raise ParameterError(
+            f"margin {math.degrees(margin):g} deg must be non-negative and leave every joint some range "
+            f"({arm.joint_names[j]}, the narrowest, spans {math.degrees(span[j]):g} deg)"
+        )
+    return margin
+
+
 class SafetyGate:
     """Position, velocity, acceleration and step limits for one arm at a fixed control period ``dt`` (s).
 
@@ -61,11 +76,10 @@ class SafetyGate:
         max_step: float | ArrayLike | None = None,
     ) -> None:
         if not dt > 0:
-            raise ValueError(f"dt must be positive, got {dt}")
+            raise ParameterError(f"dt must be positive, got {dt} s")
         if not 0 < velocity_scale <= 1:
-            raise ValueError(f"velocity_scale must be in (0, 1], got {velocity_scale}")
-        if margin < 0 or np.any(arm.upper - arm.lower <= 2 * margin):
-            raise ValueError(f"margin {margin} rad must be non-negative and leave every joint some range")
+            raise ParameterError(f"velocity_scale must be in (0, 1], got {velocity_scale}")
+        check_margin(arm, margin)
         self.arm, self.dt = arm, float(dt)
         self.lower = arm.lower + margin
         self.upper = arm.upper - margin

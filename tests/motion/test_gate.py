@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl.motion.gate import GatedCommand, SafetyGate
+from armctl.errors import EXIT_USAGE, ParameterError
+from armctl.motion.gate import GatedCommand, SafetyGate, check_margin
 from tests.conftest import CONFIG_IDS, load
 
 TOL = 1e-9
@@ -66,6 +67,21 @@ def test_gate_clamps_beyond_limits_with_margin() -> None:
     for _ in range(2000):
         command = gate(arm.upper + 1.0)
     assert command.q == pytest.approx(arm.upper - margin) and command.limited
+
+
+def test_a_margin_that_leaves_a_joint_no_range_is_a_parameter_error_naming_the_joint() -> None:
+    arm = load("open_manipulator_x")
+    span = arm.upper - arm.lower
+    narrowest = arm.joint_names[int(np.argmin(span))]
+    assert check_margin(arm, 0.4 * span.min()) == 0.4 * span.min()
+    for margin in (-0.01, 0.5 * span.min(), float("nan")):
+        with pytest.raises(ParameterError, match=rf"^margin .* deg must be .*\({narrowest}, the narrowest") as info:
+            SafetyGate(arm, 0.01, margin=margin)
+        assert isinstance(info.value, ValueError) and info.value.exit_code == EXIT_USAGE
+    with pytest.raises(ParameterError, match="dt must be positive"):
+        SafetyGate(arm, 0.0)
+    with pytest.raises(ParameterError, match="velocity_scale"):
+        SafetyGate(arm, 0.01, velocity_scale=1.5)
 
 
 def test_commands_cannot_be_forged_and_gate_needs_a_start() -> None:
