@@ -10,8 +10,8 @@ to keep the deformation continuous across the lattice's faces, leave the outer l
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from math import comb
 
 import numpy as np
@@ -58,25 +58,36 @@ def _contract(
     return np.einsum("ni,nid->nd", Bs, tmp)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Lattice:
     """An FFD lattice: ``origin`` (3,) m, edges ``S``, ``T``, ``U`` (3,) m, ``divisions`` (l, m, n) ≥ 1 and
     ``control_points`` (l+1, m+1, n+1, 3) m (default: at rest, ``P0 + (i/l)S + (j/m)T + (k/n)U`` = identity).
 
     Immutable: the editing helpers (:meth:`moved`, :meth:`affine`, :meth:`with_control_points`) return new
-    lattices over the same rest geometry.
+    lattices over the same rest geometry. The constructor takes anything array-like; the attributes are
+    read-only float64 arrays.
     """
 
-    origin: ArrayLike
-    S: ArrayLike
-    T: ArrayLike
-    U: ArrayLike
-    divisions: tuple[int, int, int] = (1, 1, 1)
-    control_points: ArrayLike | None = None
+    origin: NDArray[np.float64]
+    S: NDArray[np.float64]
+    T: NDArray[np.float64]
+    U: NDArray[np.float64]
+    divisions: tuple[int, int, int]
+    control_points: NDArray[np.float64]
+    # (3, 3): rows ∇s, ∇t, ∇u, so that (s, t, u) = _grad · (X − P0)
+    _grad: NDArray[np.float64] = field(init=False, repr=False)
 
-    def __post_init__(self) -> None:
-        P0, S, T, U = (as_array(getattr(self, f), f, (3,)) for f in ("origin", "S", "T", "U"))
-        l, m, n = as_ints(self.divisions, "divisions", 3, minimum=1)
+    def __init__(
+        self,
+        origin: ArrayLike,
+        S: ArrayLike,
+        T: ArrayLike,
+        U: ArrayLike,
+        divisions: Sequence[int] = (1, 1, 1),
+        control_points: ArrayLike | None = None,
+    ) -> None:
+        P0, S, T, U = (as_array(v, f, (3,)) for v, f in ((origin, "origin"), (S, "S"), (T, "T"), (U, "U")))
+        l, m, n = as_ints(divisions, "divisions", 3, minimum=1)
         TxU, SxU, SxT = np.cross(T, U), np.cross(S, U), np.cross(S, T)
         volume, size = float(S @ TxU), float(np.linalg.norm(S) * np.linalg.norm(T) * np.linalg.norm(U))
         if size == 0.0 or abs(volume) <= _COPLANAR * size:
@@ -89,11 +100,7 @@ class Lattice:
             object.__setattr__(self, name, read_only(value))
         object.__setattr__(self, "divisions", (l, m, n))
         rest = self.rest_control_points()
-        cp = (
-            rest
-            if self.control_points is None
-            else as_array(self.control_points, "control_points", (l + 1, m + 1, n + 1, 3))
-        )
+        cp = rest if control_points is None else as_array(control_points, "control_points", (l + 1, m + 1, n + 1, 3))
         object.__setattr__(self, "control_points", read_only(cp))
 
     # ------------------------------------------------------------------------------------------ constructors
@@ -156,18 +163,22 @@ class Lattice:
         J = np.broadcast_to(np.eye(3), (len(X), 3, 3)).copy()
         if np.any(ins):
             (l, m, n), s, P = self.divisions, stu[ins], self.control_points
-            B = (bernstein(l, s[:, 0]), bernstein(m, s[:, 1]), bernstein(n, s[:, 2]))
-            dB = (bernstein_derivative(l, s[:, 0]), bernstein_derivative(m, s[:, 1]), bernstein_derivative(n, s[:, 2]))
-            cols = [_contract(*(dB[a] if a == c else B[a] for a in range(3)), P) for c in range(3)]
+            Bs, Bt, Bu = bernstein(l, s[:, 0]), bernstein(m, s[:, 1]), bernstein(n, s[:, 2])
+            dBs, dBt, dBu = (
+                bernstein_derivative(l, s[:, 0]),
+                bernstein_derivative(m, s[:, 1]),
+                bernstein_derivative(n, s[:, 2]),
+            )
+            cols = [_contract(dBs, Bt, Bu, P), _contract(Bs, dBt, Bu, P), _contract(Bs, Bt, dBu, P)]  # ∂/∂s, ∂/∂t, ∂/∂u
             J[ins] = np.stack(cols, axis=-1) @ self._grad
         return J
 
     # ------------------------------------------------------------------------------------------- editing
     def with_control_points(self, control_points: ArrayLike) -> Lattice:
         """The same rest geometry with new control points (l+1, m+1, n+1, 3) m."""
-        return dataclasses.replace(self, control_points=control_points)
+        return type(self)(self.origin, self.S, self.T, self.U, self.divisions, control_points)
 
-    def moved(self, index: tuple[int, int, int], displacement: ArrayLike) -> Lattice:
+    def moved(self, index: Sequence[int], displacement: ArrayLike) -> Lattice:
         """A new lattice with control point ``index`` = (i, j, k) moved by ``displacement`` (3,) m."""
         idx = as_ints(index, "index", 3, minimum=0)
         if any(v > d for v, d in zip(idx, self.divisions)):
@@ -184,7 +195,7 @@ class Lattice:
         A, b = as_array(A, "A", (3, 3)), as_array(b, "b", (3,))
         return self.with_control_points(self.control_points @ A.T + b)
 
-    def cell(self, index: tuple[int, int, int], divisions: tuple[int, int, int] = (1, 1, 1)) -> Lattice:
+    def cell(self, index: Sequence[int], divisions: Sequence[int] = (1, 1, 1)) -> Lattice:
         """A child lattice at rest spanning the rest cell ``index`` = (i, j, k), 0 ≤ i < l etc., of this one."""
         idx = as_ints(index, "index", 3, minimum=0)
         if any(v >= d for v, d in zip(idx, self.divisions)):

@@ -9,7 +9,7 @@ path really is; the parent's coarse deformation then carries the locally edited 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +35,7 @@ class HierarchicalFFD:
 
     parent: Deformation
     children: Sequence[Deformation] = ()
+    _sequence: Composed = field(init=False, repr=False)  # children, then the parent
 
     def __post_init__(self) -> None:
         check_deformation(self.parent, "parent")

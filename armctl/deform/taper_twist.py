@@ -30,12 +30,12 @@ def taper_scale(
     z0, z1, f = as_float(z_min, "z_min"), as_float(z_max, "z_max"), as_float(factor, "factor")
     if not z1 > z0:
         raise DeformError(f"taper needs z_max > z_min, got z_min = {z0}, z_max = {z1}")
-    z = np.asarray(z, dtype=float)
-    slope = np.full(z.shape, (f - 1.0) / (z1 - z0))
+    heights = np.asarray(z, dtype=np.float64)
+    slope = np.full(heights.shape, (f - 1.0) / (z1 - z0))
     if clamp:
-        slope = np.where((z < z0) | (z > z1), 0.0, slope)
-        z = np.clip(z, z0, z1)
-    return ((z1 - z) + f * (z - z0)) / (z1 - z0), slope
+        slope = np.where((heights < z0) | (heights > z1), 0.0, slope)
+        heights = np.clip(heights, z0, z1)
+    return ((z1 - heights) + f * (heights - z0)) / (z1 - z0), slope
 
 
 def taper_matrix(

@@ -83,7 +83,8 @@ class _Table(TomlTable):
     def integers(self, name: str, count: int, minimum: int, default: tuple[int, ...] | None = None) -> tuple[int, ...]:
         value = self.get(name, required=default is None)
         if value is None:
-            return default  # type: ignore[return-value]
+            assert default is not None  # absent and not required: there is a default
+            return default
         if not isinstance(value, list) or len(value) != count:
             raise self.error(name, f"must be an array of {count} integers, got {describe(value)}")
         out = []

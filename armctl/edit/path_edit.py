@@ -43,13 +43,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.deform import Taper, Twist, attenuated_warp_poses, deform_poses
-from armctl.deform.base import as_float, as_int
+from armctl.deform.base import Deformation, TimeVaryingDeformation, as_float, as_int
 from armctl.errors import DeformError, PlanningError, TrajectoryError, UnreachableError
 from armctl.kinematics.ik import default_mask
 from armctl.motion.gate import SafetyGate
@@ -129,21 +129,21 @@ def tool_poses(arm: Arm, trajectory: Trajectory) -> NDArray[np.float64]:
     return arm.fk(np.asarray(trajectory.q, dtype=float).reshape(len(trajectory), arm.n))
 
 
-def deformation_edit(deformation: object) -> Edit:
+def deformation_edit(deformation: Deformation) -> Edit:
     """An edit applying a deformation of space (``apply`` and ``jacobian``) to the tool poses."""
 
     def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
-        return deform_poses(poses, deformation, orientation)  # type: ignore[arg-type]
+        return deform_poses(poses, deformation, orientation)
 
     return edit
 
 
-def moving_edit(moving: object) -> Edit:
+def moving_edit(moving: TimeVaryingDeformation) -> Edit:
     """An edit applying a time-varying deformation (``at(t)``): sample n sees it at ``times[n] − times[0]`` s."""
 
     def edit(poses: NDArray[np.float64], times: NDArray[np.float64], orientation: str) -> NDArray[np.float64]:
         t = np.asarray(times, dtype=float)
-        return deform_poses(poses, moving, orientation, times=t - t[0])  # type: ignore[arg-type]
+        return deform_poses(poses, moving, orientation, times=t - t[0])
 
     return edit
 
@@ -209,11 +209,11 @@ def sequence(*edits: object) -> Edit:
 def as_edit(edit: object) -> Edit:
     """An edit from a time-varying deformation (``at``), a deformation (``apply`` + ``jacobian``) or an edit."""
     if callable(getattr(edit, "at", None)):
-        return moving_edit(edit)
+        return moving_edit(cast(TimeVaryingDeformation, edit))
     if callable(getattr(edit, "apply", None)) and callable(getattr(edit, "jacobian", None)):
-        return deformation_edit(edit)
+        return deformation_edit(cast(Deformation, edit))
     if callable(edit):
-        return edit  # type: ignore[return-value]
+        return edit
     raise TypeError(f"not an edit, a deformation or a time-varying deformation: {edit!r}")
 
 

@@ -35,7 +35,8 @@ class _Table(TomlTable):
     def integer(self, name: str, default: int | None = None, *, lo: int, hi: int) -> int:
         value = self.get(name, required=default is None)
         if value is None:
-            return int(default)  # type: ignore[arg-type]
+            assert default is not None  # absent and not required: there is a default
+            return int(default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {type_name(value)}")
         if not lo <= value <= hi:
@@ -48,7 +49,8 @@ class _Table(TomlTable):
     def string(self, name: str, default: str | None = None) -> str:
         value = self.get(name, required=default is None)
         if value is None:
-            return default  # type: ignore[return-value]
+            assert default is not None  # absent and not required: there is a default
+            return default
         if not isinstance(value, str):
             raise self.error(name, f"must be a string, got {type_name(value)}")
         if not value.strip() and default is None:

@@ -12,7 +12,7 @@ import math
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,7 +110,10 @@ class TomlTable:
     def number(self, name: str, default: float | None = None) -> float:
         """A finite number (required unless a ``default`` is given)."""
         value = self.get(name, required=default is None)
-        return float(default) if value is None else self.finite(value, name)  # type: ignore[arg-type]
+        if value is None:
+            assert default is not None  # absent and not required: there is a default
+            return float(default)
+        return self.finite(value, name)
 
     def numbers(self, value: Any, name: str, sizes: tuple[int, ...]) -> NDArray[np.float64]:
         """``value`` (at key ``name``) as an array of finite numbers whose length is one of ``sizes``."""
@@ -119,12 +122,12 @@ class TomlTable:
             raise self.error(name, f"must be an array of {want} numbers, got {describe(value)}")
         return np.array([self.finite(v, f"{name}[{i}]") for i, v in enumerate(value)], dtype=float)
 
-    def table(self, name: str) -> TomlTable | None:
+    def table(self, name: str) -> Self | None:
         """The sub-table ``name``, or None when absent."""
         value = self.get(name, required=False)
         return None if value is None else type(self)(value, self.path, self.sub(name))
 
-    def tables(self, name: str) -> list[Any]:
+    def tables(self, name: str) -> list[Self]:
         """The array of tables ``[[name]]`` (empty when absent)."""
         value = self.get(name, required=False)
         if value is None:

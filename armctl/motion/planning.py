@@ -64,7 +64,7 @@ def _quintic_duration(arm: Arm, delta: NDArray[np.float64], speed: float) -> flo
 
 def _ticks(duration: float, dt: float) -> NDArray[np.float64]:
     steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    return np.arange(steps + 1) * dt
+    return np.arange(steps + 1, dtype=np.float64) * dt
 
 
 def joint_move(

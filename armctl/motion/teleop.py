@@ -182,9 +182,11 @@ class Teleop:
         T = self.arm.fk(q)
         gripper = self.controller.backend.read_gripper()
         mm, deg = self.ladder[self.level]
+        x, y, z = (float(v) * 1000.0 for v in T[:3, 3])
+        roll, pitch, yaw = (math.degrees(float(v)) for v in rpy_from_matrix(T[:3, :3]))
         return Status(
-            tuple(float(v) * 1000.0 for v in T[:3, 3]),
-            tuple(math.degrees(float(v)) for v in rpy_from_matrix(T[:3, :3])),
+            (x, y, z),
+            (roll, pitch, yaw),
             tuple((name, math.degrees(float(v))) for name, v in zip(self.arm.joint_names, q)),
             None if gripper is None else math.degrees(gripper),
             self.frame,
