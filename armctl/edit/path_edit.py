@@ -236,7 +236,7 @@ def gate_dry_run(arm: Arm, trajectory: Trajectory, *, dt: float | None = None, s
     """Stream ``trajectory`` through a fresh :class:`SafetyGate` at period ``dt`` s (default
     :func:`control_period`) from rest at its first sample, exactly as a replay does (and hold its last sample,
     as the replay's settling does); PlanningError naming the first time and joint where the gate would change
-    the command (so the arm would leave the path)."""
+    the command (so the arm would leave the path), with :data:`~armctl.motion.trajectory.RETIME_HINT`."""
     period = control_period(trajectory) if dt is None else float(dt)
     gate = SafetyGate(arm, period)
     gate.reset(trajectory.q[0])
@@ -256,7 +256,8 @@ def gate_dry_run(arm: Arm, trajectory: Trajectory, *, dt: float | None = None, s
                 f"{source}: the safety gate would limit {arm.joint_names[j]} at t = {t:.3f} s "
                 f"(near sample {i}): commanded {math.degrees(q[j]):.3f} deg, sent "
                 f"{math.degrees(sent[j]):.3f} deg (too abrupt for its speed and acceleration "
-                f"limits)"
+                f"limits)",
+                hint=RETIME_HINT,
             )
 
 
@@ -297,8 +298,9 @@ def edit_trajectory(
     slow a result that is too fast for the joint limits (or that the gate would limit) instead of refusing it.
     ``dt``: the control period the result will be replayed at (default: the trajectory's sample spacing).
 
-    Raises :class:`UnreachableError` listing every sample the arm cannot follow, or :class:`PlanningError` when
-    the result is too fast (without ``retime``) or the safety gate would change it. The gripper column, if
+    Raises :class:`~armctl.errors.UnreachableError` listing every sample the arm cannot follow, or
+    :class:`~armctl.errors.PlanningError` when the result is too fast (without ``retime``: its hint is
+    :data:`~armctl.motion.trajectory.RETIME_HINT`) or the safety gate would change it. The gripper column, if
     any, is carried over unchanged.
     """
     if orientation not in ("rotate", "keep"):
@@ -341,10 +343,7 @@ def edit_trajectory(
             check_limits(arm, result, source=source)
         except TrajectoryError as exc:
             raise PlanningError(str(exc), hint=exc.hint) from None
-        try:
-            gate_dry_run(arm, result, dt=period, source=source)
-        except PlanningError as exc:
-            raise PlanningError(str(exc), hint=RETIME_HINT) from None
+        gate_dry_run(arm, result, dt=period, source=source)
 
     achieved = arm.fk(Q)
     change = np.linalg.norm(achieved[:, :3, 3] - original[:, :3, 3], axis=1)

@@ -1,7 +1,8 @@
 """Forward kinematics and the geometric Jacobian of a DH chain (pure numpy, no I/O).
 
-Every function takes an :class:`~armctl.model.arm.Arm` and joint angles in rad, either one configuration ``q`` of shape
-(n,) or a batch ``Q`` of shape (N, n); results carry the batch axis first. Poses are (4, 4) homogeneous float64 in
+The chain functions take an :class:`~armctl.model.arm.Arm` (:func:`dh_transform` the DH parameters themselves) and joint
+angles in rad, either one configuration ``q`` of shape (n,) or a batch ``Q`` of shape (N, n); results carry the batch
+axis first. Poses are (4, 4) homogeneous float64 in
 the world frame, lengths in m.
 
 Forward kinematics concatenates the link transforms (Parent's "hierarchical model"):

@@ -1,4 +1,4 @@
-"""The Backend protocol: what the controller needs from an arm, real or simulated, in joint radians only; and
+"""The Backend interface (an ABC): what the controller needs from an arm, real or simulated, in joint radians only; and
 :func:`make_backend`, which imports an implementation lazily (``armctl.twin.backend`` needs MuJoCo,
 ``armctl.dynamixel.backend`` the Dynamixel SDK).
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.errors import Interrupted
+from armctl.errors import Interrupted, ParameterError
 from armctl.motion.gate import GatedCommand, SafetyGate
 from armctl.motion.planning import goal_joints, joint_move, line_move
 from armctl.motion.trajectory import Trajectory, check_limits, limit_usage
@@ -55,7 +55,8 @@ class Controller:
     """Drives one connected backend at ``rate_hz``.
 
     ``margin`` (rad) keeps commands inside the joint limits; ``speed`` (0, 1] scales every planned motion's
-    speed and acceleration. ``recorder``: measured joints are written to it at every tick.
+    speed and acceleration. ``recorder``: measured joints are written to it at every tick. A rate, speed or
+    margin out of range is a :class:`~armctl.errors.ParameterError` (a ValueError).
     """
 
     def __init__(
@@ -68,9 +69,9 @@ class Controller:
         recorder: TrajectoryWriter | None = None,
     ) -> None:
         if not rate_hz > 0:
-            raise ValueError(f"rate must be positive, got {rate_hz} Hz")
+            raise ParameterError(f"rate must be positive, got {rate_hz} Hz")
         if not 0 < speed <= 1:
-            raise ValueError(f"speed must be in (0, 1], got {speed}")
+            raise ParameterError(f"speed must be in (0, 1], got {speed}")
         self.backend = backend
         self.arm: Arm = backend.arm
         self.dt = 1.0 / rate_hz
@@ -242,7 +243,7 @@ class Controller:
         """Approach the first sample slowly from wherever the arm is, then stream ``trajectory`` at its recorded
         timing played ``speed`` times as fast. Checked against the limits before anything moves."""
         if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
+            raise ParameterError(f"speed must be positive, got {speed}")
         check_limits(self.arm, trajectory, source=source, speed=speed)
         first = trajectory.q[0]
         g0 = None if trajectory.gripper is None else float(trajectory.gripper[0])

@@ -32,7 +32,8 @@ class TrackFailure:
 
     ``status`` is the IK status when the sample was not reached (``pos_err`` m and ``rot_err`` rad: how far the
     best pose found stays from the target, over the masked components); None when IK converged but the solution
-    jumped: then ``joint`` (index) moved ``jump`` rad from the prediction, more than the branch-jump threshold.
+    jumped: then ``joint`` (index) moved ``jump`` rad from the prediction, more than the branch-jump threshold
+    (default :data:`BRANCH_JUMP`).
     ``q`` (n,) rad is the best solution found (tracking continued from it); ``target`` the (4, 4) goal.
     """
 

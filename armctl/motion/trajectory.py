@@ -98,7 +98,8 @@ class Trajectory:
 
 def check_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajectory", speed: float = 1.0) -> None:
     """Raise :class:`TrajectoryError` if, played ``speed`` times as fast, any joint speed or acceleration exceeds
-    the arm's limits (naming the joint, the time and the factor :func:`retime` would slow it by)."""
+    the arm's limits, naming the joint, the time and the factor :func:`retime` would slow it by (its ``hint`` is
+    :data:`RETIME_HINT`). ``source`` names the trajectory in the message (e.g. its file)."""
     factor = retime_factor(arm, trajectory.scaled(1.0 / speed))
     if factor <= 1.0:
         return

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import armctl
-from armctl.errors import Interrupted, PlanningError, TrajectoryError
+from armctl.errors import Interrupted, ParameterError, PlanningError, TrajectoryError
 from armctl.motion.controller import Controller, RunReport
 from armctl.motion.gate import GatedCommand
 from armctl.motion.planning import joint_move
@@ -98,6 +98,17 @@ def test_a_plan_that_fails_sends_nothing() -> None:
             controller.move_to(armctl.pose([1.5, 0.0, 0.2]))
         with pytest.raises(PlanningError):
             controller.move_to(armctl.pose([0.2, 0.0, 0.05], [0.0, math.pi, 0.0]), duration=0.01)
+        assert backend.sent == []
+
+
+def test_a_rate_speed_or_margin_out_of_range_is_a_parameter_error_before_anything_moves() -> None:
+    arm = load("open_manipulator_x")
+    with SpyBackend(arm) as backend:
+        for options, word in (({"rate_hz": 0.0}, "rate"), ({"speed": 1.5}, "speed"), ({"margin": 10.0}, "margin")):
+            with pytest.raises(ParameterError, match=word):
+                Controller(backend, **options)
+        with pytest.raises(ParameterError, match="speed must be positive"):
+            Controller(backend).replay(joint_move(arm, arm.home, arm.home, dt=0.01), speed=0.0)
         assert backend.sent == []
 
 

@@ -1,0 +1,32 @@
+"""armctl.motion.planning: what a plan refuses, and the advice it gives (as a hint, never as a CLI flag)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armctl.errors import PlanningError
+from armctl.motion.planning import JOINT_PATH_HINT, goal_joints, joint_move, line_move
+from tests.conftest import load
+
+ARM = load("wx250s")
+POSITION_ONLY = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+
+
+def test_a_line_through_the_joint_limits_is_refused_with_the_joint_space_hint_and_a_joint_move_gets_there() -> None:
+    goal = ARM.fk(ARM.home)
+    goal[:3, 3] = [-0.3, 0.0, 0.25]  # behind the base: the straight line from home runs the waist into its limit
+    with pytest.raises(PlanningError, match=r"leaves the reachable workspace at \d+% of the way") as info:
+        line_move(ARM, ARM.home, goal, dt=0.01, mask=POSITION_ONLY)
+    assert info.value.hint == JOINT_PATH_HINT and "--" not in str(info.value)
+    q_goal = goal_joints(ARM, goal, ARM.home, POSITION_ONLY).q
+    plan = joint_move(ARM, ARM.home, q_goal, dt=0.01)
+    assert np.abs(ARM.fk(plan.q[-1])[:3, 3] - goal[:3, 3]).max() < 1e-6
+
+
+def test_goal_joints_names_the_closest_pose_when_the_goal_is_out_of_reach() -> None:
+    goal = ARM.fk(ARM.home)
+    goal[:3, 3] = [1.5, 0.0, 0.2]
+    with pytest.raises(PlanningError, match=r"goal \(1500.0, 0.0, 200.0\) mm is not reachable .* closest pose") as info:
+        goal_joints(ARM, goal, ARM.home, None)
+    assert info.value.hint is None
