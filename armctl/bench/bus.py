@@ -133,7 +133,8 @@ def benchmark_bus(
             gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
             amplitude = 0.2 * (arm.upper - arm.lower) / 2.0
             centre = (arm.upper + arm.lower) / 2.0
-            grip = None if smap.gripper is None else (arm.gripper.open + arm.gripper.closed) / 2.0
+            g = arm.gripper
+            grip = None if smap.gripper is None or g is None else (g.open + g.closed) / 2.0
             times = []
             for k in range(cycles + warmup):
                 command = gate(centre + amplitude * math.sin(2 * math.pi * k / 400.0), grip)  # not timed

@@ -102,9 +102,13 @@ def run_kinematics_bench(
             load_arm(p),
             rtb=None if isinstance(rtb, str) else rtb,
             config=str(p),
+            n_targets=n_targets,
+            seed=seed,
+            fk_batch=fk_batch,
+            fk_calls=fk_calls,
+            jog_deg=jog_deg,
             pos_tol=pos_tol,
             rot_tol=rot_tol,
-            **sizes,
         )
         for p in config_paths
     ]

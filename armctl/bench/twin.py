@@ -39,7 +39,8 @@ def benchmark_sim(
     from armctl.twin.backend import MujocoBackend
 
     rng = np.random.default_rng(seed)
-    with MujocoBackend(arm, timestep=timestep) as backend:
+    backend = MujocoBackend(arm, timestep=timestep)  # not `with ... as`: Backend.__enter__ is typed as the ABC
+    with backend:
         gate = SafetyGate(arm, control_dt)
         gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
         goal = arm.random_q(rng)

@@ -1,7 +1,9 @@
 """The ``armctl`` command: argument parsing, human output (degrees, tables), exit codes.
 
 Exit codes: 0 ok; 1 a runtime failure (IK did not converge, a backend fault); 2 a usage or input error (bad
-flags, malformed config or trajectory file). Every error is one line on stderr, never a traceback.
+flags, malformed config or trajectory file); 130 interrupted (Ctrl-C). Every error is one line on stderr, never a
+traceback: :func:`main` is the one place that maps an :class:`~armctl.errors.ArmctlError` to its line
+(:func:`armctl.cli.messages.error_line`, its hint rendered as a flag) and its own ``exit_code``.
 """
 
 from __future__ import annotations
@@ -9,17 +11,19 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from armctl._version import __version__
 from armctl.cli import bench_cmd, bus_cmds, deform_cmds, kinematics_cmds, motion_cmds, plot_cmd, teleop_cmd, twin_cmds
-from armctl.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ArmctlError, Interrupted
+from armctl.cli.messages import error_line
+from armctl.errors import EXIT_OK, EXIT_USAGE, ArmctlError, Interrupted
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
 _GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, bench_cmd)
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse would print the whole usage)
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse would print the whole usage)
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -41,13 +45,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args) or EXIT_OK)
     except ArmctlError as exc:
-        print(
-            f"armctl {args.command}: {'interrupted' if isinstance(exc, Interrupted) else f'error: {exc}'}",
-            file=sys.stderr,
-        )
+        print(error_line(args.command, exc, args), file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"armctl {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:  # Ctrl-C outside a motion (while connecting, planning, editing...)
+        print(error_line(args.command, Interrupted(), args), file=sys.stderr)
+        return Interrupted.exit_code
     except BrokenPipeError:
         return EXIT_OK

@@ -17,10 +17,14 @@ import signal
 import sys
 import time
 from enum import Enum
+from typing import TYPE_CHECKING
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
 from armctl.errors import UsageError
 from armctl.text import table
+
+if TYPE_CHECKING:
+    from armctl.dynamixel.link import Link
 
 
 class SimPhysics(Enum):
@@ -191,7 +195,8 @@ def run_reboot(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _answers_again(link, servo_id: int, timeout: float = 3.0) -> bool:
+def _answers_again(link: Link, servo_id: int, timeout: float = 3.0) -> bool:
+    """Whether ``servo_id`` answers a ping within ``timeout`` s (after a reboot)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if link.ping(servo_id) is not None:
@@ -233,7 +238,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     ticks = {i: regs.decode(data, start, Item.PRESENT_POSITION) for i, (data, _) in replies.items()}
     identities = {i: (r.model_number, r.firmware) for i, r in pings.items()}
     calibration = Calibration.record(arm, smap, ticks, identities, port)
-    path = calibration.save(calibration_path(arm.path, args.name))
+    path = calibration.save(calibration_path(arm.path or args.config, args.name))
     rows = []
     for c in channels:
         delta = (ticks[c.servo_id] - c.zero_tick) * 360.0 / c.model.ticks_per_rev

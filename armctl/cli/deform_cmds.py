@@ -12,13 +12,17 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
+
+if TYPE_CHECKING:
+    from armctl.edit.path_edit import Edit
+    from armctl.motion.trajectory import Trajectory
 
 
 class _Step(argparse.Action):
@@ -129,7 +133,7 @@ def _add_output_options(p: argparse.ArgumentParser, *, orientation: bool) -> Non
 # ------------------------------------------------------------------------------------------- commands
 
 
-def _load(args: argparse.Namespace) -> tuple[Arm, Any]:
+def _load(args: argparse.Namespace) -> tuple[Arm, Trajectory]:
     from armctl.motion.trajectory import check_limits, read_trajectory
 
     arm = arm_from(args)
@@ -168,7 +172,7 @@ def run_warp(args: argparse.Namespace) -> int:
     edit = warp_edit(index, delta, args.neighbours, args.falloff)
     extra = {"sample": index, "sample_t_s": float(trajectory.t[index]), "by_m": delta.tolist()}
     what = (
-        f"warped sample {index} (t = {trajectory.t[index]:.3f} s) by "
+        f"warping sample {index} (t = {trajectory.t[index]:.3f} s) by "
         f"({', '.join(f'{v:.1f}' for v in args.by)}) mm, {args.neighbours} neighbours on each side"
     )
     return _finish(args, arm, trajectory, edit, "keep", what, extra)
@@ -180,7 +184,8 @@ def run_deform(args: argparse.Namespace) -> int:
 
     if not args.steps:
         raise UsageError("give at least one --lattice FILE.toml, --taper FACTOR or --twist DEG_PER_M")
-    steps, names = [], []
+    steps: list[Edit] = []
+    names: list[str] = []
     for kind, value in args.steps:
         if kind == "lattice":
             steps.append(load_deformation(value))  # every file is checked before the trajectory is touched
@@ -202,30 +207,35 @@ def run_deform(args: argparse.Namespace) -> int:
         trajectory,
         sequence(*steps),
         args.orientation,
-        f"deformed by {', '.join(names)}",
+        f"deforming by {', '.join(names)}",
         {"steps": names, "orientation": args.orientation},
     )
 
 
 def _finish(
-    args: argparse.Namespace, arm: Arm, trajectory: Any, edit: Any, orientation: str, what: str, extra: dict[str, Any]
+    args: argparse.Namespace,
+    arm: Arm,
+    trajectory: Trajectory,
+    edit: Edit,
+    orientation: str,
+    what: str,
+    extra: dict[str, Any],
 ) -> int:
     from armctl.edit.path_edit import edit_trajectory
-    from armctl.errors import DeformError
     from armctl.motion.trajectory import write_trajectory_atomic
 
-    try:
-        result = edit_trajectory(
-            arm,
-            trajectory,
-            edit,
-            orientation=orientation,
-            retime=args.retime,
-            dt=None if args.rate is None else 1.0 / args.rate,
-            source=f"{args.file} (edited)",
-        )
-    except DeformError as exc:  # a deformation that does not fit this path (a taper of a flat one...): bad input
-        raise UsageError(str(exc)) from None
+    if not args.json:  # what is being done, said before the re-solve, which takes seconds on a long file
+        print(what, flush=True)
+    # a deformation that does not fit this path (a taper of a flat one...) is a DeformError: bad input, exit 2
+    result = edit_trajectory(
+        arm,
+        trajectory,
+        edit,
+        orientation=orientation,
+        retime=args.retime,
+        dt=None if args.rate is None else 1.0 / args.rate,
+        source=f"{args.file} (edited)",
+    )
     out = write_trajectory_atomic(args.out, arm, result.trajectory)
     new = result.trajectory
     if args.json:
@@ -245,7 +255,6 @@ def _finish(
             }
         )
         return 0
-    print(what)
     print(
         f"largest change: {result.max_change_m * 1000:.2f} mm at sample {result.max_change_index} "
         f"(t = {result.max_change_time:.3f} s)"

@@ -9,19 +9,18 @@ command, starting at the home pose; for one simulated arm that persists across c
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
-from armctl.errors import UsageError
+from armctl.cli.common import add_config_argument, arm_from, print_json
+from armctl.cli.session import ProgressBar, add_motion_options, check_speed, describe_pose, motion_session, pose_json
+from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
-from armctl.transforms import pose, rpy_from_matrix
+from armctl.transforms import pose
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
@@ -56,7 +55,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="line: straight Cartesian line (default); joint: smooth joint-space move",
     )
     p.add_argument("--duration", type=float, metavar="S", help="move duration, s (default: from the limits)")
-    _add_motion_options(p)
+    add_motion_options(p)
     p.set_defaults(run=run_jog)
 
     p = commands.add_parser("record", help="record the arm's joint positions to a trajectory file")
@@ -69,7 +68,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         default="off",
         help="off (default): limp, to guide the arm by hand; on: hold position",
     )
-    _add_motion_options(p, record=False)
+    add_motion_options(p, record=False)
     p.set_defaults(run=run_record)
 
     p = commands.add_parser("replay", help="replay a trajectory file (approaching its first sample slowly)")
@@ -78,141 +77,14 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--retime", action="store_true", help="slow a file that is too fast for the limits instead of refusing it"
     )
-    _add_motion_options(p, speed_help="play K times as fast as recorded (default 1)", speed_max=None)
+    add_motion_options(p, speed_help="play K times as fast as recorded (default 1)", speed_max=None)
     p.set_defaults(run=run_replay)
 
     p = commands.add_parser("gripper", help="open or close the gripper, or set its servo angle")
     add_config_argument(p)
     p.add_argument("position", metavar="open|close|DEG", help="'open', 'close', or a servo angle in degrees")
-    _add_motion_options(p, record=False)
+    add_motion_options(p, record=False)
     p.set_defaults(run=run_gripper)
-
-
-def _add_motion_options(
-    p: argparse.ArgumentParser, *, record: bool = True, speed_help: str | None = None, speed_max: float | None = 1.0
-) -> None:
-    p.add_argument(
-        "--backend",
-        choices=("sim", "dynamixel"),
-        default="sim",
-        help="sim (default): the MuJoCo twin; dynamixel: servos on --port",
-    )
-    p.add_argument("--port", metavar="PORT", help="serial port of the servos (default: the config's [bus] port)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
-    p.add_argument(
-        "--realtime",
-        action="store_true",
-        help="sim: pace the twin to the wall clock (default: as fast as the CPU allows)",
-    )
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate, Hz (default 100)")
-    p.add_argument(
-        "--margin",
-        type=float,
-        default=0.0,
-        metavar="DEG",
-        help="keep every command this far inside the joint limits, deg (default 0)",
-    )
-    p.add_argument(
-        "--speed",
-        type=float,
-        default=1.0,
-        metavar="K",
-        help=speed_help or "fraction of the speed limits to use, (0, 1] (default 1)",
-    )
-    p.set_defaults(speed_max=speed_max)
-    if record:
-        p.add_argument("--record", metavar="FILE", help="also record the measured joints to this trajectory file")
-    add_json_flag(p)
-
-
-# ------------------------------------------------------------------------------------------- plumbing
-
-
-@contextlib.contextmanager
-def _session(
-    args: argparse.Namespace, arm: Arm, *, record_to: str | None = None, controller_speed: float | None = None
-) -> Iterator[object]:
-    """Connect the chosen backend, build a controller (recording if asked), and always close both."""
-    from armctl.motion.backend import make_backend
-    from armctl.motion.controller import Controller
-    from armctl.motion.trajectory import TrajectoryWriter
-
-    if not args.rate > 0:
-        raise UsageError(f"--rate must be positive, got {args.rate}")
-    margin = math.radians(args.margin)
-    if margin < 0 or np.any(arm.upper - arm.lower <= 2 * margin):
-        raise UsageError(f"--margin must be non-negative and leave every joint some range, got {args.margin} deg")
-    if args.backend == "sim":
-        if args.port:
-            raise UsageError("--port is for --backend dynamixel (the sim backend runs the twin in-process)")
-        backend = make_backend(arm, "sim", realtime=args.realtime)
-    else:
-        if args.realtime:
-            raise UsageError("--realtime is for --backend sim (servos always run in real time)")
-        port = args.port or arm.bus.port
-        if not port:
-            raise UsageError("--backend dynamixel needs --port (or [bus] port in the config)")
-        backend = make_backend(arm, "dynamixel", port=port, baudrate=args.baud or arm.bus.baudrate)
-    recorder = None
-    with contextlib.ExitStack() as stack:
-        backend.connect()
-        stack.callback(backend.close)
-        if record_to is not None:
-            recorder = stack.enter_context(
-                TrajectoryWriter(record_to, arm, rate_hz=args.rate, with_gripper=arm.gripper is not None)
-            )
-        yield Controller(
-            backend,
-            rate_hz=args.rate,
-            speed=controller_speed if controller_speed else 1.0,
-            margin=margin,
-            recorder=recorder,
-        )
-
-
-def _check_speed(args: argparse.Namespace) -> float:
-    if not args.speed > 0 or (args.speed_max is not None and args.speed > args.speed_max):
-        bound = f"(0, {args.speed_max:g}]" if args.speed_max is not None else "> 0"
-        raise UsageError(f"--speed must be in {bound}, got {args.speed}")
-    return float(args.speed)
-
-
-class _ProgressBar:
-    """A one-line progress bar on stderr, only when stderr is a terminal."""
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-        self.enabled = sys.stderr.isatty()
-        self._last = -1
-
-    def __call__(self, fraction: float) -> None:
-        percent = int(fraction * 100)
-        if self.enabled and percent != self._last:
-            self._last = percent
-            bar = "#" * (percent // 4)
-            sys.stderr.write(f"\r{self.label} [{bar:<25}] {percent:3d}%")
-            sys.stderr.flush()
-
-    def done(self) -> None:
-        if self.enabled and self._last >= 0:
-            sys.stderr.write("\n")
-
-
-def _pose_json(arm: Arm, q: NDArray[np.float64]) -> dict[str, object]:
-    T = arm.fk(q)
-    return {
-        "xyz": T[:3, 3].tolist(),
-        "rpy_deg": np.degrees(rpy_from_matrix(T[:3, :3])).tolist(),
-        "q_deg": np.degrees(q).tolist(),
-    }
-
-
-def _describe(arm: Arm, q: NDArray[np.float64]) -> str:
-    T = arm.fk(q)
-    xyz = " ".join(f"{v * 1000:.1f}" for v in T[:3, 3])
-    rpy = " ".join(f"{math.degrees(v):.1f}" for v in rpy_from_matrix(T[:3, :3]))
-    joints = " ".join(f"{math.degrees(v):.1f}" for v in q)
-    return f"tool xyz [mm]: {xyz}   rpy [deg]: {rpy}\njoints [deg]:  {joints}"
 
 
 # ----------------------------------------------------------------------------------------------- jog
@@ -245,16 +117,15 @@ def run_jog(args: argparse.Namespace) -> int:
     from armctl.kinematics.ik import pose_error
 
     arm = arm_from(args)
-    speed = _check_speed(args)
+    speed = check_speed(args)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be positive, got {args.duration}")
-    with _session(args, arm, record_to=args.record, controller_speed=speed) as controller:
+    with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
         goal, mask = _jog_goal(args, arm, controller.pose())
         # planned in full before anything moves: a PlanningError (exit 1) leaves the arm where it was
         plan = controller.plan_move(goal, path=args.path, duration=args.duration, mask=mask)
-        bar = _ProgressBar("jog")
-        controller.follow(plan, progress=bar)
-        bar.done()
+        with ProgressBar("jog") as bar:
+            controller.follow(plan, progress=bar)  # Ctrl-C: the arm brakes and holds, Interrupted (exit 130)
         q = controller.q
         e = pose_error(goal, arm.fk(q)) * (mask > 0)
         pos_err, rot_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
@@ -262,7 +133,7 @@ def run_jog(args: argparse.Namespace) -> int:
     if args.json:
         print_json(
             {
-                **_pose_json(arm, q),
+                **pose_json(arm, q),
                 "pos_err_m": pos_err,
                 "rot_err_deg": math.degrees(rot_err),
                 "success": success,
@@ -270,7 +141,7 @@ def run_jog(args: argparse.Namespace) -> int:
             }
         )
     else:
-        print(_describe(arm, q))
+        print(describe_pose(arm, q))
         print(f"error: {pos_err * 1000:.2f} mm, {math.degrees(rot_err):.2f} deg after {plan.duration:.2f} s")
     if not success:
         print(
@@ -285,50 +156,53 @@ def run_jog(args: argparse.Namespace) -> int:
 
 
 def run_record(args: argparse.Namespace) -> int:
+    from armctl.motion.trajectory import count_samples
+
     arm = arm_from(args)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be positive, got {args.duration}")
     out = Path(args.out)
-    with _session(args, arm, record_to=str(out)) as controller:
+    with motion_session(args, arm, record_to=str(out)) as controller:
         controller.backend.set_torque(args.torque == "on")
-        bar = _ProgressBar("record")
-        controller.record(args.duration, progress=bar)
-        bar.done()
+        with ProgressBar("record") as bar:
+            controller.record(args.duration, progress=bar)  # returns on Ctrl-C, every sample written
         dt = controller.dt
     # count what the file holds: a Ctrl-C can land between a row reaching the file and any counter
-    from armctl.motion.trajectory import count_samples
-
     count = count_samples(out)
-    interrupted = args.duration is not None and count * dt < args.duration - 1e-9
+    # without --duration only Ctrl-C ends a recording; with one, a recording that stopped short was interrupted
+    interrupted = args.duration is None or count * dt < args.duration - 1e-9
     if args.json:
         print_json({"file": str(out), "samples": count, "interrupted": interrupted})
     else:
         print(f"recorded {count} samples at {args.rate:g} Hz to {out}" + (" (interrupted)" if interrupted else ""))
-    return 130 if interrupted else 0
+    if interrupted:
+        raise Interrupted()
+    return 0
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from armctl.errors import Interrupted
     from armctl.motion.trajectory import check_limits, read_trajectory, retime
 
     arm = arm_from(args)
-    speed = _check_speed(args)
+    speed = check_speed(args)
     trajectory = read_trajectory(args.file, arm)  # the whole file is validated before anything connects
     if args.retime:
         trajectory = retime(arm, trajectory.scaled(1.0 / speed)).scaled(speed)
     check_limits(arm, trajectory, source=args.file, speed=speed)
-    with _session(args, arm, record_to=args.record) as controller:
-        bar = _ProgressBar("replay")
+    with motion_session(args, arm, record_to=args.record) as controller:
         try:
-            report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
-        except Interrupted as stop:
-            bar.done()
-            print(
-                f"armctl replay: interrupted after {len(stop.report.t)} ticks; the arm is holding position",
-                file=sys.stderr,
-            )
-            return 130
-        bar.done()
+            with ProgressBar("replay") as bar:
+                report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
+        except Interrupted as stop:  # the partial report on stdout; the one-line "interrupted" is main()'s
+            ticks = len(stop.report.t) if stop.report is not None else 0
+            if args.json:
+                print_json(
+                    {**pose_json(arm, controller.q), "samples": len(trajectory), "ticks": ticks, "success": False}
+                )
+            else:
+                print(f"interrupted after {ticks} ticks of {args.file}; the arm is holding position")
+                print(describe_pose(arm, controller.q))
+            raise
         q = controller.q
     # the arm, not the stream, says whether the replay happened: a jammed or stopped joint ends elsewhere
     miss = np.abs(q - trajectory.q[-1])
@@ -336,7 +210,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.json:
         print_json(
             {
-                **_pose_json(arm, q),
+                **pose_json(arm, q),
                 "samples": len(trajectory),
                 "ticks": len(report.t),
                 "success": success,
@@ -345,7 +219,7 @@ def run_replay(args: argparse.Namespace) -> int:
         )
     else:
         print(f"replayed {len(trajectory)} samples ({trajectory.duration / speed:.2f} s) from {args.file}")
-        print(_describe(arm, q))
+        print(describe_pose(arm, q))
     if not success:
         j = int(np.argmax(miss))
         print(
@@ -377,8 +251,8 @@ def run_gripper(args: argparse.Namespace) -> int:
                 f"gripper angle {args.position} deg is outside [{math.degrees(g.lower):.1f}, "
                 f"{math.degrees(g.upper):.1f}] deg"
             )
-    speed = _check_speed(args)
-    with _session(args, arm, controller_speed=speed) as controller:
+    speed = check_speed(args)
+    with motion_session(args, arm, controller_speed=speed) as controller:
         hold = controller.q
         duration = abs(target - (controller.backend.read_gripper() or target)) / (g.max_velocity * speed) + 0.5
         for _ in range(int(duration / controller.dt) + 1):
@@ -389,5 +263,6 @@ def run_gripper(args: argparse.Namespace) -> int:
             {"gripper_deg": None if measured is None else math.degrees(measured), "target_deg": math.degrees(target)}
         )
     else:
-        print(f"gripper at {math.degrees(measured):.1f} deg (target {math.degrees(target):.1f} deg)")
+        at = "unknown" if measured is None else f"{math.degrees(measured):.1f} deg"
+        print(f"gripper at {at} (target {math.degrees(target):.1f} deg)")
     return 0

@@ -24,7 +24,7 @@ from collections.abc import Iterator
 from typing import TextIO
 
 from armctl.cli.common import add_config_argument, arm_from, print_json
-from armctl.cli.motion_cmds import _add_motion_options, _check_speed, _describe, _pose_json, _session
+from armctl.cli.session import add_motion_options, check_speed, describe_pose, motion_session, pose_json
 from armctl.errors import UsageError
 from armctl.motion.teleop import HELP, Status, Teleop
 
@@ -50,18 +50,18 @@ _CONTROL = {0x20: "space", 0x03: "ctrl-c", 0x0D: "enter", 0x0A: "enter", 0x7F: "
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("teleop", help="jog the tool from the keyboard, with a live readout")
     add_config_argument(p)
-    _add_motion_options(p)
+    add_motion_options(p)
     p.set_defaults(run=run_teleop)
 
 
 def run_teleop(args: argparse.Namespace) -> int:
     arm = arm_from(args)
-    speed = _check_speed(args)
+    speed = check_speed(args)
     if not sys.stdin.isatty():
         raise UsageError("stdin is not a terminal (teleop reads keys from the keyboard)")
     where = "the twin" if args.backend == "sim" else f"servos on {args.port or arm.bus.port}"
     title = f"armctl teleop: {arm.name} on {where}" + (f", recording to {args.record}" if args.record else "")
-    with _session(args, arm, record_to=args.record, controller_speed=speed) as controller:
+    with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
         teleop = Teleop(controller)
         # IK's first call may load or compile its kernel: do it now, so that the first key answers at once
         arm.ik(controller.pose(), q0=controller.q, max_searches=1)
@@ -73,9 +73,9 @@ def run_teleop(args: argparse.Namespace) -> int:
                 raise
         q = controller.q
     if args.json:
-        print_json(_pose_json(arm, q))
+        print_json(pose_json(arm, q))
     else:
-        print(_describe(arm, q))
+        print(describe_pose(arm, q))
     return 0
 
 

@@ -1,0 +1,66 @@
+"""How an error reads on the command line: one stderr line, its library hint rendered as the flag that acts on it.
+
+Library errors carry neutral advice in :attr:`~armctl.errors.ArmctlError.hint` ("plan in joint space", "retime
+the trajectory", "reboot the servo"); they never quote CLI flags. :func:`error_line` turns a hint into the
+command line's own terms when it names one of the :data:`HINTS` (matched by a key phrase, case-insensitively, so
+that the library may word the rest freely) and the command has that flag; any other hint is printed as it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from armctl.errors import ArmctlError, Interrupted
+
+__all__ = ["Hint", "HINTS", "render_hint", "error_line"]
+
+
+@dataclass(frozen=True)
+class Hint:
+    """A kind of advice: its key ``phrase`` (a regular expression, matched case-insensitively anywhere in the
+    hint), the commands that have the flag (None: every command), and the advice in CLI terms."""
+
+    phrase: str
+    commands: frozenset[str] | None
+    render: Callable[[argparse.Namespace, ArmctlError], str]
+
+
+def _reboot(args: argparse.Namespace, exc: ArmctlError) -> str:
+    servo_id = getattr(exc, "servo_id", None)
+    config = getattr(args, "config", None) or "CONFIG"
+    return f"clear it with `armctl reboot {config} --id {servo_id if servo_id is not None else 'N'}`"
+
+
+_MOTION = frozenset({"jog", "record", "replay", "gripper", "teleop"})
+
+HINTS: tuple[Hint, ...] = (
+    Hint(r"joint[- ]space", frozenset({"jog"}), lambda args, exc: "try --path joint"),
+    Hint(r"\bretim", frozenset({"replay", "warp", "deform"}), lambda args, exc: "try --retime"),
+    Hint(r"\breboot", None, _reboot),
+    Hint(r"\bcalibrat", None, lambda args, exc: f"run `armctl calibrate {getattr(args, 'config', None) or 'CONFIG'}`"),
+    Hint(r"serial port", _MOTION | {"reboot", "calibrate"}, lambda args, exc: "give --port"),
+)
+
+
+def render_hint(command: str, exc: ArmctlError, args: argparse.Namespace | None = None) -> str | None:
+    """``exc.hint`` in the terms of ``command`` (the flag to use), the hint as it is when no flag fits, or None."""
+    hint = exc.hint.strip() if exc.hint else ""
+    if not hint:
+        return None
+    namespace = args if args is not None else argparse.Namespace()
+    for rule in HINTS:
+        if (rule.commands is None or command in rule.commands) and re.search(rule.phrase, hint, re.IGNORECASE):
+            return rule.render(namespace, exc)
+    return hint
+
+
+def error_line(command: str, exc: ArmctlError, args: argparse.Namespace | None = None) -> str:
+    """The one line printed for ``exc``: ``armctl CMD: interrupted``, or ``armctl CMD: error: MESSAGE (HINT)``."""
+    if isinstance(exc, Interrupted):
+        return f"armctl {command}: interrupted"
+    message = "; ".join(part.strip() for part in str(exc).splitlines() if part.strip()) or type(exc).__name__
+    hint = render_hint(command, exc, args)
+    return f"armctl {command}: error: {message}" + (f" ({hint})" if hint else "")
