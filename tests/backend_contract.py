@@ -25,7 +25,7 @@ import armctl
 from armctl.errors import BackendError
 from armctl.motion.backend import Backend
 from armctl.motion.gate import SafetyGate
-from tests.conftest import load
+from tests.helpers import load
 
 CONTROL_DT = 0.01  # s
 CONTRACT_ARMS = ("open_manipulator_x", "wx250s")

@@ -8,7 +8,6 @@ import math
 import shutil
 import signal
 import subprocess
-import threading
 import time
 
 import numpy as np
@@ -21,20 +20,10 @@ from armctl.dynamixel.backend import DynamixelBackend
 from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
 from armctl.motion.gate import SafetyGate
-from tests.cli.test_cli import armctl as run
-from tests.cli.test_cli import assert_clean_error, command_line
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, assert_clean_error, command_line, load, readline
+from tests.helpers import run_armctl as run
 
 OMX = str(ROOT / "hardware_configs" / "open_manipulator_x.toml")
-
-
-def _readline(stream, timeout: float = 60.0) -> str:
-    box: list[str] = []
-    reader = threading.Thread(target=lambda: box.append(stream.readline()), daemon=True)
-    reader.start()
-    reader.join(timeout)
-    assert box, "no line within the timeout"
-    return box[0].strip()
 
 
 @pytest.fixture
@@ -47,7 +36,7 @@ def sim_bus():
             [*command_line(), "sim-bus", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
         )
         started.append(process)
-        port = _readline(process.stdout)
+        port = readline(process.stdout)
         assert port.startswith("/dev/"), (port, process.stderr.read() if process.poll() is not None else "")
         return port, process
 

@@ -4,37 +4,16 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, assert_clean_error, load
+from tests.helpers import run_armctl as armctl
 
 WX = str(ROOT / "hardware_configs" / "wx250s.toml")
 OMX = str(ROOT / "hardware_configs" / "open_manipulator_x.toml")
-
-
-def command_line() -> list[str]:
-    """The console script installed beside this interpreter, as a user runs it."""
-    script = Path(sys.executable).with_name("armctl")
-    return [str(script)] if script.exists() else [shutil.which("armctl") or "armctl"]
-
-
-def armctl(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*command_line(), *args], capture_output=True, text=True, cwd=cwd, timeout=120)
-
-
-def assert_clean_error(result: subprocess.CompletedProcess[str], code: int, *words: str) -> None:
-    assert result.returncode == code, result
-    assert "Traceback" not in result.stderr
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, result.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
 
 
 def test_info_lists_the_dh_table_in_degrees() -> None:

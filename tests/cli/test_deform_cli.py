@@ -17,17 +17,11 @@ from armctl.edit.deformation_file import GridFile, LatticeFile, load_deformation
 from armctl.errors import ConfigError
 from armctl.motion import planning
 from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
-from tests.cli.test_cli import armctl as run
-from tests.cli.test_cli import assert_clean_error
-from tests.conftest import ROOT, load
+from tests.helpers import DATA, assert_clean_error, config, load
+from tests.helpers import run_armctl as run
 
-DATA = Path(__file__).resolve().parents[1] / "data"
 START = {"wx250s": [20, -10, 15, 10, 20, 5], "open_manipulator_x": [10, -10, 10, 20]}
 LINE = {"wx250s": [-0.05, 0.12, -0.04], "open_manipulator_x": [-0.04, 0.10, -0.03]}
-
-
-def config(name: str) -> str:
-    return str(ROOT / "hardware_configs" / f"{name}.toml")
 
 
 def planned(name: str, path: Path, speed: float = 0.5) -> tuple[armctl.Arm, Trajectory]:

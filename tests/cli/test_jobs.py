@@ -1,4 +1,5 @@
-"""The user's jobs through the installed CLI on the twin: jog, line moves, record → replay, interruption, bad files.
+"""The user's jobs through the installed CLI on the twin: jog, line moves, record → replay, bad files (Ctrl-C:
+``test_interrupt.py``).
 
 Each command runs ``armctl … --backend sim`` (the default) in a subprocess, as a user would.
 """
@@ -7,9 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
-import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +17,8 @@ import armctl
 from armctl.motion.controller import APPROACH_SPEED
 from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
 from armctl.transforms import rpy_from_matrix
-from tests.cli.test_cli import armctl as run
-from tests.cli.test_cli import assert_clean_error, command_line
-from tests.conftest import CONFIG_IDS, ROOT, load
-
-
-def config(name: str) -> str:
-    return str(ROOT / "hardware_configs" / f"{name}.toml")
+from tests.helpers import CONFIG_IDS, align, assert_clean_error, config, load
+from tests.helpers import run_armctl as run
 
 
 def _goal_for(arm: armctl.Arm, rng: np.random.Generator) -> np.ndarray:
@@ -90,23 +83,6 @@ def test_relative_jog_in_the_tool_frame() -> None:
     assert np.linalg.norm(np.array(data["xyz"]) - expected) < 1e-3
 
 
-def _align(recorded: Trajectory, replayed: Trajectory, resolution: float = 0.001) -> np.ndarray:
-    """Per-sample joint error (rad) of ``replayed`` against ``recorded`` at the time shift that fits best.
-
-    The shift is the approach plus the loop's latency, which need not be a whole number of ticks (samples are
-    stamped when they are read), so it is searched at ``resolution`` s: on a 10 ms grid a joint moving at
-    80 deg/s could show up to 0.4 deg of pure misalignment."""
-    best = None
-    for shift in np.arange(0.0, replayed.t[-1] - recorded.duration + 1e-9, resolution):
-        at = recorded.t + shift
-        q = np.column_stack([np.interp(at, replayed.t, replayed.q[:, j]) for j in range(replayed.q.shape[1])])
-        err = np.abs(q - recorded.q).max(axis=1)
-        if best is None or err.max() < best.max():
-            best = err
-    assert best is not None
-    return best
-
-
 def test_align_finds_a_shift_between_ticks() -> None:
     """The comparison itself: a copy delayed by 2.1234 s (not a whole number of 10 ms ticks) aligns to within the
     search resolution (1 ms at up to 2 rad/s: 1e-3 rad), where a tick-sized grid would leave 3.4 ms of it."""
@@ -118,8 +94,8 @@ def test_align_finds_a_shift_between_ticks() -> None:
     recorded = Trajectory(t, motion(t))
     later = np.arange(0.0, 6.0, 0.01)
     replayed = Trajectory(later, motion(later - 2.1234))
-    assert _align(recorded, replayed).max() < 1.5e-3
-    assert _align(recorded, replayed, resolution=0.01).max() > 5e-3  # what a tick-sized grid would have reported
+    assert align(recorded, replayed).max() < 1.5e-3
+    assert align(recorded, replayed, resolution=0.01).max() > 5e-3  # what a tick-sized grid would have reported
 
 
 def test_record_then_replay_round_trip_on_the_twin(tmp_path: Path) -> None:
@@ -143,7 +119,7 @@ def test_record_then_replay_round_trip_on_the_twin(tmp_path: Path) -> None:
     result = run("replay", config("wx250s"), str(first), "--record", str(second), "--json")
     assert result.returncode == 0, result.stderr
     recorded, replayed = read_trajectory(first, arm), read_trajectory(second, arm)
-    err = _align(recorded, replayed)
+    err = align(recorded, replayed)
     assert math.degrees(err.max()) < 1.0
 
 
@@ -160,45 +136,6 @@ def test_replay_of_a_far_first_sample_approaches_slowly(tmp_path: Path) -> None:
     speed = np.abs(measured.velocities())
     assert np.all(speed.max(axis=0) <= APPROACH_SPEED * arm.max_velocity * 1.1 + 1e-3), np.degrees(speed.max(axis=0))
     assert np.abs(measured.q[-1] - far).max() < math.radians(0.5)
-
-
-def test_sigint_during_record_keeps_every_sample(tmp_path: Path) -> None:
-    out = tmp_path / "rec.csv"
-    proc = subprocess.Popen(
-        [*command_line(), "record", config("wx250s"), "--out", str(out), "--torque", "on", "--duration", "600"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not out.exists() or len(out.read_text().splitlines()) < 60):
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
-    assert "Traceback" not in stderr
-    samples = read_trajectory(out, load("wx250s"))  # a valid file: every row complete
-    assert len(samples) >= 50
-    assert f"recorded {len(samples)} samples" in stdout
-
-
-def test_sigint_during_replay_stops_and_holds(tmp_path: Path) -> None:
-    arm = load("wx250s")
-    t = np.arange(0, 60, 0.01)
-    q = np.outer(0.3 * np.sin(2 * np.pi * t / 20.0), np.ones(arm.n)) + arm.home
-    src = tmp_path / "long.csv"
-    write_trajectory(src, arm, Trajectory(t, np.clip(q, arm.lower, arm.upper)), rate_hz=100)
-    proc = subprocess.Popen(
-        [*command_line(), "replay", config("wx250s"), str(src), "--realtime"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130
-    assert "interrupted" in stderr and "holding position" in stderr and "Traceback" not in stderr
 
 
 @pytest.mark.parametrize("kind", ["empty", "text", "backwards", "beyond", "too_fast", "junk"])

@@ -17,11 +17,8 @@ import pytest
 from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
 from armctl.motion.trajectory import Trajectory, read_trajectory, write_trajectory
-from tests.cli.test_bus_cli import _readline
-from tests.cli.test_cli import armctl as run
-from tests.cli.test_cli import assert_clean_error, command_line
-from tests.cli.test_jobs import _align
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, align, assert_clean_error, command_line, load, readline
+from tests.helpers import run_armctl as run
 
 NAME = "open_manipulator_x"
 CONFIG = str(ROOT / "hardware_configs" / f"{NAME}.toml")
@@ -37,7 +34,7 @@ def twin_bus():
         text=True,
         cwd=ROOT,
     )
-    port = _readline(process.stdout)
+    port = readline(process.stdout)
     assert port.startswith("/dev/"), port
     yield port
     process.terminate()
@@ -93,7 +90,7 @@ def test_record_then_replay_round_trip_on_the_servos(twin_bus: str, tmp_path: Pa
     # the arm is now at the end of the recording: replay approaches its first sample slowly, then streams it
     result = on_bus(twin_bus, "replay", CONFIG, str(first), "--record", str(second))
     assert result.returncode == 0, result.stderr
-    err = _align(read_trajectory(first, arm), read_trajectory(second, arm))
+    err = align(read_trajectory(first, arm), read_trajectory(second, arm))
     # the bound; measured 0.18-0.35 deg with the X-series feed-forward in the twin behind the bus
     assert math.degrees(err.max()) < 1.0
 

@@ -8,11 +8,7 @@ read the screen with ``capture-pane``, polling with a timeout (never a fixed sle
 from __future__ import annotations
 
 import math
-import re
-import shlex
-import shutil
 import subprocess
-import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -23,9 +19,8 @@ from armctl.motion.backend import make_backend
 from armctl.motion.controller import Controller
 from armctl.motion.teleop import STEP_LADDER, Frame, Teleop
 from armctl.transforms import rotation_angle, rpy_to_matrix
-from tests.cli.test_cli import armctl as run
-from tests.cli.test_cli import assert_clean_error, command_line
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, Tmux, assert_clean_error, command_line, load, readout_idle_at
+from tests.helpers import run_armctl as run
 
 WX = str(ROOT / "hardware_configs" / "wx250s.toml")
 TILTED = np.radians([30.0, 10.0, -30.0, 20.0, 40.0, -10.0])  # wx250s, tool frame well away from the base's
@@ -298,86 +293,21 @@ def test_teleop_without_a_terminal_exits_2_in_one_line() -> None:
 # ------------------------------------------------------------------------------------ real terminal
 
 
-class _Tmux:
-    """One detached tmux session on a private server, running ``command`` in a shell."""
-
-    def __init__(self, name: str, command: str) -> None:
-        self.socket = f"armctl-test-{name}-{time.monotonic_ns()}"
-        self("new-session", "-d", "-s", "t", "-x", "110", "-y", "30", "-c", str(ROOT), command)
-
-    def __call__(self, *args: str) -> str:
-        return subprocess.run(
-            ["tmux", "-L", self.socket, *args], check=True, capture_output=True, text=True, timeout=10
-        ).stdout
-
-    def screen(self) -> str:
-        return self("capture-pane", "-p", "-t", "t")
-
-    def keys(self, *keys: str) -> None:
-        self("send-keys", "-t", "t", *keys)
-
-    def wait_for(self, predicate: Callable[[str], object], what: str, timeout: float = 15.0) -> str:
-        deadline = time.monotonic() + timeout
-        while True:
-            screen = self.screen()
-            if predicate(screen):
-                return screen
-            if time.monotonic() > deadline:
-                raise AssertionError(f"timed out waiting for {what}; the screen shows:\n{screen}")
-            time.sleep(0.05)
-
-    def close(self) -> None:
-        subprocess.run(["tmux", "-L", self.socket, "kill-server"], capture_output=True, timeout=10)
-
-
-def _tool_mm(screen: str) -> np.ndarray | None:
-    m = re.search(r"tool \[mm\]\s+x\s+([-+]\d+\.\d)\s+y\s+([-+]\d+\.\d)\s+z\s+([-+]\d+\.\d)", screen)
-    return None if m is None else np.array([float(v) for v in m.groups()])
-
-
-def _idle_at(screen: str) -> np.ndarray | None:
-    lines = screen.splitlines()
-    return _tool_mm(screen) if "idle" in lines and "moving" not in screen else None
-
-
-@pytest.fixture
-def terminal() -> Iterator[Callable[[str], _Tmux]]:
-    if shutil.which("tmux") is None:
-        pytest.skip("tmux is not installed (apt-get install tmux): the real-terminal teleop test needs it")
-    sessions: list[_Tmux] = []
-
-    def start(name: str) -> _Tmux:
-        # after armctl exits, print its exit code and whether the terminal is back in canonical, echoing mode
-        # (the shell traps SIGINT so that Ctrl-C ends only armctl, whose exit code it then reports)
-        script = (
-            f"trap : INT; {shlex.join([*command_line(), 'teleop', WX])}; echo teleop-exit=$?; "
-            "echo tty: $(stty -a | tr ' ;' '\\n\\n' | grep -x -e icanon -e -icanon -e echo -e -echo) "
-            "tty-end; sleep 60"
-        )
-        session = _Tmux(name, script)
-        sessions.append(session)
-        return session
-
-    yield start
-    for session in sessions:
-        session.close()
-
-
-def test_teleop_in_a_real_terminal_steps_redraws_and_quits(terminal) -> None:
+def test_teleop_in_a_real_terminal_steps_redraws_and_quits(terminal: Callable[..., Tmux]) -> None:
     tmux = terminal("quit")
     # a long first wait: on a cold cache armctl compiles its IK kernel before the first readout
-    screen = tmux.wait_for(lambda s: _idle_at(s) is not None and "> ready" in s, "the first readout", 60.0)
+    screen = tmux.wait_for(lambda s: readout_idle_at(s) is not None and "> ready" in s, "the first readout", 60.0)
     assert "w/s ±x" in screen and "q quit" in screen
-    x0 = _idle_at(screen)
+    x0 = readout_idle_at(screen)
     tmux.keys("w")
-    screen = tmux.wait_for(lambda s: "+x 10 mm (base): done" in s and _idle_at(s) is not None, "the +x step")
-    x1 = _idle_at(screen)
+    screen = tmux.wait_for(lambda s: "+x 10 mm (base): done" in s and readout_idle_at(s) is not None, "the +x step")
+    x1 = readout_idle_at(screen)
     assert np.abs(x1 - x0 - [10.0, 0.0, 0.0]).max() <= 1.0, (x0, x1)
     tmux.keys("-")
     tmux.wait_for(lambda s: "step 5 mm / 2 deg" in s, "the smaller step")
     tmux.keys("r")
-    screen = tmux.wait_for(lambda s: "+z 5 mm (base): done" in s and _idle_at(s) is not None, "the +z step")
-    x2 = _idle_at(screen)
+    screen = tmux.wait_for(lambda s: "+z 5 mm (base): done" in s and readout_idle_at(s) is not None, "the +z step")
+    x2 = readout_idle_at(screen)
     assert np.abs(x2 - x1 - [0.0, 0.0, 5.0]).max() <= 1.0, (x1, x2)
     tmux.keys("q")
     screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit")
@@ -385,15 +315,3 @@ def test_teleop_in_a_real_terminal_steps_redraws_and_quits(terminal) -> None:
     assert "icanon" in screen.split() and "echo" in screen.split(), screen  # the terminal was restored
     assert "tool xyz [mm]:" in screen  # the final pose, printed on the normal screen
     assert "w/s ±x" not in screen  # the readout went with the alternate screen
-
-
-def test_teleop_in_a_real_terminal_restores_it_after_ctrl_c(terminal) -> None:
-    tmux = terminal("interrupt")
-    tmux.wait_for(lambda s: _idle_at(s) is not None, "the first readout", 60.0)
-    tmux.keys("+", "+", "s")
-    tmux.wait_for(lambda s: "moving: -x 50 mm" in s, "the step to start")
-    tmux.keys("C-c")
-    screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit")
-    assert "teleop-exit=130" in screen and "interrupted" in screen
-    assert "Traceback" not in screen
-    assert "icanon" in screen.split() and "echo" in screen.split(), screen

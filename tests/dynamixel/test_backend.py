@@ -33,7 +33,7 @@ from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
 from armctl.motion.gate import SafetyGate
 from tests.backend_contract import CONTROL_DT, BackendContract
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, load
 
 TICKS_PER_RAD = 4096 / (2 * math.pi)
 

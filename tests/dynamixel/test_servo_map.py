@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from armctl.dynamixel.servo_map import Channel, Role, ServoMap, rad_to_tick, tick_to_rad
 from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
-from tests.conftest import load
+from tests.helpers import load
 
 XM = SERVO_MODELS["XM430-W350"]
 TPR = XM.ticks_per_rev

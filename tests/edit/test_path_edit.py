@@ -14,7 +14,7 @@ from armctl.errors import PlanningError, UnreachableError
 from armctl.motion import planning
 from armctl.motion.trajectory import Trajectory, check_limits, retime_factor
 from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
-from tests.conftest import load
+from tests.helpers import load
 
 ARMS = ["wx250s", "open_manipulator_x"]
 # a start away from the wrist singularity of the wx250s home pose, and a line from it

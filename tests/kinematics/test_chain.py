@@ -12,7 +12,7 @@ import pytest
 import armctl
 from armctl import parse_arm
 from armctl.kinematics.chain import dh_transform
-from tests.conftest import load
+from tests.helpers import load
 
 
 def Rz(t: float) -> np.ndarray:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import armctl
 from armctl import parse_arm
 from armctl.kinematics.ik import IKStatus, default_mask, pose_error, two_link_ik
-from tests.conftest import CONFIG_IDS, load
+from tests.helpers import CONFIG_IDS, load
 
 POS_TOL, ROT_TOL = 1e-5, 1e-4  # the benchmark's success criterion
 

@@ -13,7 +13,7 @@ import armctl
 from armctl.kinematics import _ik_kernel as ik_kernel
 from armctl.kinematics import ik
 from armctl.kinematics.chain import fk_and_jacobian
-from tests.conftest import CONFIG_IDS, load
+from tests.helpers import CONFIG_IDS, load
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -11,7 +11,7 @@ import pytest
 
 import armctl
 from armctl import ConfigError
-from tests.conftest import CONFIGS, ROOT
+from tests.helpers import CONFIGS, ROOT
 
 VALID = """\
 name = "test_arm"

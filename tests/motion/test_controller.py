@@ -19,7 +19,7 @@ from armctl.motion.gate import GatedCommand
 from armctl.motion.planning import joint_move
 from armctl.motion.trajectory import Trajectory, TrajectoryWriter, read_trajectory
 from armctl.twin.backend import MujocoBackend
-from tests.conftest import load
+from tests.helpers import load
 
 
 class SpyBackend(MujocoBackend):

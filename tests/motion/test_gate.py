@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.motion.gate import GatedCommand, SafetyGate
-from tests.conftest import CONFIG_IDS, load
+from tests.helpers import CONFIG_IDS, load
 
 TOL = 1e-9
 

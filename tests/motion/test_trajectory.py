@@ -19,7 +19,7 @@ from armctl.motion.trajectory import (
     retime_factor,
     write_trajectory,
 )
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 NAMES = ",".join(ARM.joint_names)

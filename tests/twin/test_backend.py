@@ -16,7 +16,7 @@ from armctl.errors import BackendError
 from armctl.motion.gate import SafetyGate
 from armctl.twin.backend import MujocoBackend, ServoLoop
 from tests.backend_contract import CONTROL_DT, BackendContract
-from tests.conftest import load
+from tests.helpers import load
 
 
 class TestMujocoContract(BackendContract):

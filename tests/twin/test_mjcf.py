@@ -22,7 +22,7 @@ import armctl  # noqa: E402
 from armctl.dynamics.bodies import FINGER_CLOSED, FINGER_OPEN, drives, finger_opening, load_bounds  # noqa: E402
 from armctl.transforms import rotation_angle  # noqa: E402
 from armctl.twin import mjcf as twin  # noqa: E402
-from tests.conftest import CONFIGS, ROOT, load  # noqa: E402
+from tests.helpers import CONFIGS, ROOT, load  # noqa: E402
 
 SIM = ROOT / "sim"
 TOL = 1e-9

@@ -1,0 +1,162 @@
+"""Code the tests share: where things are, the shipped arms, the installed ``armctl`` command, and comparisons.
+
+Test modules import from here (never from ``conftest`` or from another test module); fixtures live in
+``conftest.py``.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, TYPE_CHECKING
+
+import numpy as np
+
+import armctl
+
+if TYPE_CHECKING:
+    from armctl.motion.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "hardware_configs").glob("*.toml"))
+CONFIG_IDS = [p.stem for p in CONFIGS]
+DATA = ROOT / "tests" / "data"
+
+
+def config(name: str) -> str:
+    """The path of the shipped arm description ``hardware_configs/<name>.toml``, as a CLI argument."""
+    return str(ROOT / "hardware_configs" / f"{name}.toml")
+
+
+def load(name: str) -> armctl.Arm:
+    """The shipped arm ``hardware_configs/<name>.toml``."""
+    return armctl.load_arm(config(name))
+
+
+# ---------------------------------------------------------------------------------- the installed command
+
+
+def command_line() -> list[str]:
+    """The console script installed beside this interpreter, as a user runs it."""
+    script = Path(sys.executable).with_name("armctl")
+    return [str(script)] if script.exists() else [shutil.which("armctl") or "armctl"]
+
+
+def run_armctl(*args: str, cwd: Path = ROOT, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    """Run ``armctl ARGS...`` to completion; stdout and stderr captured as text."""
+    return subprocess.run([*command_line(), *args], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+
+
+def stderr_lines(stderr: str) -> list[str]:
+    """The non-blank lines of a captured stderr."""
+    return [line for line in stderr.splitlines() if line.strip()]
+
+
+def assert_clean_error(result: subprocess.CompletedProcess[str], code: int, *words: str) -> None:
+    """``result`` exited ``code`` with exactly one line on stderr, no traceback, containing every one of ``words``."""
+    assert result.returncode == code, result
+    assert "Traceback" not in result.stderr
+    lines = stderr_lines(result.stderr)
+    assert len(lines) == 1, result.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def readline(stream: IO[str], timeout: float = 60.0) -> str:
+    """The next line of a subprocess's pipe (stripped), waiting at most ``timeout`` s for it."""
+    box: list[str] = []
+    reader = threading.Thread(target=lambda: box.append(stream.readline()), daemon=True)
+    reader.start()
+    reader.join(timeout)
+    assert box, "no line within the timeout"
+    return box[0].strip()
+
+
+def wait_until(predicate: Callable[[], object], what: str, timeout: float = 60.0, poll: float = 0.05) -> None:
+    """Poll ``predicate`` until it is true; fail naming ``what`` after ``timeout`` s (never a fixed sleep)."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(poll)
+
+
+def data_rows(path: Path) -> int:
+    """How many sample rows a trajectory file being written holds so far (0 if it does not exist yet)."""
+    if not path.exists():
+        return 0
+    return sum(1 for line in path.read_text().splitlines() if line[:1].isdigit())
+
+
+# ------------------------------------------------------------------------------------------- comparisons
+
+
+def align(recorded: Trajectory, replayed: Trajectory, resolution: float = 0.001) -> np.ndarray:
+    """Per-sample joint error (rad) of ``replayed`` against ``recorded`` at the time shift that fits best.
+
+    The shift is the approach plus the loop's latency, which need not be a whole number of ticks (samples are
+    stamped when they are read), so it is searched at ``resolution`` s: on a 10 ms grid a joint moving at
+    80 deg/s could show up to 0.4 deg of pure misalignment."""
+    best = None
+    for shift in np.arange(0.0, replayed.t[-1] - recorded.duration + 1e-9, resolution):
+        at = recorded.t + shift
+        q = np.column_stack([np.interp(at, replayed.t, replayed.q[:, j]) for j in range(replayed.q.shape[1])])
+        err = np.abs(q - recorded.q).max(axis=1)
+        if best is None or err.max() < best.max():
+            best = err
+    assert best is not None
+    return best
+
+
+# ----------------------------------------------------------------------------------------- a real terminal
+
+
+class Tmux:
+    """One detached tmux session on a private server, running ``command`` in a shell (110 × 30 characters)."""
+
+    def __init__(self, name: str, command: str) -> None:
+        self.socket = f"armctl-test-{name}-{time.monotonic_ns()}"
+        self("new-session", "-d", "-s", "t", "-x", "110", "-y", "30", "-c", str(ROOT), command)
+
+    def __call__(self, *args: str) -> str:
+        return subprocess.run(
+            ["tmux", "-L", self.socket, *args], check=True, capture_output=True, text=True, timeout=10
+        ).stdout
+
+    def screen(self) -> str:
+        return self("capture-pane", "-p", "-t", "t")
+
+    def keys(self, *keys: str) -> None:
+        self("send-keys", "-t", "t", *keys)
+
+    def wait_for(self, predicate: Callable[[str], object], what: str, timeout: float = 15.0) -> str:
+        """The screen, once ``predicate(screen)`` holds; fails after ``timeout`` s showing the screen."""
+        deadline = time.monotonic() + timeout
+        while True:
+            screen = self.screen()
+            if predicate(screen):
+                return screen
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out waiting for {what}; the screen shows:\n{screen}")
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        subprocess.run(["tmux", "-L", self.socket, "kill-server"], capture_output=True, timeout=10)
+
+
+def readout_tool_mm(screen: str) -> np.ndarray | None:
+    """The tool position (mm) that ``armctl teleop``'s readout shows on ``screen``, or None."""
+    m = re.search(r"tool \[mm\]\s+x\s+([-+]\d+\.\d)\s+y\s+([-+]\d+\.\d)\s+z\s+([-+]\d+\.\d)", screen)
+    return None if m is None else np.array([float(v) for v in m.groups()])
+
+
+def readout_idle_at(screen: str) -> np.ndarray | None:
+    """The tool position (mm) when the teleop readout on ``screen`` shows the arm idle, else None."""
+    lines = screen.splitlines()
+    return readout_tool_mm(screen) if "idle" in lines and "moving" not in screen else None
