@@ -33,7 +33,9 @@ import numpy as np
 from armctl.text import table
 
 if TYPE_CHECKING:
+    from armctl.dynamixel.backend import DynamixelBackend
     from armctl.model.arm import Arm
+    from armctl.motion.gate import GatedCommand
 
 __all__ = ["benchmark_bus", "bus_in_subprocess", "format_bus", "wire_bytes", "reference_arm"]
 
@@ -186,7 +188,7 @@ def benchmark_bus(
     }
 
 
-def _software_time(backend: Any, command: Any, cycles: int) -> float:
+def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int) -> float:
     """Median s per cycle of armctl's own work (no I/O): check, encode, decode, convert."""
     smap = backend.servo_map
     replies = {i: ((2048).to_bytes(4, "little", signed=True), 0) for i in smap.ids}

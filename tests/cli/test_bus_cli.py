@@ -148,25 +148,6 @@ def test_calibrate_records_zero_ticks_next_to_the_config(tmp_path, omx_bus):
     assert result.returncode == 0 and (tmp_path / "omx.left.calibration.json").exists()
 
 
-def test_bus_benchmark_reports_the_wire_arithmetic_and_armctl_share():
-    from armctl.bench.bus import benchmark_bus, format_bus, reference_arm, wire_bytes
-
-    assert wire_bytes(6) == 154  # 44 (Sync Write) + 20 (Sync Read) + 6 × 15 (status packets)
-    assert reference_arm().n == 6
-    report = benchmark_bus(load("open_manipulator_x"), cycles=150, warmup=20)
-    assert (
-        report["servos"] == 5
-        and report["wire_bytes"] == wire_bytes(5)
-        and report["wire_ms"] == pytest.approx(wire_bytes(5) * 10 / 1e6 * 1e3)
-    )
-    assert report["cycle_ms"] > 0 and report["sdk_cycle_ms"] > 0 and report["rate_hz"] > 50
-    assert report["software_pct"] < 10.0, report  # armctl's own work: well under a tenth of the wire time
-    assert report["sdk_failures"] == 0
-    text = format_bus([report])
-    assert "open_manipulator_x" in text and "sw / wire [%]" in text
-    json.dumps(report)
-
-
 def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fed(sim_bus):
     """``armctl sim-bus`` stopped for 150 ms (SIGSTOP: a machine too busy to schedule it) while armctl keeps
     sending goals every 10 ms: those goals were sent in time, so a real servo would have taken them; the

@@ -89,3 +89,14 @@ def test_twin_export_writes_the_scene_and_render_writes_a_png(tmp_path: Path) ->
     assert result.returncode == 0, result.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert_clean_error(armctl("render", OMX, "--q", "500", "0", "0", "0"), 2, "outside the joint limits")
+
+
+def test_bench_prints_one_json_object_and_refuses_bad_sizes() -> None:
+    planar = str(ROOT / "hardware_configs" / "planar_2link.toml")
+    result = armctl("bench", planar, "--targets", "5", "--no-peer", "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert list(data) == ["kinematics"]  # only the section asked for (kinematics is the default)
+    (row,) = data["kinematics"]["arms"]
+    assert row["name"] == "planar_2link" and row["n_joints"] == 2 and data["kinematics"]["peer"]["available"] is False
+    assert_clean_error(armctl("bench", planar, "--targets", "0"), 2, "--targets must be at least 1")

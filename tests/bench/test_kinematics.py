@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +17,8 @@ import pytest
 import armctl
 from armctl.bench import kinematics as bench
 from armctl.kinematics.ik import default_mask
+from tests.helpers import config, load
 
-CONFIGS = Path(__file__).resolve().parents[2] / "hardware_configs"
 TINY = {"n_targets": 4, "fk_batch": 64, "fk_calls": 16}
 
 
@@ -33,7 +32,7 @@ def _peer_importable() -> bool:
 
 @pytest.fixture(scope="module")
 def report_without_peer() -> dict:
-    paths = [CONFIGS / "wx250s.toml", CONFIGS / "open_manipulator_x.toml"]
+    paths = [config("wx250s"), config("open_manipulator_x")]
     return bench.run_kinematics_bench(paths, peer=False, seed=3, **TINY)
 
 
@@ -96,7 +95,7 @@ def test_format_report_lists_every_arm_and_row(report_without_peer: dict) -> Non
 
 
 def test_peer_section_present_exactly_when_importable() -> None:
-    paths = [CONFIGS / "wx250s.toml", CONFIGS / "textbook_planar_abc.toml"]  # standard and modified DH
+    paths = [config("wx250s"), config("textbook_planar_abc")]  # standard and modified DH
     r = bench.run_kinematics_bench(paths, peer=True, **TINY)
     importable = _peer_importable()
     assert r["peer"]["available"] is importable
@@ -118,7 +117,7 @@ def test_peer_section_present_exactly_when_importable() -> None:
 
 def test_peer_absent_when_not_importable(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "roboticstoolbox", None)  # makes `import roboticstoolbox` raise ImportError
-    r = bench.run_kinematics_bench([CONFIGS / "planar_2link.toml"], peer=True, **TINY)
+    r = bench.run_kinematics_bench([config("planar_2link")], peer=True, **TINY)
     assert r["peer"]["available"] is False and "roboticstoolbox" in r["peer"]["reason"]
     assert r["arms"][0]["peer"] is None
     assert "peer: none" in bench.format_report(r)
@@ -137,11 +136,11 @@ def test_peer_fk_mismatch_fails_loudly(monkeypatch: pytest.MonkeyPatch) -> None:
 
     monkeypatch.setattr(bench, "build_peer_robot", without_tool)
     with pytest.raises(bench.PeerMismatchError, match="wx250s"):
-        bench.bench_arm(armctl.load_arm(CONFIGS / "wx250s.toml"), rtb=rtb, **TINY)
+        bench.bench_arm(load("wx250s"), rtb=rtb, **TINY)
 
 
 def test_verify_solutions_facts() -> None:
-    arm = armctl.load_arm(CONFIGS / "wx250s.toml")
+    arm = load("wx250s")
     rng = np.random.default_rng(7)
     q = arm.random_q(rng, 50) * 0.9  # clear of the limits, so the wrist roll below stays inside them
     T = arm.fk(q)
