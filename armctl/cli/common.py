@@ -1,4 +1,4 @@
-"""Helpers shared by the CLI commands: loading the arm, parsing angle lists, printing tables."""
+"""Helpers shared by the CLI commands: the CONFIG argument and --json flag, loading the arm, angle lists in degrees."""
 
 from __future__ import annotations
 
