@@ -28,20 +28,32 @@ class Hint:
     render: Callable[[argparse.Namespace, ArmctlError], str]
 
 
+def _config(args: argparse.Namespace) -> str:
+    return getattr(args, "config", None) or "CONFIG"
+
+
 def _reboot(args: argparse.Namespace, exc: ArmctlError) -> str:
     servo_id = getattr(exc, "servo_id", None)
-    config = getattr(args, "config", None) or "CONFIG"
-    return f"clear it with `armctl reboot {config} --id {servo_id if servo_id is not None else 'N'}`"
+    return f"clear it with `armctl reboot {_config(args)} --id {servo_id if servo_id is not None else 'N'}`"
 
 
-_MOTION = frozenset({"jog", "record", "replay", "gripper", "teleop"})
+_WITH_PORT = frozenset({"jog", "record", "replay", "gripper", "teleop", "reboot", "calibrate"})
 
+#: First match wins: the more specific advice comes first ("turn its torque off (a reboot does)" is not "reboot").
 HINTS: tuple[Hint, ...] = (
     Hint(r"joint[- ]space", frozenset({"jog"}), lambda args, exc: "try --path joint"),
-    Hint(r"\bretim", frozenset({"replay", "warp", "deform"}), lambda args, exc: "try --retime"),
+    Hint(r"\bre-?tim", frozenset({"replay", "warp", "deform"}), lambda args, exc: "try --retime"),
+    Hint(
+        r"torque off",
+        None,
+        lambda args, exc: (
+            f"support the arm, turn its torque off with `armctl reboot {_config(args)} --force`, and connect again"
+        ),
+    ),
     Hint(r"\breboot", None, _reboot),
-    Hint(r"\bcalibrat", None, lambda args, exc: f"run `armctl calibrate {getattr(args, 'config', None) or 'CONFIG'}`"),
-    Hint(r"serial port", _MOTION | {"reboot", "calibrate"}, lambda args, exc: "give --port"),
+    Hint(r"\badapter", _WITH_PORT | {"scan"}, lambda args, exc: "is the USB adapter plugged in? check --port"),
+    Hint(r"serial port", _WITH_PORT, lambda args, exc: "give --port, or set [bus] port in the config"),
+    Hint(r"\bcalibrat", None, lambda args, exc: f"run `armctl calibrate {_config(args)}`"),
 )
 
 

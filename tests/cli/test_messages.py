@@ -22,6 +22,8 @@ from armctl.errors import (
 from tests.helpers import config
 
 
+# The hints as the library words them (armctl.motion.planning.JOINT_PATH_HINT, armctl.motion.trajectory.RETIME_HINT,
+# armctl.dynamixel.hints.Hint), and a rewording of each: the key phrase is what counts.
 @pytest.mark.parametrize(
     ("command", "error", "line"),
     [
@@ -32,7 +34,9 @@ from tests.helpers import config
         ),
         (
             "replay",
-            TrajectoryError("a.csv: too fast: waist at 200 deg/s", hint="retime the trajectory (2.1× slower)"),
+            TrajectoryError(
+                "a.csv: too fast: waist at 200 deg/s", hint="re-time it: slow it uniformly until it fits the limits"
+            ),
             "armctl replay: error: a.csv: too fast: waist at 200 deg/s (try --retime)",
         ),
         (
@@ -42,13 +46,44 @@ from tests.helpers import config
         ),
         (
             "jog",
-            BackendError("elbow (servo 3): overload", servo_id=3, hint="reboot the servo once the cause is gone"),
+            BackendError(
+                "elbow (servo 3): overload",
+                servo_id=3,
+                hint="reboot the servo once the cause of the fault is removed, then connect again",
+            ),
             "armctl jog: error: elbow (servo 3): overload (clear it with `armctl reboot arm.toml --id 3`)",
         ),
         (
+            "replay",
+            BackendError(
+                "servo 2 has the wrong operating mode",
+                hint="support the arm, turn its torque off (a reboot does) and connect again",
+            ),
+            "armctl replay: error: servo 2 has the wrong operating mode (support the arm, turn its torque off with "
+            "`armctl reboot arm.toml --force`, and connect again)",
+        ),
+        (
             "record",
-            BackendError("no serial port for wx250s", hint="name the serial port"),
-            "armctl record: error: no serial port for wx250s (give --port)",
+            BackendError(
+                "no serial port for wx250s", hint="name the serial port, or set [bus] port in the arm description"
+            ),
+            "armctl record: error: no serial port for wx250s (give --port, or set [bus] port in the config)",
+        ),
+        (
+            "jog",
+            BackendError(
+                "cannot open /dev/ttyUSB7: no such port",
+                hint="check that the USB adapter is plugged in and name its port",
+            ),
+            "armctl jog: error: cannot open /dev/ttyUSB7: no such port (is the USB adapter plugged in? check --port)",
+        ),
+        (
+            "gripper",
+            BackendError(
+                "calibration does not match the arm: servo 4 is another model", hint="calibrate the arm again"
+            ),
+            "armctl gripper: error: calibration does not match the arm: servo 4 is another model "
+            "(run `armctl calibrate arm.toml`)",
         ),
     ],
 )
