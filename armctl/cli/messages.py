@@ -2,7 +2,7 @@
 
 Library errors carry neutral advice in :attr:`~armctl.errors.ArmctlError.hint` ("plan in joint space", "retime
 the trajectory", "reboot the servo"); they never quote CLI flags. :func:`error_line` turns a hint into the
-command line's own terms when it names one of the :data:`HINTS` (matched by a key phrase, case-insensitively, so
+command line's own terms when it names one of the :data:`HINT_RULES` (matched by a key phrase, case-insensitively, so
 that the library may word the rest freely) and the command has that flag; any other hint is printed as it is.
 """
 
@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 from armctl.errors import ArmctlError, Interrupted
 
-__all__ = ["Hint", "HINTS", "render_hint", "error_line"]
+__all__ = ["HintRule", "HINT_RULES", "render_hint", "error_line"]
 
 
 @dataclass(frozen=True)
-class Hint:
+class HintRule:
     """A kind of advice: its key ``phrase`` (a regular expression, matched case-insensitively anywhere in the
     hint), the commands that have the flag (None: every command), and the advice in CLI terms."""
 
@@ -40,20 +40,20 @@ def _reboot(args: argparse.Namespace, exc: ArmctlError) -> str:
 _WITH_PORT = frozenset({"jog", "record", "replay", "gripper", "teleop", "reboot", "calibrate"})
 
 #: First match wins: the more specific advice comes first ("turn its torque off (a reboot does)" is not "reboot").
-HINTS: tuple[Hint, ...] = (
-    Hint(r"joint[- ]space", frozenset({"jog"}), lambda args, exc: "try --path joint"),
-    Hint(r"\bre-?tim", frozenset({"replay", "warp", "deform"}), lambda args, exc: "try --retime"),
-    Hint(
+HINT_RULES: tuple[HintRule, ...] = (
+    HintRule(r"joint[- ]space", frozenset({"jog"}), lambda args, exc: "try --path joint"),
+    HintRule(r"\bre-?tim", frozenset({"replay", "warp", "deform"}), lambda args, exc: "try --retime"),
+    HintRule(
         r"torque off",
         None,
         lambda args, exc: (
             f"support the arm, turn its torque off with `armctl reboot {_config(args)} --force`, and connect again"
         ),
     ),
-    Hint(r"\breboot", None, _reboot),
-    Hint(r"\badapter", _WITH_PORT | {"scan"}, lambda args, exc: "is the USB adapter plugged in? check --port"),
-    Hint(r"serial port", _WITH_PORT, lambda args, exc: "give --port, or set [bus] port in the config"),
-    Hint(r"\bcalibrat", None, lambda args, exc: f"run `armctl calibrate {_config(args)}`"),
+    HintRule(r"\breboot", None, _reboot),
+    HintRule(r"\badapter", _WITH_PORT | {"scan"}, lambda args, exc: "is the USB adapter plugged in? check --port"),
+    HintRule(r"serial port", _WITH_PORT, lambda args, exc: "give --port, or set [bus] port in the config"),
+    HintRule(r"\bcalibrat", None, lambda args, exc: f"run `armctl calibrate {_config(args)}`"),
 )
 
 
@@ -63,7 +63,7 @@ def render_hint(command: str, exc: ArmctlError, args: argparse.Namespace | None 
     if not hint:
         return None
     namespace = args if args is not None else argparse.Namespace()
-    for rule in HINTS:
+    for rule in HINT_RULES:
         if (rule.commands is None or command in rule.commands) and re.search(rule.phrase, hint, re.IGNORECASE):
             return rule.render(namespace, exc)
     return hint
