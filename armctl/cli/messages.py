@@ -1,9 +1,9 @@
 """How an error reads on the command line: one stderr line, its library hint rendered as the flag that acts on it.
 
-Library errors carry neutral advice in :attr:`~armctl.errors.ArmctlError.hint` ("plan in joint space", "retime
-the trajectory", "reboot the servo"); they never quote CLI flags. :func:`error_line` turns a hint into the
-command line's own terms when it names one of the :data:`HINT_RULES` (matched by a key phrase, case-insensitively, so
-that the library may word the rest freely) and the command has that flag; any other hint is printed as it is.
+Library errors carry neutral advice in :attr:`~armctl.errors.ArmctlError.hint` ("plan in joint space", "re-time
+it", "reboot the servo"); they never quote CLI flags. :func:`error_line` turns a hint into the command line's own
+terms when it matches one of the :data:`HINT_RULES` (by a key phrase, case-insensitively, so that the library may
+word the rest freely) and the command has that flag; any other hint is printed as it is.
 """
 
 from __future__ import annotations
