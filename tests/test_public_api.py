@@ -14,7 +14,7 @@ import pytest
 
 import armctl
 import armctl.errors
-from tests.conftest import ROOT
+from tests.helpers import ROOT
 
 HEAVY = ("mujoco", "numba", "serial", "dynamixel_sdk", "matplotlib")
 

@@ -33,7 +33,9 @@ import numpy as np
 from armctl.text import table
 
 if TYPE_CHECKING:
+    from armctl.dynamixel.backend import DynamixelBackend
     from armctl.model.arm import Arm
+    from armctl.motion.gate import GatedCommand
 
 __all__ = ["benchmark_bus", "bus_in_subprocess", "format_bus", "wire_bytes", "reference_arm"]
 
@@ -133,7 +135,8 @@ def benchmark_bus(
             gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
             amplitude = 0.2 * (arm.upper - arm.lower) / 2.0
             centre = (arm.upper + arm.lower) / 2.0
-            grip = None if smap.gripper is None else (arm.gripper.open + arm.gripper.closed) / 2.0
+            g = arm.gripper
+            grip = None if smap.gripper is None or g is None else (g.open + g.closed) / 2.0
             times = []
             for k in range(cycles + warmup):
                 command = gate(centre + amplitude * math.sin(2 * math.pi * k / 400.0), grip)  # not timed
@@ -185,7 +188,7 @@ def benchmark_bus(
     }
 
 
-def _software_time(backend: Any, command: Any, cycles: int) -> float:
+def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int) -> float:
     """Median s per cycle of armctl's own work (no I/O): check, encode, decode, convert."""
     smap = backend.servo_map
     replies = {i: ((2048).to_bytes(4, "little", signed=True), 0) for i in smap.ids}

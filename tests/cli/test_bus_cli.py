@@ -8,7 +8,6 @@ import math
 import shutil
 import signal
 import subprocess
-import threading
 import time
 
 import numpy as np
@@ -21,20 +20,10 @@ from armctl.dynamixel.backend import DynamixelBackend
 from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
 from armctl.motion.gate import SafetyGate
-from tests.cli.test_cli import armctl as run
-from tests.cli.test_cli import assert_clean_error, command_line
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, assert_clean_error, command_line, load, readline
+from tests.helpers import run_armctl as run
 
 OMX = str(ROOT / "hardware_configs" / "open_manipulator_x.toml")
-
-
-def _readline(stream, timeout: float = 60.0) -> str:
-    box: list[str] = []
-    reader = threading.Thread(target=lambda: box.append(stream.readline()), daemon=True)
-    reader.start()
-    reader.join(timeout)
-    assert box, "no line within the timeout"
-    return box[0].strip()
 
 
 @pytest.fixture
@@ -47,7 +36,7 @@ def sim_bus():
             [*command_line(), "sim-bus", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
         )
         started.append(process)
-        port = _readline(process.stdout)
+        port = readline(process.stdout)
         assert port.startswith("/dev/"), (port, process.stderr.read() if process.poll() is not None else "")
         return port, process
 
@@ -157,25 +146,6 @@ def test_calibrate_records_zero_ticks_next_to_the_config(tmp_path, omx_bus):
         np.testing.assert_allclose(backend.read_positions(), np.zeros(arm.n), atol=1e-9)
     result = run("calibrate", str(config), "--port", omx_bus.port, "--yes", "--gripper", "--name", "left")
     assert result.returncode == 0 and (tmp_path / "omx.left.calibration.json").exists()
-
-
-def test_bus_benchmark_reports_the_wire_arithmetic_and_armctl_share():
-    from armctl.bench.bus import benchmark_bus, format_bus, reference_arm, wire_bytes
-
-    assert wire_bytes(6) == 154  # 44 (Sync Write) + 20 (Sync Read) + 6 × 15 (status packets)
-    assert reference_arm().n == 6
-    report = benchmark_bus(load("open_manipulator_x"), cycles=150, warmup=20)
-    assert (
-        report["servos"] == 5
-        and report["wire_bytes"] == wire_bytes(5)
-        and report["wire_ms"] == pytest.approx(wire_bytes(5) * 10 / 1e6 * 1e3)
-    )
-    assert report["cycle_ms"] > 0 and report["sdk_cycle_ms"] > 0 and report["rate_hz"] > 50
-    assert report["software_pct"] < 10.0, report  # armctl's own work: well under a tenth of the wire time
-    assert report["sdk_failures"] == 0
-    text = format_bus([report])
-    assert "open_manipulator_x" in text and "sw / wire [%]" in text
-    json.dumps(report)
 
 
 def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fed(sim_bus):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from armctl.kinematics.chain import chain_constants
-from tests.conftest import ROOT, load
+from tests.helpers import ROOT, load
 
 
 def test_the_arm_as_data_does_not_import_the_kinematics_until_asked() -> None:

@@ -20,7 +20,7 @@ from armctl.motion.planning import joint_move
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import TrajectoryWriter, read_trajectory
 from armctl.twin.backend import MujocoBackend
-from tests.conftest import load
+from tests.helpers import load
 
 
 class SpyBackend(MujocoBackend):

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from armctl.errors import EXIT_USAGE, ParameterError
 from armctl.motion.gate import GatedCommand, SafetyGate, check_margin
-from tests.conftest import CONFIG_IDS, load
+from tests.helpers import CONFIG_IDS, load
 
 TOL = 1e-9
 

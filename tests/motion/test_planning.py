@@ -7,7 +7,7 @@ import pytest
 
 from armctl.errors import PlanningError
 from armctl.motion.planning import JOINT_PATH_HINT, goal_joints, joint_move, line_move
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 POSITION_ONLY = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]

@@ -9,7 +9,7 @@ import pytest
 
 from armctl.motion.tracking import BRANCH_JUMP, track_poses
 from armctl.transforms import matrix_from_rotvec, pose
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 START = np.radians([20, -10, 15, 10, 20, 5])  # away from the wrist singularity of the home pose

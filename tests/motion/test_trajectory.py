@@ -9,7 +9,7 @@ import pytest
 
 from armctl import TrajectoryError
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, limit_usage, retime, retime_factor
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 

@@ -19,7 +19,7 @@ from armctl.motion.trajectory_file import (
     write_trajectory,
     write_trajectory_atomic,
 )
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 NAMES = ",".join(ARM.joint_names)
