@@ -121,7 +121,7 @@ def benchmark_bus(
     from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite
 
     from armctl.dynamixel.backend import DynamixelBackend
-    from armctl.dynamixel.preflight import Item
+    from armctl.dynamixel.control_table import Item
     from armctl.motion.gate import SafetyGate
 
     arm = arm or reference_arm()

@@ -126,8 +126,8 @@ def run_scan(args: argparse.Namespace) -> int:
 
 
 def run_reboot(args: argparse.Namespace) -> int:
+    from armctl.dynamixel.control_table import Item, Registers
     from armctl.dynamixel.link import Link, describe_status
-    from armctl.dynamixel.preflight import Item, Registers
     from armctl.dynamixel.servo_map import ServoMap
     from armctl.errors import BackendError
     from armctl.model.servos import model_by_number
@@ -205,8 +205,9 @@ def _answers_again(link, servo_id: int, timeout: float = 3.0) -> bool:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     from armctl.dynamixel.calibration import Calibration, calibration_path
+    from armctl.dynamixel.control_table import Item, Registers
     from armctl.dynamixel.link import Link
-    from armctl.dynamixel.preflight import Item, Registers, identify
+    from armctl.dynamixel.preflight import identify
     from armctl.dynamixel.servo_map import Role, ServoMap
     from armctl.errors import BackendError
 

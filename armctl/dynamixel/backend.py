@@ -14,7 +14,7 @@ gripper), with zero ticks from a calibration file when there is one (:mod:`armct
 * Faults latch: a status error byte or Hardware Error Status (decoded into a :class:`~armctl.errors.BackendError`
   naming joint, servo and fault), a servo that stops answering, a lost port, or a Bus Watchdog that fired. After
   one, nothing more is sent to the arm: every call raises until :meth:`close` (which then sends nothing either);
-  :meth:`connect` starts afresh and refuses while a servo still reports a hardware error (``armctl reboot``).
+  :meth:`connect` starts afresh and refuses while a servo still reports a hardware error (a Reboot clears it).
 * :meth:`~DynamixelBackend.wait` sleeps to a deadline that advances by ``dt`` per call, so a control loop keeps
   its period whatever its own processing time; while it sleeps it keeps the watchdog fed (a Sync Read every
   third of the watchdog period).
@@ -38,29 +38,31 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from armctl.dynamics.bodies import axis_inertia, drives
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.calibration import Calibration, load_calibration
+from armctl.dynamixel.control_table import Item, Registers
+from armctl.dynamixel.hints import Hint
 from armctl.dynamixel.link import DEFAULT_RETRIES, Link, describe_status, usb_latency_timer
 from armctl.dynamixel.preflight import (
-    Item,
-    Registers,
     SetupOptions,
     apply_eeprom,
     apply_ram,
     check_hardware_errors,
-    clip_to_range,
-    feedforward_units,
     identify,
     read_settings,
-    switch_torque,
 )
 from armctl.dynamixel.protocol2 import ALERT_BIT
 from armctl.dynamixel.servo_map import Role, ServoMap
+from armctl.dynamixel.torque import switch_torque
+from armctl.dynamixel.units import feedforward_units
 from armctl.errors import BackendError
 from armctl.motion.backend import Backend
 from armctl.motion.gate import GatedCommand
 
 if TYPE_CHECKING:
+    from dynamixel_sdk import GroupSyncWrite
+
     from armctl.model.arm import Arm
 
 __all__ = ["DynamixelBackend", "CloseAction", "Feedback", "LatencyTimerWarning"]
@@ -154,14 +156,20 @@ class DynamixelBackend(Backend):
         self.watchdog_rearms = 0  # silences after which servos stopped at rest by their watchdog were re-armed
         self._last_goal: dict[int, int] = {}  # last Goal Position sent to each servo, ticks
         self._fresh: float | None = None  # the gripper angle of the last read, until something is sent or waited
-        self._velocity = self._current = None
+        self._velocity: NDArray[np.float64] | None = None  # joint velocities of the last read (Feedback.FULL)
+        self._current: NDArray[np.int64] | None = None  # Present Current (or Load) of the last read, register units
 
     # ------------------------------------------------------------------------------------------ properties
 
     @property
     def watchdog(self) -> float | None:
         """The Bus Watchdog period in s (None = off)."""
-        return self._watchdog_units * ctd.BUS_WATCHDOG_UNIT_MS / 1000.0 if self._watchdog_units else None
+        return self._watchdog_s if self._watchdog_units else None
+
+    @property
+    def _watchdog_s(self) -> float:
+        """The Bus Watchdog period in s, 0 when off."""
+        return self._watchdog_units * ctd.BUS_WATCHDOG_UNIT_MS / 1000.0
 
     @property
     def connected(self) -> bool:
@@ -179,6 +187,10 @@ class DynamixelBackend(Backend):
     @property
     def link(self) -> Link:
         """The open bus (raises :class:`BackendError` when not connected)."""
+        return self._require_link()
+
+    def _require_link(self) -> Link:
+        """The open bus; :class:`BackendError` when not connected."""
         if self._link is None:
             raise BackendError(f"Dynamixel backend for {self.arm.name} is not connected")
         return self._link
@@ -190,7 +202,7 @@ class DynamixelBackend(Backend):
         if self._link is not None:
             return
         if not self.port:
-            raise BackendError(f"no serial port for {self.arm.name}: give --port or set [bus] port in the config")
+            raise BackendError(f"no serial port for {self.arm.name}", hint=Hint.NAME_PORT)
         link = Link(self.port, self.baudrate, retries=self.retries).open()
         self._fault = None
         self._last_goal = {}
@@ -212,8 +224,7 @@ class DynamixelBackend(Backend):
                 problems = self.calibration.check(self.arm, smap, found, where)
                 if problems:
                     raise BackendError(
-                        "calibration does not match the arm (recalibrate with `armctl calibrate`): "
-                        + "; ".join(problems)
+                        "calibration does not match the arm: " + "; ".join(problems), hint=Hint.RECALIBRATE
                     )
             settings = read_settings(link, regs, smap)
             check_hardware_errors(smap, settings)
@@ -259,7 +270,7 @@ class DynamixelBackend(Backend):
             self._write(c.servo_id, Item.BUS_WATCHDOG, 0)
         if self._torque and self.on_close is CloseAction.HOLD:
             ticks = self._present_ticks()
-            self._sync_write_goal(self.servo_map.ids, self._clip_to_range(ticks))
+            self._sync_write_goal(self.servo_map.ids, self.servo_map.clip_ticks(ticks))
         elif self.on_close is CloseAction.TORQUE_OFF:
             self._set_torque(False)
 
@@ -288,6 +299,7 @@ class DynamixelBackend(Backend):
         self._guard()
         if self._velocity is None:
             self._read()
+        assert self._velocity is not None  # Feedback.FULL reads fill it
         return self._velocity.copy()
 
     def command_positions(self, command: GatedCommand) -> None:
@@ -304,7 +316,7 @@ class DynamixelBackend(Backend):
             # held up between that check and the send (a busy machine)? then the servos may have stopped
             # themselves and refused this goal: look, and send it again once they are armed again
             silence = self.link.sync_write_sent - checked
-            if self._watchdog_units and self._torque and silence > 0.5 * self.watchdog:
+            if self._watchdog_units and self._torque and silence > 0.5 * self._watchdog_s:
                 if self._rearm_after(silence, accepted):
                     self._sync_write_goal(ids, ticks)
 
@@ -320,7 +332,7 @@ class DynamixelBackend(Backend):
 
     def now(self) -> float:
         """Wall-clock time in s since :meth:`connect` (monotonic)."""
-        self.link  # noqa: B018 - raises when not connected
+        self._require_link()
         return time.monotonic() - self._t0
 
     def wait(self, dt: float) -> None:
@@ -361,8 +373,6 @@ class DynamixelBackend(Backend):
         rotor inertia + the inertia the joint carries at the home pose (config geometry and e-Manual masses),
         split equally between a joint's servos. A starting point for a real arm, to be tuned there (the e-Manual
         leaves the gains' units open); ``feedforward=0`` writes zeros (the factory setting)."""
-        from armctl.dynamics.bodies import axis_inertia, drives  # pure numpy: no MuJoCo needed
-
         arm, out = self.arm, {}
         arm_drives, inertia = drives(arm), axis_inertia(arm, arm.home)
         for c in self.servo_map.channels:
@@ -380,6 +390,7 @@ class DynamixelBackend(Backend):
             if c.index < arm.n:
                 out[c.servo_id] = (float(arm.max_velocity[c.index]), float(arm.max_acceleration[c.index]))
             else:
+                assert arm.gripper is not None  # a channel past the joints is the gripper's
                 v = arm.gripper.max_velocity
                 out[c.servo_id] = (v, GRIPPER_ACCELERATION_FACTOR * v)
         return out
@@ -426,11 +437,11 @@ class DynamixelBackend(Backend):
 
     def _named(self, exc: BackendError) -> BackendError:
         """``exc`` with its servo called by joint (``servo 3 (shoulder, secondary)``) when the link only knew the id."""
-        if exc.joint is not None or exc.servo_id not in self.servo_map:
+        if exc.joint is not None or exc.servo_id is None or exc.servo_id not in self.servo_map:
             return exc
         c = self.servo_map.channel(exc.servo_id)
         text = str(exc).replace(f"servo {c.servo_id}", c.label, 1)
-        return type(exc)(text, servo_id=c.servo_id, joint=c.name)
+        return type(exc)(text, servo_id=c.servo_id, joint=c.name, hint=exc.hint)
 
     def _read(self) -> tuple[NDArray[np.float64], float | None]:
         self._guard()
@@ -474,11 +485,8 @@ class DynamixelBackend(Backend):
                 pass
         text = f"{c.label}: {describe_status(error, hardware)}"
         if error & ALERT_BIT:
-            text += (
-                f"; the servo has turned its torque off. Nothing more is sent to the arm: clear the fault with "
-                f"`armctl reboot --id {servo_id}` once its cause is removed, then connect again"
-            )
-        raise BackendError(text, servo_id=servo_id, joint=c.name)
+            text += "; the servo has turned its torque off. Nothing more is sent to the arm"
+        raise BackendError(text, servo_id=servo_id, joint=c.name, hint=Hint.REBOOT if error & ALERT_BIT else None)
 
     def _check_watchdog_gap(self) -> None:
         """After a silence longer than half the watchdog period, look at the servos' Bus Watchdog. One that fired
@@ -487,7 +495,7 @@ class DynamixelBackend(Backend):
         if not self._watchdog_units or not self._torque:
             return
         silence = time.monotonic() - self._last_io
-        if silence > 0.5 * self.watchdog:
+        if silence > 0.5 * self._watchdog_s:
             self._rearm_after(silence, self._last_goal)
 
     def _rearm_after(self, silence: float, last_goal: dict[int, int]) -> bool:
@@ -515,7 +523,7 @@ class DynamixelBackend(Backend):
             raise BackendError(
                 f"{', '.join(self.servo_map.channel(i).label for i in moving)} stopped short of its "
                 f"goal by the Bus Watchdog: armctl sent nothing for {silence * 1000:.0f} ms (limit "
-                f"{self.watchdog * 1000:.0f} ms) while the arm was moving; it holds where it stopped; "
+                f"{self._watchdog_s * 1000:.0f} ms) while the arm was moving; it holds where it stopped; "
                 "connect again to resume",
                 servo_id=c.servo_id,
                 joint=c.name,
@@ -532,16 +540,13 @@ class DynamixelBackend(Backend):
         self._last_goal.update(zip(ids, ticks.tolist()))
         self._last_io = time.monotonic()
 
-    def _encode_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]):
+    def _encode_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]) -> GroupSyncWrite:
         """The Goal Position GroupSyncWrite, filled with ``ticks`` for ``ids``."""
         writer = self._writer
         writer.clearParam()
         for servo_id, tick in zip(ids, ticks.tolist()):
             writer.addParam(servo_id, list(tick.to_bytes(4, "little", signed=True)))
         return writer
-
-    def _clip_to_range(self, ticks: NDArray[np.int64]) -> NDArray[np.int64]:
-        return clip_to_range(self.servo_map, ticks)
 
     def _write(self, servo_id: int, item: Item, value: int) -> None:
         error = self.link.write(servo_id, self.regs.address(item), self.regs.encode(item, value), what=item.value)

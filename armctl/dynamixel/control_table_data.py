@@ -1,8 +1,9 @@
 """X-series control-table facts that the SDK model files do not carry: area, access, default value, range.
 
-Data only. Addresses and sizes are deliberately absent: they come from :func:`armctl.model.servos.control_table`,
-which reads the model files shipped with ``dynamixel-sdk``; item names here are the names used in those files
-(``"Protocol Type"``, ``"Secondary(Shadow) ID"``, ``"Present Load"`` ...).
+Data only. Addresses and sizes are deliberately absent: :func:`armctl.dynamixel.control_table.control_table` reads
+them from the model files shipped with ``dynamixel-sdk`` and joins them with this data; item names here are the names
+used in those files (``"Protocol Type"``, ``"Secondary(Shadow) ID"``, ``"Present Load"`` ...). The Operating Mode
+values are named by :class:`armctl.dynamixel.control_table.ControlMode`.
 
 Source: ROBOTIS e-Manual, control-table pages of each model (emanual.robotis.com/docs/en/dxl/x/<model>/,
 "Control Table of EEPROM Area" / "Control Table of RAM Area"). Notes on the transcription:
@@ -34,7 +35,6 @@ __all__ = [
     "INDIRECT_BLOCKS",
     "EEPROM_END",
     "EXTENDED_POSITION_RANGE",
-    "OPERATING_MODES",
     "BAUD_RATES",
     "DRIVE_MODE_REVERSE",
     "DRIVE_MODE_TIME_BASED",
@@ -67,14 +67,6 @@ class ItemInfo:
 
 EEPROM_END = 64  # addresses below this are EEPROM
 EXTENDED_POSITION_RANGE = (-1_048_575, 1_048_575)  # Goal Position in modes 4 and 5 (-256 ~ 256 rev)
-OPERATING_MODES = {
-    0: "Current Control Mode",
-    1: "Velocity Control Mode",
-    3: "Position Control Mode",
-    4: "Extended Position Control Mode",
-    5: "Current-based Position Control Mode",
-    16: "PWM Control Mode",
-}
 BAUD_RATES = {0: 9_600, 1: 57_600, 2: 115_200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
 DRIVE_MODE_REVERSE = 0x01  # bit 0: Normal/Reverse
 DRIVE_MODE_TIME_BASED = 0x04  # bit 2: Velocity-based (0) / Time-based (1) profile

@@ -43,6 +43,7 @@ from dynamixel_sdk.robotis_def import DXL_MAKEWORD, INST_PING
 
 from armctl.dynamixel import protocol2 as p2
 from armctl.dynamixel.control_table_data import BAUD_RATES
+from armctl.dynamixel.hints import Hint
 from armctl.errors import BackendError, CommunicationError, PortLost
 
 __all__ = [
@@ -107,16 +108,21 @@ class _ExclusivePortHandler(PortHandler):
     stretching the packet timeout by ``timeout_scale`` (the attempt number, on retries)."""
 
     timeout_scale = 1.0
+    # set by the SDK's PortHandler (untyped): the port's state, and its pyserial port once open
+    is_open: bool
+    ser: serial.Serial | None
 
     def setupPort(self, cflag_baud: int) -> bool:
-        if self.is_open:
-            self.ser.baudrate = self.baudrate
+        if self.is_open and self.ser is not None:
+            ser = self.ser
+            ser.baudrate = self.baudrate
         else:
-            self.ser = serial.Serial(
+            ser = serial.Serial(
                 port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS, timeout=POLL_S, exclusive=True
             )
+            self.ser = ser
             self.is_open = True
-        self.ser.reset_input_buffer()
+        ser.reset_input_buffer()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
         return True
 
@@ -183,7 +189,8 @@ class Link:
             self.port.baudrate = self.baudrate
             self.port.setBaudRate(self.baudrate)
         except serial.SerialException as exc:
-            raise BackendError(_open_failure(self.port_name, exc)) from None
+            message, hint = _open_failure(self.port_name, exc)
+            raise BackendError(message, hint=hint) from None
         except (OSError, ValueError) as exc:
             raise BackendError(f"cannot open {self.port_name} at {self.baudrate} bps: {exc}") from None
         return self
@@ -372,13 +379,14 @@ class Link:
         return CommunicationError(f"{who}: {what} failed after {self.retries + 1} attempts: {kind}", servo_id=servo_id)
 
 
-def _open_failure(port: str, exc: serial.SerialException) -> str:
+def _open_failure(port: str, exc: serial.SerialException) -> tuple[str, Hint | None]:
+    """Why ``port`` did not open, and the advice that goes with it."""
     code = exc.errno if isinstance(exc.errno, int) else getattr(exc.__cause__, "errno", None)
     text = str(exc)
     if code in (errno.EAGAIN, errno.EWOULDBLOCK) or "exclusively lock" in text:
-        return f"{port} is in use by another program (armctl holds an exclusive lock on the bus while connected)"
+        return f"{port} is in use by another program (armctl holds an exclusive lock on the bus while connected)", None
     if code == errno.ENOENT or "No such file" in text:
-        return f"cannot open {port}: no such port (is the adapter plugged in? give --port)"
+        return f"cannot open {port}: no such port", Hint.CHECK_ADAPTER
     if code == errno.EACCES or "Permission denied" in text:
-        return f"cannot open {port}: permission denied (add your user to the 'dialout' group)"
-    return f"cannot open {port}: {text}"
+        return f"cannot open {port}: permission denied (add your user to the 'dialout' group)", None
+    return f"cannot open {port}: {text}", None

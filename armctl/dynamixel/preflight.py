@@ -8,71 +8,34 @@ Position only where the config asks), Drive Mode (velocity-based profile, no "to
 Delay Time, Min/Max Position Limit = the joint limits in ticks. A servo whose EEPROM disagrees is written when its
 torque is off and the backend may write EEPROM, and refused with a message otherwise (turning torque off to write
 it would drop the arm). Then the RAM settings: Status Return Level 2, Bus Watchdog cleared, Profile Velocity and
-Profile Acceleration from the joint limits, Feedforward 1st/2nd Gain (see :func:`feedforward_units`).
+Profile Acceleration from the joint limits, Feedforward 1st/2nd Gain (see :mod:`armctl.dynamixel.units`).
 
-Addresses and sizes come from :func:`armctl.model.servos.control_table` (the SDK's model files), signedness from
-:mod:`armctl.dynamixel.control_table_data`; :class:`Registers` checks that every servo of the arm shares them, as one Sync
-Read/Write needs.
+Addresses, sizes and signedness come from :class:`armctl.dynamixel.control_table.Registers`.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
-from enum import Enum
-
-import numpy as np
-from numpy.typing import NDArray
 
 from armctl.dynamixel import control_table_data as ctd
+from armctl.dynamixel.control_table import ControlMode, Item, Registers
+from armctl.dynamixel.hints import Hint
 from armctl.dynamixel.link import Link, PingReply, describe_status
 from armctl.dynamixel.servo_map import Channel, ServoMap
+from armctl.dynamixel.units import profile_units
 from armctl.errors import BackendError
-from armctl.model.servos import ServoModel, control_table, model_by_number
+from armctl.model.servos import model_by_number
 
 __all__ = [
-    "Item",
-    "Registers",
     "SetupOptions",
     "identify",
     "read_settings",
     "check_hardware_errors",
     "apply_eeprom",
     "apply_ram",
-    "profile_units",
-    "feedforward_units",
-    "feedforward_si",
-    "switch_torque",
-    "clip_to_range",
 ]
 
-
-class Item(Enum):
-    """Control-table items armctl uses; values are the item names in the SDK's model files."""
-
-    RETURN_DELAY_TIME = "Return Delay Time"
-    DRIVE_MODE = "Drive Mode"
-    OPERATING_MODE = "Operating Mode"
-    SECONDARY_ID = "Secondary(Shadow) ID"
-    MAX_POSITION_LIMIT = "Max Position Limit"
-    MIN_POSITION_LIMIT = "Min Position Limit"
-    TORQUE_ENABLE = "Torque Enable"
-    STATUS_RETURN_LEVEL = "Status Return Level"
-    HARDWARE_ERROR_STATUS = "Hardware Error Status"
-    BUS_WATCHDOG = "Bus Watchdog"
-    FEEDFORWARD_2ND_GAIN = "Feedforward 2nd Gain"
-    FEEDFORWARD_1ST_GAIN = "Feedforward 1st Gain"
-    PROFILE_ACCELERATION = "Profile Acceleration"
-    PROFILE_VELOCITY = "Profile Velocity"
-    GOAL_POSITION = "Goal Position"
-    PRESENT_CURRENT = "Present Current"  # "Present Load" on models without current sensing (same place)
-    PRESENT_VELOCITY = "Present Velocity"
-    PRESENT_POSITION = "Present Position"
-
-
-_ALIASES = {Item.PRESENT_CURRENT: ("Present Current", "Present Load")}
-POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
 _EEPROM_ITEMS = (
     Item.RETURN_DELAY_TIME,
     Item.DRIVE_MODE,
@@ -82,54 +45,6 @@ _EEPROM_ITEMS = (
     Item.MIN_POSITION_LIMIT,
 )
 _RAM_ITEMS = (Item.TORQUE_ENABLE, Item.STATUS_RETURN_LEVEL, Item.HARDWARE_ERROR_STATUS)
-
-
-class Registers:
-    """Address, size and signedness of each :class:`Item`, shared by every model in ``models`` (ServoModels)."""
-
-    def __init__(self, models: Iterable[ServoModel]) -> None:
-        models = {m.name: m for m in models}
-        self._where: dict[Item, tuple[int, int, bool]] = {}
-        for item in Item:
-            seen = set()
-            for name in models:
-                table, data = control_table(name), ctd.DATA[name]
-                entry = next((n for n in _ALIASES.get(item, (item.value,)) if n in table), None)
-                if entry is None:
-                    raise BackendError(f"{name} has no {item.value} item in its control table")
-                info = data.get(entry)
-                seen.add((table[entry].address, table[entry].size, bool(info and info.signed)))
-            if len(seen) > 1:
-                raise BackendError(
-                    f"the servo models {', '.join(models)} place {item.value} differently "
-                    f"({sorted(seen)}); one Sync Read/Write cannot serve them all"
-                )
-            self._where[item] = seen.pop()
-
-    @classmethod
-    def of(cls, servo_map: ServoMap) -> Registers:
-        """The registers of every servo in ``servo_map``."""
-        return cls(c.model for c in servo_map.channels)
-
-    def address(self, item: Item) -> int:
-        return self._where[item][0]
-
-    def size(self, item: Item) -> int:
-        return self._where[item][1]
-
-    def span(self, items: Iterable[Item]) -> tuple[int, int]:
-        """``(start address, length)`` of the contiguous block covering ``items``."""
-        items = list(items)
-        start = min(self.address(i) for i in items)
-        return start, max(self.address(i) + self.size(i) for i in items) - start
-
-    def decode(self, block: bytes, start: int, item: Item) -> int:
-        address, size, signed = self._where[item]
-        return int.from_bytes(block[address - start : address - start + size], "little", signed=signed)
-
-    def encode(self, item: Item, value: int) -> bytes:
-        _, size, signed = self._where[item]
-        return int(value).to_bytes(size, "little", signed=signed)
 
 
 @dataclass(frozen=True)
@@ -196,18 +111,17 @@ def check_hardware_errors(servo_map: ServoMap, settings: Mapping[int, Mapping[It
     ]
     if faulted:
         text = "; ".join(f"{c.label}: {describe_status(0x80, hw)}" for c, hw in faulted)
-        ids = " ".join(str(c.servo_id) for c, _ in faulted)
         raise BackendError(
-            f"servo hardware error latched: {text} (clear it with `armctl reboot --id N` for "
-            f"N in {ids} once the cause is removed)",
+            f"servo hardware error latched: {text}",
             servo_id=faulted[0][0].servo_id,
             joint=faulted[0][0].name,
+            hint=Hint.REBOOT,
         )
 
 
 def _wanted_eeprom(c: Channel, current: Mapping[Item, int], options: SetupOptions) -> dict[Item, int]:
     wanted = {
-        Item.OPERATING_MODE: EXTENDED_POSITION_MODE if c.extended else POSITION_MODE,
+        Item.OPERATING_MODE: ControlMode.EXTENDED_POSITION if c.extended else ControlMode.POSITION,
         Item.DRIVE_MODE: current[Item.DRIVE_MODE] & ~(ctd.DRIVE_MODE_TIME_BASED | ctd.DRIVE_MODE_TORQUE_ON_BY_GOAL),
         Item.RETURN_DELAY_TIME: min(254, max(0, round(options.return_delay_us / ctd.RETURN_DELAY_UNIT_US))),
     }
@@ -251,58 +165,15 @@ def apply_eeprom(
     if torqued:
         raise BackendError(
             "EEPROM settings disagree with the config and can only be written with torque off, "
-            f"which would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): "
-            + "; ".join(text)
-            + ". Support the arm, turn torque off (`armctl reboot CONFIG "
-            "--force`) and connect again",
+            f"which would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): " + "; ".join(text),
             servo_id=torqued[0],
+            hint=Hint.TORQUE_OFF,
         )
     order = {item: k for k, item in enumerate(_EEPROM_ITEMS)}
     order[Item.OPERATING_MODE] = -1  # a mode change first: it can reset other settings on some firmware
     for c, item, _, new in sorted(changes, key=lambda ch: (ch[0].servo_id, order[ch[1]])):
         _checked_write(link, regs, c, item, new)
     return text
-
-
-def profile_units(max_velocity: float, max_acceleration: float) -> tuple[int, int]:
-    """``(Profile Velocity, Profile Acceleration)`` register values for limits in rad/s and rad/s² (never 0,
-    which would mean unlimited)."""
-    rpm = max_velocity * 60.0 / (2.0 * math.pi)
-    rpm2 = max_acceleration * 3600.0 / (2.0 * math.pi)
-    return (
-        min(32_767, max(1, round(rpm / ctd.VELOCITY_UNIT_RPM))),
-        min(32_767, max(1, round(rpm2 / ctd.ACCELERATION_UNIT_RPM2))),
-    )
-
-
-# Feed-forward gains (ROBOTIS e-Manual, X-series, "Position PID Gain, Feedforward 1st/2nd Gains (88, 90)"): the
-# position controller adds KFF1st · (desired velocity) + KFF2nd · (desired acceleration) to its PWM output, the
-# desired values coming from its own trajectory (Velocity Trajectory), with KFF = register / 4. The e-Manual gives
-# no units for the desired velocity/acceleration (ROBOTIS: tune by experiment); armctl takes them in the control
-# table's own units, Velocity Trajectory / Profile Velocity (0.229 rev/min) and Profile Acceleration
-# (214.577 rev/min²), with PWM 885 = the stall torque. The virtual bus's twin (armctl.twin.bus_physics) reads the
-# registers the same way, through feedforward_si.
-FEEDFORWARD_DIVISOR, PWM_FULL_SCALE, FEEDFORWARD_MAX = 4.0, 885.0, 16_383
-_VEL_UNIT = ctd.VELOCITY_UNIT_RPM * 2.0 * math.pi / 60.0  # rad/s per Velocity Trajectory unit
-_ACC_UNIT = ctd.ACCELERATION_UNIT_RPM2 * 2.0 * math.pi / 3600.0  # rad/s² per Profile Acceleration unit
-
-
-def feedforward_units(velocity_gain: float, acceleration_gain: float, stall_torque: float) -> tuple[int, int]:
-    """``(Feedforward 1st Gain, Feedforward 2nd Gain)`` register values for a servo of ``stall_torque`` N·m that
-    should add ``velocity_gain`` N·m per rad/s and ``acceleration_gain`` N·m per rad/s² (kg·m²) of desired motion,
-    rounded and clamped to 0 ~ 16,383."""
-    per_pwm = stall_torque / PWM_FULL_SCALE
-
-    def reg(gain: float, unit: float) -> int:
-        return min(FEEDFORWARD_MAX, max(0, round(FEEDFORWARD_DIVISOR * gain * unit / per_pwm)))
-
-    return reg(velocity_gain, _VEL_UNIT), reg(acceleration_gain, _ACC_UNIT)
-
-
-def feedforward_si(ff1: int, ff2: int, stall_torque: float) -> tuple[float, float]:
-    """The inverse of :func:`feedforward_units`: (N·m per rad/s, N·m per rad/s²) of register values."""
-    per_pwm = stall_torque / PWM_FULL_SCALE
-    return (ff1 / FEEDFORWARD_DIVISOR * per_pwm / _VEL_UNIT, ff2 / FEEDFORWARD_DIVISOR * per_pwm / _ACC_UNIT)
 
 
 def apply_ram(
@@ -334,6 +205,7 @@ def apply_ram(
 
 
 def _checked_write(link: Link, regs: Registers, c: Channel, item: Item, value: int) -> None:
+    """Write ``item`` := ``value`` to servo ``c`` and raise :class:`BackendError` if the servo refuses it."""
     error = link.write(c.servo_id, regs.address(item), regs.encode(item, value), what=item.value)
     _check(c, error, f"{item.value} := {value}")
 
@@ -341,75 +213,3 @@ def _checked_write(link: Link, regs: Registers, c: Channel, item: Item, value: i
 def _check(c: Channel, error: int, what: str) -> None:
     if error:
         raise BackendError(f"{c.label} refused {what}: {describe_status(error)}", servo_id=c.servo_id, joint=c.name)
-
-
-# ------------------------------------------------------------------------------------------------ torque
-
-
-def clip_to_range(servo_map: ServoMap, ticks: NDArray[np.int64]) -> NDArray[np.int64]:
-    """``ticks`` (map order) inside each servo's :attr:`~armctl.dynamixel.servo_map.Channel.tick_range`."""
-    ranges = np.array([c.tick_range for c in servo_map.channels])
-    return np.clip(ticks, ranges[:, 0], ranges[:, 1])
-
-
-def switch_torque(
-    link: Link,
-    regs: Registers,
-    servo_map: ServoMap,
-    on: bool,
-    present: Callable[[], NDArray[np.int64]] | None,
-    on_status: Callable[[int, int], None],
-) -> dict[int, int] | None:
-    """Torque on or off on every servo at once (one Sync Write, checked by one Sync Read); returns the goals
-    written, ``{id: tick}``, for torque on. X-series servos head for Goal Position the moment torque comes on, so
-    torque on first writes Goal Position := ``present()`` (within the position limits, which a servo would refuse,
-    keeping a stale goal) and confirms it: nothing jumps, and the few ms from reading to torque on is all the
-    motion a moving (falling) joint can make. ``on_status(id, error)`` handles a status error byte (it raises)."""
-    ids = servo_map.ids
-    goals = None
-    if on:
-        assert present is not None
-        ticks = clip_to_range(servo_map, present()).tolist()
-        _sync_write_item(link, regs, Item.GOAL_POSITION, ids, ticks)
-        taken = _sync_read_item(link, regs, servo_map, Item.GOAL_POSITION, on_status)
-        refused = [i for i, g in zip(ids, ticks) if taken[i] != g]
-        if refused:
-            c = servo_map.channel(refused[0])
-            raise BackendError(
-                f"{', '.join(servo_map.channel(i).label for i in refused)} did not take Goal Position "
-                ":= Present Position; torque stays off",
-                servo_id=c.servo_id,
-                joint=c.name,
-            )
-        goals = dict(zip(ids, ticks))
-    _sync_write_item(link, regs, Item.TORQUE_ENABLE, ids, [1 if on else 0] * len(ids))
-    state = _sync_read_item(link, regs, servo_map, Item.TORQUE_ENABLE, on_status)
-    wrong = [i for i in ids if bool(state[i]) != bool(on)]
-    if wrong:
-        c = servo_map.channel(wrong[0])
-        raise BackendError(
-            f"{', '.join(servo_map.channel(i).label for i in wrong)} did not turn torque {'on' if on else 'off'}",
-            servo_id=c.servo_id,
-            joint=c.name,
-        )
-    return goals
-
-
-def _sync_write_item(link: Link, regs: Registers, item: Item, ids: tuple[int, ...], values: list[int]) -> None:
-    writer = link.sync_writer(regs.address(item), regs.size(item))
-    for servo_id, value in zip(ids, values):
-        writer.addParam(servo_id, list(regs.encode(item, value)))
-    link.sync_write(writer)
-
-
-def _sync_read_item(
-    link: Link, regs: Registers, servo_map: ServoMap, item: Item, on_status: Callable[[int, int], None]
-) -> dict[int, int]:
-    start = regs.address(item)
-    reader = link.sync_reader(start, regs.size(item), servo_map.ids)
-    out = {}
-    for servo_id, (data, error) in link.sync_read(reader, what=item.value).items():
-        if error:
-            on_status(servo_id, error)
-        out[servo_id] = regs.decode(data, start, item)
-    return out

@@ -11,13 +11,18 @@ Pure functions and small dataclasses, no I/O. Facts follow the ROBOTIS e-Manual,
 * Fast Sync Read / Fast Bulk Read answers are one status packet with ID 0xFE assembled by all devices, made
   of ``ERR ID DATA... CRC_L CRC_H`` segments; each segment's CRC is the running CRC of the packet so far and
   the last one is the packet CRC. These packets are not byte-stuffed.
+* Finding packets in a byte stream is :mod:`armctl.dynamixel.packet_stream`.
+* Sync Read/Write parameters: ``ADDR(2) LEN(2)`` then one ID (read) or ``ID DATA(LEN)`` (write) per servo;
+  Bulk Read/Write parameters: ``ID ADDR(2) LEN(2)`` (read) or ``ID ADDR(2) LEN(2) DATA(LEN)`` (write) per servo;
+  multi-byte fields little-endian (:func:`read_requests`, :func:`sync_write_spans`, :func:`bulk_write_spans`).
 """
 
 from __future__ import annotations
 
 import enum
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 from armctl.errors import CRCError, ProtocolError
 
@@ -25,6 +30,7 @@ __all__ = [
     "HEADER",
     "BROADCAST_ID",
     "MAX_ID",
+    "MIN_LENGTH",
     "ALERT_BIT",
     "Instruction",
     "ErrorCode",
@@ -45,9 +51,11 @@ __all__ = [
     "parse_fast_status",
     "decode_error",
     "decode_hardware_error",
-    "RawPacket",
-    "CorruptPacket",
-    "PacketStreamParser",
+    "ReadRequest",
+    "WriteSpan",
+    "read_requests",
+    "sync_write_spans",
+    "bulk_write_spans",
 ]
 
 HEADER = b"\xff\xff\xfd\x00"
@@ -55,7 +63,7 @@ BROADCAST_ID = 0xFE
 MAX_ID = 0xFC  # 0..252 are device IDs; 0xFD and 0xFF are never used as IDs
 ALERT_BIT = 0x80
 _STUFF_PATTERN = b"\xff\xff\xfd"
-_MIN_LENGTH = 3  # instruction + CRC
+MIN_LENGTH = 3  # the shortest LEN field: instruction + CRC
 
 
 class Instruction(enum.IntEnum):
@@ -236,8 +244,8 @@ def _split(raw: bytes | bytearray, *, stuffing: bool = True) -> tuple[int, int, 
     if len(raw) < 10 or raw[:4] != HEADER:
         raise ProtocolError("missing FF FF FD 00 header or packet too short")
     length = raw[5] | raw[6] << 8
-    if length < _MIN_LENGTH:
-        raise ProtocolError(f"length field {length} is below the minimum of {_MIN_LENGTH}")
+    if length < MIN_LENGTH:
+        raise ProtocolError(f"length field {length} is below the minimum of {MIN_LENGTH}")
     if len(raw) != 7 + length:
         raise ProtocolError(f"length field says {7 + length} bytes, got {len(raw)}")
     expected = raw[-2] | raw[-1] << 8
@@ -315,93 +323,68 @@ def decode_hardware_error(value: int) -> list[str]:
     return [_HW_NAMES.get(1 << bit, f"bit {bit}") for bit in range(8) if value & (1 << bit)]
 
 
-@dataclass(frozen=True)
-class RawPacket:
-    """A packet found by :class:`PacketStreamParser` with a valid CRC; ``params`` are unstuffed."""
-
-    id: int
-    instruction: int
-    params: bytes
-    raw: bytes = field(repr=False)
+# ------------------------------------------------------------------------- Sync/Bulk instruction parameters
 
 
-@dataclass(frozen=True)
-class CorruptPacket:
-    """A complete frame whose CRC did not match (the header, ID and length looked valid)."""
+class ReadRequest(NamedTuple):
+    """One servo's part of a (Fast) Sync or Bulk Read: ``length`` bytes at ``address`` of ``servo_id``."""
 
-    id: int
-    raw: bytes = field(repr=False)
+    servo_id: int
+    address: int
+    length: int
 
 
-class PacketStreamParser:
-    """Finds Protocol 2.0 packets in a byte stream fed in arbitrary chunks.
+class WriteSpan(NamedTuple):
+    """One servo's part of a Sync or Bulk Write: ``data`` for ``servo_id`` from ``address`` on. ``length`` is the
+    record's declared length; ``data`` is shorter only in a Bulk Write packet that ends early."""
 
-    Garbage before a header is skipped. A header whose reserved byte, ID or length is impossible is treated
-    as garbage (one byte is dropped and the search goes on). A frame with a bad CRC is reported as a
-    :class:`CorruptPacket` and only its first byte is consumed, so a real packet hidden inside it is still
-    found. With ``inter_byte_timeout`` (seconds; the e-Manual gives 1.5 ms for devices) a partial frame is
-    dropped when the next chunk arrives later than that.
-    """
+    servo_id: int
+    address: int
+    data: bytes
+    length: int
 
-    def __init__(self, *, max_length: int = 1024, stuffing: bool = True, inter_byte_timeout: float | None = None):
-        self._buf = bytearray()
-        self._max_length = max_length
-        self._stuffing = stuffing
-        self._timeout = inter_byte_timeout
-        self._last_time: float | None = None
-        self.garbage_bytes = 0  # count of bytes skipped while resynchronising
 
-    def reset(self) -> None:
-        self._buf.clear()
-        self._last_time = None
+def read_requests(instruction: int, params: bytes) -> list[ReadRequest] | None:
+    """The requests of a (Fast) Sync Read or (Fast) Bulk Read, in packet order, or None when ``params`` are
+    malformed. A Bulk Read naming an ID twice reads it once (its first request)."""
+    if instruction in (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ):
+        if len(params) < 5:
+            return None
+        address, length = params[0] | params[1] << 8, params[2] | params[3] << 8
+        return [ReadRequest(sid, address, length) for sid in params[4:]]
+    if len(params) < 5 or len(params) % 5:
+        return None
+    out, seen = [], set()
+    for i in range(0, len(params), 5):
+        sid = params[i]
+        if sid in seen:
+            continue  # the same ID cannot be read twice in one Bulk Read
+        seen.add(sid)
+        out.append(ReadRequest(sid, params[i + 1] | params[i + 2] << 8, params[i + 3] | params[i + 4] << 8))
+    return out
 
-    @property
-    def pending(self) -> int:
-        """Bytes buffered but not yet part of a complete packet."""
-        return len(self._buf)
 
-    def feed(self, data: bytes | bytearray, now: float | None = None) -> list[RawPacket | CorruptPacket]:
-        if self._timeout is not None and now is not None and self._last_time is not None:
-            if self._buf and now - self._last_time > self._timeout:
-                self.garbage_bytes += len(self._buf)
-                self._buf.clear()
-        if now is not None:
-            self._last_time = now
-        self._buf += data
-        found: list[RawPacket | CorruptPacket] = []
-        buf = self._buf
-        while True:
-            start = buf.find(b"\xff\xff\xfd")
-            if start < 0:
-                # Keep a possible partial header at the end.
-                keep = 2 if buf.endswith(b"\xff\xff") else 1 if buf.endswith(b"\xff") else 0
-                self.garbage_bytes += len(buf) - keep
-                del buf[: len(buf) - keep]
-                break
-            if start:
-                self.garbage_bytes += start
-                del buf[:start]
-            if len(buf) < 7:
-                break
-            packet_id = buf[4]
-            length = buf[5] | buf[6] << 8
-            if buf[3] != 0x00 or packet_id in (0xFD, 0xFF) or not _MIN_LENGTH <= length <= self._max_length:
-                self.garbage_bytes += 1
-                del buf[:1]
-                continue
-            total = 7 + length
-            if len(buf) < total:
-                break
-            frame = bytes(buf[:total])
-            expected = frame[-2] | frame[-1] << 8
-            if crc16(frame[:-2]) != expected:
-                found.append(CorruptPacket(packet_id, frame))
-                self.garbage_bytes += 1
-                del buf[:1]
-                continue
-            body = frame[7:-2]
-            if self._stuffing:
-                body = unstuff(body)
-            found.append(RawPacket(packet_id, body[0], bytes(body[1:]), frame))
-            del buf[:total]
-        return found
+def sync_write_spans(params: bytes) -> list[WriteSpan]:
+    """The records of Sync Write parameters ([] for a short header or a zero length; a partial last record is left
+    out)."""
+    if len(params) < 4:
+        return []
+    address, length = params[0] | params[1] << 8, params[2] | params[3] << 8
+    stride = 1 + length
+    if length == 0:
+        return []
+    return [
+        WriteSpan(params[i], address, params[i + 1 : i + stride], length)
+        for i in range(4, len(params) - length, stride)
+    ]
+
+
+def bulk_write_spans(params: bytes) -> list[WriteSpan]:
+    """The records of Bulk Write parameters, in packet order (repeated IDs kept); the last record's ``data`` is
+    shorter than its ``length`` when the packet ends early."""
+    out, i = [], 0
+    while i + 5 <= len(params):
+        length = params[i + 3] | params[i + 4] << 8
+        out.append(WriteSpan(params[i], params[i + 1] | params[i + 2] << 8, params[i + 5 : i + 5 + length], length))
+        i += 5 + length
+    return out

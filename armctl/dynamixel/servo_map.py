@@ -36,17 +36,23 @@ from armctl.model.servos import ServoModel
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Role", "Channel", "ServoMap", "rad_to_tick", "tick_to_rad"]
+__all__ = ["Role", "Channel", "ServoMap", "rad_to_tick", "rad_to_tick_unrounded", "tick_to_rad"]
 
 #: How far (ticks) a joint limit may fall outside the Position-mode range before it is a configuration problem.
 RANGE_SLACK_TICKS = 1
 
 
+def rad_to_tick_unrounded(
+    q: ArrayLike, zero_tick: ArrayLike, sign: ArrayLike, ticks_per_rev: ArrayLike
+) -> NDArray[np.float64]:
+    """Ticks of angles ``q`` rad, not rounded (what a simulated shaft reads); broadcasts over all arguments."""
+    scale = np.asarray(ticks_per_rev, dtype=float) / (2.0 * math.pi)
+    return np.asarray(zero_tick, dtype=float) + np.asarray(sign, dtype=float) * np.asarray(q, dtype=float) * scale
+
+
 def rad_to_tick(q: ArrayLike, zero_tick: ArrayLike, sign: ArrayLike, ticks_per_rev: ArrayLike) -> NDArray[np.int64]:
     """Ticks (int64, rounded to nearest) of angles ``q`` rad; broadcasts over all arguments."""
-    scale = np.asarray(ticks_per_rev, dtype=float) / (2.0 * math.pi)
-    raw = np.asarray(zero_tick, dtype=float) + np.asarray(sign, dtype=float) * np.asarray(q, dtype=float) * scale
-    return np.rint(raw).astype(np.int64)
+    return np.rint(rad_to_tick_unrounded(q, zero_tick, sign, ticks_per_rev)).astype(np.int64)
 
 
 def tick_to_rad(
@@ -85,6 +91,10 @@ class Channel:
     def to_tick(self, q: float) -> int:
         """Tick of angle ``q`` rad (unclipped)."""
         return int(rad_to_tick(q, self.zero_tick, self.sign, self.model.ticks_per_rev))
+
+    def to_tick_unrounded(self, q: float) -> float:
+        """Tick of angle ``q`` rad, unclipped and not rounded."""
+        return float(rad_to_tick_unrounded(q, self.zero_tick, self.sign, self.model.ticks_per_rev))
 
     def to_rad(self, tick: float) -> float:
         """Angle in rad of ``tick``."""
@@ -240,9 +250,7 @@ class ServoMap:
         else:
             rows = np.arange(len(self.channels))
             values = np.append(q, float(gripper))
-        raw = np.rint(
-            self._zero[rows] + self._sign[rows] * values[self._index[rows]] * self._tpr[rows] / (2.0 * math.pi)
-        ).astype(np.int64)
+        raw = rad_to_tick(values[self._index[rows]], self._zero[rows], self._sign[rows], self._tpr[rows])
         ticks = np.clip(raw, self._lo[rows], self._hi[rows])
         beyond = np.abs(ticks - raw) > RANGE_SLACK_TICKS
         if np.any(beyond):
@@ -257,7 +265,11 @@ class ServoMap:
         if t.shape != (len(self.channels),):
             raise ValueError(f"expected {len(self.channels)} ticks, got shape {t.shape}")
         p = self._primary
-        q = (t[p] - self._zero[p]) * (2.0 * math.pi) / (self._tpr[p] * self._sign[p])
+        q = tick_to_rad(t[p], self._zero[p], self._sign[p], self._tpr[p])
         g = self._gripper_pos
-        grip = None if g is None else float((t[g] - self._zero[g]) * (2.0 * math.pi) / (self._tpr[g] * self._sign[g]))
+        grip = None if g is None else float(tick_to_rad(t[g], self._zero[g], self._sign[g], self._tpr[g]))
         return q, grip
+
+    def clip_ticks(self, ticks: ArrayLike) -> NDArray[np.int64]:
+        """``ticks`` of every servo (map order) inside each one's :attr:`Channel.tick_range`."""
+        return np.clip(np.asarray(ticks), self._lo, self._hi)

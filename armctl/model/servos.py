@@ -1,37 +1,33 @@
-"""Dynamixel servo models: the physical data armctl needs about each model.
+"""Dynamixel servo models: the physical facts armctl needs about each model, in one catalogue.
 
-Control-table addresses and sizes are *not* typed here: they are read from the model files that ROBOTIS ships
-inside the ``dynamixel-sdk`` package (``dynamixel_easy_sdk/control_table/*.model``), see :func:`control_table`.
-What the SDK files do not carry (model number, encoder resolution, stall torque, no-load speed) comes from the
-ROBOTIS e-Manual page of each model, at the nominal voltage given below.
+Every figure comes from the ROBOTIS e-Manual page of the model (emanual.robotis.com/docs/en/dxl/x/<model>/,
+"Specifications"): model number, encoder resolution, stall torque and no-load speed at the nominal voltage given,
+and mass. Control-table addresses and sizes are *not* typed here: :mod:`armctl.dynamixel.control_table` reads them
+from the model files that ROBOTIS ships inside ``dynamixel-sdk`` (file name :attr:`ServoModel.sdk_file`), and a
+test checks each model number against the SDK's own list.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from dataclasses import dataclass
-from functools import cache
-from pathlib import Path
 
-__all__ = ["ServoModel", "ControlItem", "SERVO_MODELS", "servo_model", "control_table", "model_by_number"]
+__all__ = ["ServoModel", "SERVO_MODELS", "DEFAULT_SERVO", "servo_model", "model_by_number"]
 
 
 @dataclass(frozen=True)
 class ServoModel:
-    """One Dynamixel model. ``stall_torque`` in N·m and ``no_load_speed`` in rad/s at ``voltage`` volts."""
+    """One Dynamixel model. ``stall_torque`` in N·m and ``no_load_speed`` in rad/s at ``voltage`` volts; ``mass``
+    in kg."""
 
     name: str  # as written in configs, e.g. "XM430-W350"
+    model_number: int  # value of the Model Number register (address 0)
     sdk_file: str  # control-table file name inside dynamixel_easy_sdk/control_table
     ticks_per_rev: int  # position resolution
     stall_torque: float  # N·m
     no_load_speed: float  # rad/s
     voltage: float  # V, where the two figures above hold
-
-    @property
-    def model_number(self) -> int:
-        """Value of the Model Number register (address 0), from the SDK's ``dynamixel.model`` list."""
-        return _sdk_model_numbers()[self.sdk_file]
+    mass: float  # kg
 
     @property
     def ticks_per_rad(self) -> float:
@@ -48,19 +44,23 @@ def _rpm(value: float) -> float:
     return value * 2.0 * math.pi / 60.0
 
 
-# e-Manual figures (emanual.robotis.com/docs/en/dxl/x/<model>/, "Specifications"): stall torque and no-load speed.
 SERVO_MODELS: dict[str, ServoModel] = {
     m.name: m
     for m in (
-        ServoModel("XM430-W350", "xm430_w350.model", 4096, 4.1, _rpm(46.0), 12.0),
-        ServoModel("XM430-W210", "xm430_w210.model", 4096, 3.0, _rpm(77.0), 12.0),
-        ServoModel("XH430-W350", "xh430_w350.model", 4096, 3.4, _rpm(30.0), 12.0),
-        ServoModel("XL430-W250", "xl430_w250.model", 4096, 1.5, _rpm(57.0), 12.0),
-        ServoModel("XM540-W270", "xm540_w270.model", 4096, 10.6, _rpm(30.0), 12.0),
-        ServoModel("XM540-W150", "xm540_w150.model", 4096, 7.3, _rpm(53.0), 12.0),
-        ServoModel("XL330-M288", "xl330_m288.model", 4096, 0.52, _rpm(103.0), 5.0),
+        # name, model number, SDK file, ticks/rev, stall torque N·m, no-load speed, at V, mass kg
+        ServoModel("XM430-W350", 1020, "xm430_w350.model", 4096, 4.1, _rpm(46.0), 12.0, 0.082),
+        ServoModel("XM430-W210", 1030, "xm430_w210.model", 4096, 3.0, _rpm(77.0), 12.0, 0.082),
+        ServoModel("XH430-W350", 1000, "xh430_w350.model", 4096, 3.4, _rpm(30.0), 12.0, 0.082),
+        ServoModel("XL430-W250", 1060, "xl430_w250.model", 4096, 1.5, _rpm(57.0), 12.0, 0.057),
+        ServoModel("XM540-W270", 1120, "xm540_w270.model", 4096, 10.6, _rpm(30.0), 12.0, 0.165),
+        ServoModel("XM540-W150", 1130, "xm540_w150.model", 4096, 7.3, _rpm(53.0), 12.0, 0.165),
+        ServoModel("XL330-M288", 1200, "xl330_m288.model", 4096, 0.52, _rpm(103.0), 5.0, 0.018),
     )
 }
+
+#: The servo assumed where an arm description names none (the textbook chains' joints, a gripper without servo):
+#: the twin and the feed-forward model put it behind a gearbox (:mod:`armctl.dynamics.drives`).
+DEFAULT_SERVO: ServoModel = SERVO_MODELS["XM430-W350"]
 
 
 def servo_model(name: str) -> ServoModel:
@@ -77,49 +77,3 @@ def model_by_number(model_number: int) -> ServoModel | None:
         if model.model_number == model_number:
             return model
     return None
-
-
-@dataclass(frozen=True)
-class ControlItem:
-    """One control-table entry: byte address and size in bytes."""
-
-    address: int
-    size: int
-
-
-def _sdk_control_table_dir() -> Path:
-    # Locate the data files without importing dynamixel_easy_sdk (its __init__ pulls in the serial stack).
-    spec = importlib.util.find_spec("dynamixel_easy_sdk")
-    if spec is None or not spec.submodule_search_locations:
-        raise ModuleNotFoundError("dynamixel-sdk is not installed (it ships the control-table files)")
-    return Path(list(spec.submodule_search_locations)[0]) / "control_table"
-
-
-@cache
-def _sdk_model_numbers() -> dict[str, int]:
-    """``{"xm430_w350.model": 1020, ...}`` from the SDK's model list."""
-    numbers: dict[str, int] = {}
-    lines = (_sdk_control_table_dir() / "dynamixel.model").read_text(encoding="utf-8").splitlines()
-    for line in lines[1:]:
-        parts = line.split("\t")
-        if len(parts) >= 2 and parts[0].strip().isdigit():
-            numbers[parts[1].strip()] = int(parts[0])
-    return numbers
-
-
-@cache
-def control_table(model_name: str) -> dict[str, ControlItem]:
-    """Control table of ``model_name`` as ``{"Goal Position": ControlItem(116, 4), ...}``, read from the SDK's file."""
-    path = _sdk_control_table_dir() / servo_model(model_name).sdk_file
-    table: dict[str, ControlItem] = {}
-    in_table = False
-    for line in path.read_text(encoding="utf-8").splitlines():
-        line = line.strip()
-        if line.startswith("["):
-            in_table = line == "[control table]"
-            continue
-        parts = line.split("\t")
-        if in_table and len(parts) >= 3 and parts[0].isdigit():
-            # The SDK files list indirect-address aliases after the real entries; keep the first occurrence.
-            table.setdefault(parts[2], ControlItem(int(parts[0]), int(parts[1])))
-    return table

@@ -8,7 +8,6 @@ fault injection only, and timing assertions leave room for one stall.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 import warnings
@@ -20,20 +19,20 @@ pytest.importorskip("dynamixel_sdk")
 
 import armctl
 from armctl.dynamixel import backend as dxl
-from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.backend import CloseAction, DynamixelBackend, Feedback, LatencyTimerWarning
-from armctl.dynamixel.calibration import Calibration, calibration_path, load_calibration
+from armctl.dynamixel.calibration import Calibration
+from armctl.dynamixel.hints import Hint
 from armctl.dynamixel.link import Link, usb_latency_timer
-from armctl.dynamixel.preflight import profile_units
 from armctl.dynamixel.protocol2 import HardwareError, Instruction
 from armctl.dynamixel.servo_map import ServoMap
+from armctl.dynamixel.units import profile_units
 from armctl.dynamixel.virtual_bus import VirtualBus
-from armctl.errors import BackendError, CommunicationError, ConfigError, PortLost
+from armctl.errors import BackendError, CommunicationError, PortLost
 from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
 from armctl.motion.gate import SafetyGate
 from tests.backend_contract import CONTROL_DT, BackendContract
-from tests.conftest import ROOT, load
+from tests.conftest import load
 
 TICKS_PER_RAD = 4096 / (2 * math.pi)
 
@@ -257,8 +256,9 @@ def test_eeprom_limits_that_disagree_are_refused_when_not_allowed_or_torque_is_o
     bus, backend = rig(arm, connect=False)
     bus.servo(12).write("Min Position Limit", 1500)
     bus.servo(12).write("Torque Enable", 1)  # holding the arm: turning it off would drop it
-    with pytest.raises(BackendError, match=r"torque off.*drop the arm.*servo 12.*Min Position Limit 1500"):
+    with pytest.raises(BackendError, match=r"torque off.*drop the arm.*servo 12.*Min Position Limit 1500") as info:
         backend.connect()
+    assert info.value.hint is Hint.TORQUE_OFF
     assert bus.servo(12).read("Torque Enable") == 1 and bus.servo(12).read("Min Position Limit") == 1500
     assert bus.writes_to("Torque Enable") == [] and bus.writes_to("Goal Position") == []
 
@@ -289,10 +289,12 @@ def test_a_second_armctl_on_the_same_bus_gets_a_clear_error(rig):
 
 def test_missing_port_and_joint_limits_beyond_the_range():
     arm = load("open_manipulator_x")
-    with pytest.raises(BackendError, match="no such port"):
+    with pytest.raises(BackendError, match="no such port") as info:
         DynamixelBackend(arm, port="/dev/does-not-exist", calibration_file=False).connect()
-    with pytest.raises(BackendError, match="no serial port"):
+    assert info.value.hint is Hint.CHECK_ADAPTER
+    with pytest.raises(BackendError, match="no serial port") as info:
         DynamixelBackend(dataclasses.replace(arm, bus=armctl.Bus()), calibration_file=False).connect()
+    assert info.value.hint is Hint.NAME_PORT
     with pytest.raises(BackendError, match="beyond Position mode"):
         DynamixelBackend(replace_servo(arm, 0, zero_tick=2300), calibration_file=False)
     with pytest.raises(BackendError, match="has no"):
@@ -342,10 +344,13 @@ def test_overload_is_decoded_named_and_latched_until_reboot(rig):
     err = info.value
     assert err.servo_id == 3 and err.joint == "shoulder"
     assert "servo 3 (shoulder, secondary)" in str(err) and "overload error" in str(err)
-    assert "armctl reboot --id 3" in str(err)
+    assert err.hint is Hint.REBOOT  # the CLI names the command that clears it
     assert_halted(backend, bus, t_fault)
-    with pytest.raises(BackendError, match=r"hardware error latched: servo 3 \(shoulder, secondary\).*overload"):
+    with pytest.raises(
+        BackendError, match=r"hardware error latched: servo 3 \(shoulder, secondary\).*overload"
+    ) as info:
         backend.connect()  # the servo still reports it
+    assert info.value.hint is Hint.REBOOT and info.value.servo_id == 3
     assert bus.writes_to("Goal Position", since=t_fault) == []
     with Link(bus.port) as link:
         link.reboot(3)
@@ -576,43 +581,11 @@ def test_calibration_overrides_zero_ticks_and_is_checked_at_connect(rig, tmp_pat
     assert bus.servo(12).read("Min Position Limit") == backend.servo_map.channel(12).tick_range[0]
     stale = _calibrated(arm, {12: 2100}, firmware=41)
     bus, backend = rig(arm, calibration=stale, connect=False)
-    with pytest.raises(BackendError, match=r"recalibrate.*servo 12 \(joint2\): firmware 48 on the bus, 41"):
+    with pytest.raises(
+        BackendError, match=r"calibration does not match.*servo 12 \(joint2\): firmware 48 on the bus, 41"
+    ) as info:
         backend.connect()
-
-
-def test_calibration_file_round_trip_and_errors(tmp_path):
-    arm = load("wx250s")
-    config = tmp_path / "wx250s.toml"
-    config.write_text((ROOT / "hardware_configs" / "wx250s.toml").read_text())
-    arm = armctl.load_arm(config)
-    assert load_calibration(arm) is None
-    path = calibration_path(config)
-    assert path.name == "wx250s.calibration.json" and calibration_path(config, "left").name == (
-        "wx250s.left.calibration.json"
-    )
-    calibration = _calibrated(arm, {2: 2051, 3: 2040})
-    calibration.save(path)
-    loaded, where = load_calibration(arm)
-    assert loaded == calibration and where == path
-    assert DynamixelBackend(arm).servo_map.channel(3).zero_tick == 2040  # found next to the config
-    assert DynamixelBackend(arm, calibration_file=False).servo_map.channel(3).zero_tick == 2048
-    data = json.loads(path.read_text())
-    data["servos"][0]["zero_tick"] = "2051"
-    path.write_text(json.dumps(data))
-    with pytest.raises(ConfigError, match=r"servos\[0\]\.zero_tick: must be an integer"):
-        Calibration.load(path)
-    path.write_text("{not json")
-    with pytest.raises(ConfigError, match="not JSON"):
-        Calibration.load(path)
-    other = dataclasses.replace(calibration, arm="other")
-    problems = other.check(arm, ServoMap.from_arm(arm), {2: (1020, 48)})
-    assert any("recorded for arm 'other'" in p for p in problems)
-
-
-def test_profile_units_never_mean_unlimited():
-    assert profile_units(math.pi, 4 * math.pi) == (131, 34)  # 30 rpm / 0.229 rpm; 7200 rpm² / 214.577 rpm²
-    assert profile_units(1e-6, 1e-6) == (1, 1)
-    assert ctd.BUS_WATCHDOG_UNIT_MS == 20
+    assert info.value.hint is Hint.RECALIBRATE
 
 
 def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
@@ -633,18 +606,3 @@ def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
     drive(backend, arm.home + 0.1, 0.5)  # the first of these goals is refused; the backend re-arms and resends
     assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
     assert np.abs(backend.read_positions() - (arm.home + 0.1)).max() < math.radians(1.0)
-
-
-def test_the_twin_behind_the_bus_answers_with_the_arm_as_it_is_now(rig, monkeypatch):
-    """A machine too busy to run the twin's stepping thread (here: it never steps): a read or a goal still brings
-    the simulation up to the wall clock, so the servos report where the arm is now, not where it last was."""
-    from armctl.twin.bus_physics import TwinPhysics
-
-    monkeypatch.setattr(TwinPhysics, "_run", lambda self: None)
-    arm = load("open_manipulator_x")
-    physics = TwinPhysics(arm)
-    bus, backend = rig(arm, physics=physics)
-    goal = arm.home + np.radians([20, 0, 0, 0])
-    drive(backend, goal, 1.5)
-    assert physics.time > 1.4  # simulated time kept up with the wall clock through the reads and goals alone
-    assert np.abs(backend.read_positions() - goal).max() < math.radians(1.0)

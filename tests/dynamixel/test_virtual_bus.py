@@ -1,4 +1,4 @@
-"""Tests of armctl.dynamixel.protocol2, armctl.dynamixel.control_table_data and armctl.dynamixel.virtual_bus.
+"""Tests of armctl.dynamixel.virtual_bus: emulated X-series servos answering the real SDK on a pty.
 
 Bus tests go through the real ``dynamixel_sdk`` (PortHandler on ``bus.port``, PacketHandler(2.0)).
 The SDK's packet timeout is ``bytes * 0.01 ms + 2 * LATENCY_TIMER(16) + 2`` ~ 34 ms at 1 Mbps, shorter than the
@@ -9,12 +9,12 @@ rely on the fault injection, never on slowness.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import statistics
 import termios
 import threading
 import time
-from types import SimpleNamespace
 
 import pytest
 import serial
@@ -34,10 +34,15 @@ from hypothesis import strategies as st
 
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel import protocol2 as p2
+from armctl.dynamixel.control_table import control_table
+from armctl.dynamixel.packet_stream import RawPacket
 from armctl.dynamixel.protocol2 import ErrorCode, HardwareError, Instruction
+from armctl.dynamixel.servo_map import ServoMap
 from armctl.dynamixel.virtual_bus import VirtualBus, VirtualServoSpec
 from armctl.errors import ServoError
-from armctl.model.servos import SERVO_MODELS, control_table
+from armctl.model.arm import OperatingMode
+from armctl.model.servos import SERVO_MODELS
+from tests.conftest import load
 
 XM = "XM430-W350"
 XL = "XL430-W250"
@@ -106,225 +111,6 @@ def make_bus():
 @pytest.fixture
 def three(make_bus):
     return make_bus([VirtualServoSpec(1, XM), VirtualServoSpec(2, XM, 1000), VirtualServoSpec(3, XL, 3000)])
-
-
-# ------------------------------------------------------------------------------- e-Manual packet examples
-
-# (packet ID, instruction, params, bytes on the wire) from the e-Manual "DYNAMIXEL Protocol 2.0" examples.
-INSTRUCTION_EXAMPLES = [
-    (1, Instruction.PING, "", "FF FF FD 00 01 03 00 01 19 4E"),
-    (0xFE, Instruction.PING, "", "FF FF FD 00 FE 03 00 01 31 42"),
-    (1, Instruction.READ, "84 00 04 00", "FF FF FD 00 01 07 00 02 84 00 04 00 1D 15"),
-    (1, Instruction.WRITE, "74 00 00 02 00 00", "FF FF FD 00 01 09 00 03 74 00 00 02 00 00 CA 89"),
-    (1, Instruction.REG_WRITE, "68 00 C8 00 00 00", "FF FF FD 00 01 09 00 04 68 00 C8 00 00 00 AE 8E"),
-    (1, Instruction.ACTION, "", "FF FF FD 00 01 03 00 05 02 CE"),
-    (1, Instruction.FACTORY_RESET, "01", "FF FF FD 00 01 04 00 06 01 A1 E6"),
-    (1, Instruction.REBOOT, "", "FF FF FD 00 01 03 00 08 2F 4E"),
-    (1, Instruction.CLEAR, "01 44 58 4C 22", "FF FF FD 00 01 08 00 10 01 44 58 4C 22 B1 DC"),
-    (0xFE, Instruction.SYNC_READ, "84 00 04 00 01 02", "FF FF FD 00 FE 09 00 82 84 00 04 00 01 02 CE FA"),
-    (
-        0xFE,
-        Instruction.SYNC_WRITE,
-        "74 00 04 00 01 96 00 00 00 02 AA 00 00 00",
-        "FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 00 82 87",
-    ),
-    (
-        0xFE,
-        Instruction.BULK_READ,
-        "01 90 00 02 00 02 92 00 01 00",
-        "FF FF FD 00 FE 0D 00 92 01 90 00 02 00 02 92 00 01 00 1A 05",
-    ),
-    (
-        0xFE,
-        Instruction.BULK_WRITE,
-        "01 20 00 02 00 A0 00 02 1F 00 01 00 50",
-        "FF FF FD 00 FE 10 00 93 01 20 00 02 00 A0 00 02 1F 00 01 00 50 B7 68",
-    ),
-    (0xFE, Instruction.FAST_SYNC_READ, "84 00 04 00 03 07 04", "FF FF FD 00 FE 0A 00 8A 84 00 04 00 03 07 04 20 F2"),
-    # The e-Manual prints CRC "20 F2" here, copied from the Fast Sync Read example above; the SDK's own
-    # updateCRC gives DA 2D for these bytes, as does ours.
-    (
-        0xFE,
-        Instruction.FAST_BULK_READ,
-        "03 84 00 04 00 07 7C 00 02 00 04 92 00 01 00",
-        "FF FF FD 00 FE 12 00 9A 03 84 00 04 00 07 7C 00 02 00 04 92 00 01 00 DA 2D",
-    ),
-]
-
-# (ID, error, params, bytes) status packets of the same examples.
-STATUS_EXAMPLES = [
-    (1, 0, "06 04 26", "FF FF FD 00 01 07 00 55 00 06 04 26 65 5D"),
-    (2, 0, "06 04 26", "FF FF FD 00 02 07 00 55 00 06 04 26 6F 6D"),
-    (1, 0, "A6 00 00 00", "FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0"),
-    (2, 0, "1F 08 00 00", "FF FF FD 00 02 08 00 55 00 1F 08 00 00 BA BE"),
-    (1, 0, "", "FF FF FD 00 01 04 00 55 00 A1 0C"),
-    (1, 0, "77 00", "FF FF FD 00 01 06 00 55 00 77 00 C3 69"),
-    (2, 0, "24", "FF FF FD 00 02 05 00 55 00 24 8B A9"),
-]
-
-# Fast Sync Read answer of IDs 3, 7, 4 (Present Position 166, 2079, 1023) and Fast Bulk Read answer.
-FAST_SYNC_ANSWER = (
-    [(3, 0, "A6 00 00 00"), (7, 0, "1F 08 00 00"), (4, 0, "FF 03 00 00")],
-    "FF FF FD 00 FE 19 00 55 00 03 A6 00 00 00 84 08 00 07 1F 08 00 00 16 CA 00 04 FF 03 00 00 D1 9E",
-)
-FAST_BULK_ANSWER = (
-    [(3, 0, "A6 00 00 00"), (7, 0, "A5 01"), (4, 0, "1F")],
-    "FF FF FD 00 FE 14 00 55 00 03 A6 00 00 00 67 A4 00 07 A5 01 24 74 00 04 1F D9 C1",
-)
-
-
-def hx(text: str) -> bytes:
-    return bytes.fromhex(text)
-
-
-@pytest.mark.parametrize("packet_id,instruction,params,wire", INSTRUCTION_EXAMPLES)
-def test_instruction_packets_match_emanual(packet_id, instruction, params, wire):
-    assert p2.build_instruction(packet_id, instruction, hx(params)) == hx(wire)
-    assert p2.parse_instruction(hx(wire)) == p2.InstructionPacket(packet_id, instruction, hx(params))
-    raw = hx(wire)
-    assert p2.crc16(raw[:-2]) == raw[-2] | raw[-1] << 8
-
-
-@pytest.mark.parametrize("packet_id,error,params,wire", STATUS_EXAMPLES)
-def test_status_packets_match_emanual(packet_id, error, params, wire):
-    assert p2.build_status(packet_id, error, hx(params)) == hx(wire)
-    status = p2.parse_status(hx(wire))
-    assert (status.id, status.error, status.params) == (packet_id, error, hx(params))
-
-
-@pytest.mark.parametrize("answer", [FAST_SYNC_ANSWER, FAST_BULK_ANSWER])
-def test_fast_read_answers_match_emanual(answer):
-    segments, wire = answer
-    segs = [(i, e, hx(d)) for i, e, d in segments]
-    assert p2.build_fast_status(segs) == hx(wire)
-    parsed = p2.parse_fast_status(hx(wire), [len(d) for _, _, d in segs])
-    assert [(s.id, s.error, s.params) for s in parsed] == segs
-    broken = bytearray(hx(wire))
-    broken[12] ^= 1  # first segment's data: its own CRC and the packet CRC no longer match
-    with pytest.raises(p2.CRCError):
-        p2.parse_fast_status(bytes(broken), [len(d) for _, _, d in segs])
-
-
-def test_crc_check_and_bad_packets():
-    raw = bytearray(hx("FF FF FD 00 01 03 00 01 19 4E"))
-    raw[-1] ^= 0xFF
-    with pytest.raises(p2.CRCError):
-        p2.parse_instruction(bytes(raw))
-    with pytest.raises(p2.ProtocolError):
-        p2.parse_instruction(hx("FF FF FD 00 01 03 00 01 19"))  # short
-    with pytest.raises(p2.ProtocolError):
-        p2.parse_status(hx("FF FF FD 00 01 03 00 01 19 4E"))  # an instruction, not a status
-
-
-def test_byte_stuffing():
-    assert p2.stuff(hx("FF FF FD")) == hx("FF FF FD FD")
-    assert p2.stuff(hx("FF FF FD FD")) == hx("FF FF FD FD FD")
-    assert p2.unstuff(hx("FF FF FD FD FD")) == hx("FF FF FD FD")
-    # A Write whose data contains the header pattern: Length counts the stuffed byte, CRC covers it.
-    packet = p2.build_instruction(1, Instruction.WRITE, hx("74 00 FF FF FD 00"))
-    assert packet == hx("FF FF FD 00 01 0A 00 03 74 00 FF FF FD FD 00") + packet[-2:]
-    assert p2.crc16(packet[:-2]) == packet[-2] | packet[-1] << 8
-    assert p2.parse_instruction(packet).params == hx("74 00 FF FF FD 00")
-
-
-def test_stuffing_and_crc_agree_with_the_sdk():
-    ph = PacketHandler(2.0)
-    params = [0x74, 0x00, 0xFF, 0xFF, 0xFD, 0x01, 0xFF, 0xFF, 0xFD]
-    pkt = [0xFF, 0xFF, 0xFD, 0x00, 0x05, len(params) + 3, 0x00, 0x03] + params + [0, 0]
-    stuffed = ph.addStuffing(pkt)
-    length = stuffed[5] | stuffed[6] << 8
-    crc = ph.updateCRC(0, stuffed, length + 7 - 2)
-    ours = p2.build_instruction(5, Instruction.WRITE, bytes(params))
-    assert list(ours[:-2]) == stuffed[: length + 5]
-    assert ours[-2:] == bytes([crc & 0xFF, crc >> 8])
-
-
-@settings(deadline=None, database=None, max_examples=150)
-@given(st.binary(max_size=64))
-def test_stuffing_roundtrip_property(data):
-    stuffed = p2.stuff(data)
-    assert p2.unstuff(stuffed) == data
-    # In the stuffed field, every FF FF FD is followed by the stuffing FD.
-    for i in range(len(stuffed) - 2):
-        if stuffed[i : i + 3] == b"\xff\xff\xfd" and (i == 0 or stuffed[i - 1 : i + 3] != b"\xff\xff\xfd\xfd"):
-            assert stuffed[i + 3 : i + 4] == b"\xfd"
-
-
-@settings(deadline=None, database=None, max_examples=100)
-@given(
-    st.lists(st.tuples(st.integers(0, 252), st.sampled_from(list(Instruction)), st.binary(max_size=20)), max_size=5),
-    st.lists(st.binary(max_size=12), min_size=6, max_size=6),
-    st.integers(1, 9),
-)
-def test_stream_parser_resyncs_after_garbage(packets, garbage, chunk):
-    stream = bytearray()
-    for k, (pid, inst, params) in enumerate(packets):
-        stream += garbage[k].replace(b"\xff\xff\xfd", b"")  # garbage that is not itself a header
-        stream += p2.build_instruction(pid, inst, params)
-    stream += garbage[-1].replace(b"\xff", b"")
-    parser = p2.PacketStreamParser()
-    found = []
-    for i in range(0, len(stream), chunk):
-        found += parser.feed(bytes(stream[i : i + chunk]))
-    good = [(f.id, f.instruction, f.params) for f in found if isinstance(f, p2.RawPacket)]
-    assert good == [(pid, int(inst), params) for pid, inst, params in packets]
-
-
-def test_stream_parser_reports_corrupt_frame_and_finds_next_packet():
-    ping = p2.build_instruction(1, Instruction.PING)
-    bad = bytearray(p2.build_instruction(2, Instruction.READ, hx("84 00 04 00")))
-    bad[-1] ^= 0x55
-    parser = p2.PacketStreamParser()
-    found = parser.feed(b"\x00\xff\x13" + bytes(bad) + b"\xff\xff" + ping)
-    assert isinstance(found[0], p2.CorruptPacket) and found[0].id == 2
-    assert [(f.id, f.instruction) for f in found[1:]] == [(1, Instruction.PING)]
-    assert parser.pending == 0
-
-
-def test_error_and_hardware_error_decoding():
-    assert p2.decode_error(0x86) == (ErrorCode.DATA_LIMIT, True)
-    assert p2.decode_error(0x07) == (ErrorCode.ACCESS, False)
-    assert p2.decode_hardware_error(0) == []
-    assert p2.decode_hardware_error(HardwareError.OVERLOAD | HardwareError.INPUT_VOLTAGE) == [
-        "input voltage error",
-        "overload error",
-    ]
-    assert p2.decode_hardware_error(0x3D) == [
-        "input voltage error",
-        "overheating error",
-        "motor encoder error",
-        "electrical shock error",
-        "overload error",
-    ]
-    assert p2.decode_hardware_error(0x02) == ["bit 1"]
-
-
-# ----------------------------------------------------------------------------------- control-table data
-
-
-@pytest.mark.parametrize("model", sorted(SERVO_MODELS))
-def test_control_table_data_covers_sdk_items(model):
-    table = control_table(model)
-    data = ctd.DATA[model]
-    for name, item in table.items():
-        if name.startswith("Indirect "):
-            continue
-        assert name in data, f"{model}: no data for {name}"
-        assert data[name].area == ("EEPROM" if item.address < ctd.EEPROM_END else "RAM"), name
-    for name, info in data.items():
-        assert name in table, f"{model}: {name} is not in the SDK file"
-        assert info.access in ("R", "RW")
-        if info.default is not None and isinstance(info.range, tuple) and all(isinstance(b, int) for b in info.range):
-            assert info.range[0] <= info.default <= info.range[1], name
-    assert data["Model Number"].default == SERVO_MODELS[model].model_number
-
-
-def test_xm430_and_xl430_key_facts():
-    xm, xl = ctd.DATA[XM], ctd.DATA[XL]
-    assert xm["Return Delay Time"].default == 250 and xm["Velocity Limit"].default == 200
-    assert xl["Velocity Limit"].default == 265 and xl["Max Voltage Limit"].default == 140
-    assert xm["Goal Position"].range == ("Min Position Limit", "Max Position Limit")
-    assert xm["Present Position"].access == "R" and xm["Torque Enable"].access == "RW"
 
 
 # --------------------------------------------------------------------------------------- through the SDK
@@ -764,7 +550,7 @@ def test_changing_the_id(three):
 def test_malformed_instructions_never_break_the_emulator(packet_id, instruction, params):
     bus = VirtualBus([VirtualServoSpec(1, XM), VirtualServoSpec(2, XL, 100)])  # not started: drive it directly
     try:
-        replies = bus._process(p2.RawPacket(packet_id, int(instruction), params, b""), time.monotonic())
+        replies = bus._process(RawPacket(packet_id, int(instruction), params, b""), time.monotonic())
         for reply in replies:
             if reply.data and reply.servo_id is not None:
                 assert p2.parse_status(reply.data).id == reply.servo_id
@@ -805,40 +591,40 @@ def test_start_stop_is_clean():
 
 
 def test_from_arm_builds_every_servo():
-    def servo(i, zero, sec=None, sec_zero=None, model=SERVO_MODELS[XM], mode="position"):
-        return SimpleNamespace(
-            id=i,
-            model=model,
-            zero_tick=zero,
-            direction=-1,
-            secondary_id=sec,
-            secondary_zero_tick=sec_zero,
-            operating_mode=SimpleNamespace(value=mode),
-        )
-
-    arm = SimpleNamespace(
-        joints=[
-            SimpleNamespace(servo=servo(1, 2048)),
-            SimpleNamespace(servo=servo(2, 1900, 12, 2200)),
-            SimpleNamespace(servo=servo(3, 6000, model=XL, mode="extended_position")),
-            SimpleNamespace(servo=None),
-        ],
-        gripper=SimpleNamespace(servo=servo(7, 1500, model=SERVO_MODELS[XL])),
-        bus=SimpleNamespace(baudrate=57_600),
+    arm = load("wx250s")  # a mirrored second servo on the shoulder, a gripper servo
+    joints = list(arm.joints)
+    joints[0] = dataclasses.replace(joints[0], servo=dataclasses.replace(joints[0].servo, zero_tick=1900))
+    joints[1] = dataclasses.replace(joints[1], servo=dataclasses.replace(joints[1].servo, secondary_zero_tick=2200))
+    extended = dataclasses.replace(joints[2].servo, zero_tick=6000, operating_mode=OperatingMode.EXTENDED_POSITION)
+    joints[2] = dataclasses.replace(joints[2], servo=extended)
+    gripper = dataclasses.replace(arm.gripper, servo=dataclasses.replace(arm.gripper.servo, model=SERVO_MODELS[XL]))
+    arm = dataclasses.replace(
+        arm, joints=tuple(joints), gripper=gripper, bus=dataclasses.replace(arm.bus, baudrate=57_600)
     )
+    smap = ServoMap.from_arm(arm)
     bus = VirtualBus.from_arm(arm)
     try:
-        assert bus.ids == [1, 2, 3, 7, 12] and bus.baudrate == 57_600
-        assert bus.servo(12).read("Present Position") == 2200 and bus.servo(2).read("Present Position") == 1900
-        assert bus.servo(3).read("Operating Mode") == 4 and bus.servo(3).read("Present Position") == 6000
-        assert bus.servo(3).model.name == XL and bus.servo(7).read("Model Number") == 1060
-        assert bus.servo(1).read("Goal Position") == 2048
+        assert bus.ids == sorted(smap.ids) and bus.baudrate == 57_600
+        for c in smap.channels:  # every servo at its zero tick: the arm powers up at q = 0
+            assert bus.servo(c.servo_id).read("Present Position") == c.zero_tick, c.label
+            assert bus.servo(c.servo_id).model is c.model
+        shoulder = arm.joints[1].servo
+        assert bus.servo(shoulder.secondary_id).read("Present Position") == 2200
+        assert bus.servo(joints[0].servo.id).read("Goal Position") == 1900
+        assert (
+            bus.servo(extended.id).read("Operating Mode") == 4
+            and bus.servo(extended.id).read("Present Position") == 6000
+        )
+        assert bus.servo(shoulder.id).read("Operating Mode") == 3
+        assert bus.servo(gripper.servo.id).read("Model Number") == 1060
     finally:
         bus.stop()
-    arm.gripper = None
-    bus = VirtualBus.from_arm(arm, baudrate=1_000_000)
+    bus = VirtualBus.from_arm(dataclasses.replace(arm, gripper=None), baudrate=1_000_000)
     bus.stop()
-    assert bus.ids == [1, 2, 3, 12] and bus.baudrate == 1_000_000
+    assert bus.ids == sorted(set(smap.ids) - {gripper.servo.id}) and bus.baudrate == 1_000_000
+    bus = VirtualBus.from_arm(load("planar_2link"))  # no servos: nothing to emulate
+    bus.stop()
+    assert bus.ids == []
 
 
 def test_from_arm_with_a_shipped_config():

@@ -8,8 +8,8 @@ as X-series servos do (ROBOTIS e-Manual, "DYNAMIXEL Protocol 2.0" and the model 
   Read, Write, Reg Write, Action, Factory Reset, Reboot, Clear (multi-turn), Sync Read/Write, Bulk Read/Write,
   Fast Sync Read and Fast Bulk Read (one 0xFE status packet built from every servo's segment, as SDK 4.1.0's
   ``fastSyncRead``/``fastBulkRead`` expect). Control Table Backup (0x20) is answered with an instruction error.
-* a full control-table memory per servo (addresses/sizes from :func:`armctl.model.servos.control_table`, defaults,
-  access and ranges from :mod:`armctl.dynamixel.control_table_data`), Indirect Address/Data mapping included;
+* a full control-table memory per servo (:func:`armctl.dynamixel.control_table.control_table`: addresses and sizes
+  from the SDK's model files, defaults, access and ranges from the e-Manual), Indirect Address/Data mapping included;
 * errors: access error for read-only/undefined addresses or EEPROM writes with torque on, data length error for
   partial writes of an item, data range / data limit errors (Goal Position outside the position limits in
   Position Control Mode is a data limit error and is not applied), result fail when torque cannot be enabled;
@@ -42,11 +42,13 @@ Fault injection (thread-safe): :meth:`VirtualBus.drop_replies`, :meth:`~VirtualB
 :meth:`~VirtualBus.close_port`. Every valid instruction packet is logged in :attr:`VirtualBus.log`;
 :meth:`VirtualBus.writes_to` lists the writes that touched an address.
 
-Layout: :mod:`~armctl.dynamixel.virtual_bus.bus` (``VirtualBus``: pty, thread, timing, fault injection, log),
-:mod:`~armctl.dynamixel.virtual_bus.instructions` (decoding and answering each instruction), :mod:`~armctl.dynamixel.virtual_bus.servo`
-(``VirtualServo``: power-up, errors, watchdog, write side effects), :mod:`~armctl.dynamixel.virtual_bus.memory` (control-table
-memory map and write checks), :mod:`~armctl.dynamixel.virtual_bus.profile` (``PhysicsHook`` and the profile model),
-:mod:`~armctl.dynamixel.virtual_bus.log` (``LoggedPacket``, ``WriteRecord``).
+Layout, bottom up (each module imports only those before it): :mod:`~armctl.dynamixel.virtual_bus.memory`
+(control-table memory map and write checks), :mod:`~armctl.dynamixel.virtual_bus.profile` (``PhysicsHook`` and the
+profile model), :mod:`~armctl.dynamixel.virtual_bus.servo` (``VirtualServo``: power-up, errors, watchdog, write side
+effects), :mod:`~armctl.dynamixel.virtual_bus.registry` (which servos an instruction addresses),
+:mod:`~armctl.dynamixel.virtual_bus.instructions` (decoding and answering each instruction),
+:mod:`~armctl.dynamixel.virtual_bus.log` (``LoggedPacket``, ``WriteRecord``) and
+:mod:`~armctl.dynamixel.virtual_bus.bus` (``VirtualBus``: pty, thread, timing, fault injection, log).
 """
 
 from armctl.dynamixel.virtual_bus.bus import VirtualBus

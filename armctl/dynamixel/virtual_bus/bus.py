@@ -14,15 +14,23 @@ import time
 import tty
 from collections import deque
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from armctl.dynamixel import control_table_data as ctd
-from armctl.dynamixel import protocol2 as p2
-from armctl.dynamixel.protocol2 import BROADCAST_ID, ErrorCode, Instruction
-from armctl.dynamixel.virtual_bus.instructions import _HANDLERS, _instruction_error, _Reply, _status
-from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord, _write_spans
+from armctl.dynamixel.control_table import ControlMode
+from armctl.dynamixel.packet_stream import CorruptPacket, PacketStreamParser, RawPacket
+from armctl.dynamixel.protocol2 import Instruction
+from armctl.dynamixel.servo_map import ServoMap
+from armctl.dynamixel.virtual_bus.instructions import Reply, answer, answer_corrupt
+from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord, write_spans
 from armctl.dynamixel.virtual_bus.profile import PhysicsHook
-from armctl.dynamixel.virtual_bus.servo import VirtualServo, VirtualServoSpec
+from armctl.dynamixel.virtual_bus.registry import ServoRegistry
+from armctl.dynamixel.virtual_bus.servo import PortSilence, VirtualServo, VirtualServoSpec
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = ["VirtualBus"]
 
 
 class VirtualBus:
@@ -46,27 +54,26 @@ class VirtualBus:
     ):
         self.baudrate = baudrate
         self.emulate_byte_timing = emulate_byte_timing
-        self._physics = physics
         self._lock = threading.RLock()
-        self._servos: list[VirtualServo] = []
+        # While an instruction is processed: the time up to which the answering thread saw the port silent
+        # (see PortSilence); the servos read it.
+        self._silence = PortSilence()
+        self._registry = ServoRegistry()
         now = time.monotonic()
         baud_index = next((k for k, v in ctd.BAUD_RATES.items() if v == baudrate), None)
         for spec in servos:
-            if any(s.spec.id == spec.id for s in self._servos):
+            if any(s.spec.id == spec.id for s in self._registry):
                 raise ValueError(f"duplicate servo ID {spec.id}")
             overrides = dict(spec.overrides)
             overrides.setdefault("ID", spec.id)
             if baud_index is not None:
                 overrides.setdefault("Baud Rate", baud_index)
-            self._servos.append(
-                VirtualServo(
-                    self, VirtualServoSpec(spec.id, spec.model_name, spec.initial_position_tick, overrides), now
-                )
-            )
+            full = VirtualServoSpec(spec.id, spec.model_name, spec.initial_position_tick, overrides)
+            self._registry.add(VirtualServo(full, now, lock=self._lock, physics=physics, silence=self._silence))
         self._log: deque[LoggedPacket] = deque(maxlen=max_log)
         self._drop: dict[int | None, int] = {}
         self._corrupt: dict[int | None, int] = {}
-        self._parser = p2.PacketStreamParser()
+        self._parser = PacketStreamParser()
         self.corrupt_instructions = 0  # instruction frames with a bad CRC seen on the bus
         self._master_fd, self._slave_fd = os.openpty()
         tty.setraw(self._master_fd)
@@ -78,51 +85,34 @@ class VirtualBus:
         self._closed = False
         self.port_closed = False
         self.thread_error: BaseException | None = None  # first exception raised while serving, if any
-        # While an instruction is processed: the time up to which the answering thread saw the port silent.
-        # The instruction arrived after it, but exactly when is unknown if the thread was not scheduled for a
-        # while; a Bus Watchdog fires only on a silence that was seen (see VirtualServo.update).
-        self.silence_seen_until: float | None = None
 
-    # ----- construction from an arm description -------------------------------------------------------
-    # >>> from_arm: the attribute names used here (joints[i].servo.id/.model/.zero_tick/.direction/
-    # >>> .secondary_id/.secondary_zero_tick, gripper.servo) are a fixed contract with armctl.model.arm.
+    # ----- construction from an arm description
+
     @classmethod
-    def from_arm(cls, arm: Any, **kwargs: Any) -> VirtualBus:
-        """A bus holding every servo of ``arm`` (an :class:`armctl.model.arm.Arm` or anything shaped like it).
-
-        Reads ``arm.joints[i].servo`` (None = a joint without servo) with ``.id``, ``.model`` (a ``ServoModel``
-        or a model name), ``.zero_tick``, ``.direction``, ``.secondary_id`` (None, or the ID of a second servo on
-        the same joint) and ``.secondary_zero_tick``, and ``arm.gripper`` (None, or with ``.servo``, possibly
-        None). Each servo starts at its zero tick, i.e. the arm powers up at q = 0. ``.direction`` is applied by
-        the controller, not inside the servo, so it is not used. Optional extras, used when present: a servo's
-        ``.operating_mode`` (``value == "extended_position"`` presets Operating Mode 4) and
-        ``arm.bus.baudrate`` (the default ``baudrate``). Other keyword arguments go to the constructor.
-        """
-        specs: list[VirtualServoSpec] = []
-
-        def model_name(servo: Any) -> str:
-            model = servo.model
-            return model if isinstance(model, str) else model.name
-
-        servos = [joint.servo for joint in arm.joints]
-        gripper = getattr(arm, "gripper", None)
-        if gripper is not None:
-            servos.append(gripper.servo)
-        for servo in servos:
-            if servo is None:
-                continue
-            mode = getattr(getattr(servo, "operating_mode", None), "value", None)
-            overrides = {"Operating Mode": 4} if mode == "extended_position" else {}
-            specs.append(VirtualServoSpec(int(servo.id), model_name(servo), int(servo.zero_tick), overrides))
-            secondary = getattr(servo, "secondary_id", None)
-            if secondary is not None:
-                zero = getattr(servo, "secondary_zero_tick", None)
-                start = int(servo.zero_tick if zero is None else zero)
-                specs.append(VirtualServoSpec(int(secondary), model_name(servo), start, dict(overrides)))
-        bus_info = getattr(arm, "bus", None)
-        if "baudrate" not in kwargs and getattr(bus_info, "baudrate", None):
-            kwargs["baudrate"] = int(bus_info.baudrate)
+    def from_servo_map(cls, servo_map: ServoMap, **kwargs: Any) -> VirtualBus:
+        """A bus holding every servo of ``servo_map``, each at its zero tick (the arm powers up at q = 0); a
+        servo in Extended Position mode starts in Operating Mode 4. The direction of each servo is the
+        controller's business, not the servo's. Keyword arguments go to the constructor."""
+        specs = [
+            VirtualServoSpec(
+                c.servo_id,
+                c.model.name,
+                c.zero_tick,
+                {"Operating Mode": ControlMode.EXTENDED_POSITION} if c.extended else {},
+            )
+            for c in servo_map.channels
+        ]
         return cls(specs, **kwargs)
+
+    @classmethod
+    def from_arm(cls, arm: Arm, **kwargs: Any) -> VirtualBus:
+        """A bus holding every servo of ``arm``, from its servo map as configured (:meth:`from_servo_map`; a
+        calibration file does not apply: the emulated servos *are* the configured ones), at the config's baud rate
+        unless ``baudrate`` is given. An arm whose joints have no servos (a textbook chain) gives an empty bus."""
+        kwargs.setdefault("baudrate", arm.bus.baudrate)
+        if all(joint.servo is None for joint in arm.joints):
+            return cls([], **kwargs)
+        return cls.from_servo_map(ServoMap.from_arm(arm), **kwargs)
 
     # ----- lifecycle
 
@@ -177,20 +167,20 @@ class VirtualBus:
     def servo(self, servo_id: int) -> VirtualServo:
         """The servo whose ID register is ``servo_id`` (removed servos included)."""
         with self._lock:
-            for s in self._servos:
-                if s.id == servo_id:
-                    return s
-        raise KeyError(f"no virtual servo with ID {servo_id}")
+            found = self._registry.find(servo_id)
+        if found is None:
+            raise KeyError(f"no virtual servo with ID {servo_id}")
+        return found
 
     @property
     def servos(self) -> list[VirtualServo]:
         with self._lock:
-            return list(self._servos)
+            return list(self._registry)
 
     @property
     def ids(self) -> list[int]:
         with self._lock:
-            return sorted(s.id for s in self._servos)
+            return sorted(s.id for s in self._registry)
 
     def set_present_position_tick(self, servo_id: int, tick: int) -> None:
         """Move the shaft to ``tick`` (Present Position units), e.g. by hand with torque off."""
@@ -245,14 +235,15 @@ class VirtualBus:
         name resolved with the first servo's control table), optionally only for ``servo_id`` and after ``since``."""
         if isinstance(address, str):
             with self._lock:
-                address = self._servos[0]._item(address).address
+                address = next(iter(self._registry)).item(address).address
         out: list[WriteRecord] = []
         for pkt in self.log:
             if since is not None and pkt.time < since:
                 continue
-            for sid, start, data in _write_spans(pkt):
-                if start <= address < start + len(data) and (servo_id is None or sid == servo_id):
-                    out.append(WriteRecord(pkt.time, sid, pkt.instruction, start, data))
+            for span in write_spans(pkt):
+                covered = span.address <= address < span.address + len(span.data)
+                if covered and (servo_id is None or span.servo_id == servo_id):
+                    out.append(WriteRecord(pkt.time, span.servo_id, pkt.instruction, span.address, span.data))
         return out
 
     # ----- the answering thread
@@ -279,14 +270,14 @@ class VirtualBus:
                         continue
                     t_rx = time.monotonic()
                     for packet in self._parser.feed(chunk):
-                        self.silence_seen_until = looked
+                        self._silence.seen_until = looked
                         try:
                             replies = self._process(packet, t_rx)
                         except Exception as exc:  # an emulator bug: keep serving, report it
                             self.thread_error = self.thread_error or exc
                             replies = []
                         finally:
-                            self.silence_seen_until = None
+                            self._silence.seen_until = None
                         if replies:
                             self._send(replies, t_rx, len(packet.raw))
                         if self._stopping.is_set():
@@ -299,7 +290,7 @@ class VirtualBus:
 
     def _next_timeout(self) -> float:
         with self._lock:
-            deadlines = [d for s in self._servos if (d := s._watchdog_deadline()) is not None]
+            deadlines = [d for s in self._registry if (d := s.watchdog_deadline()) is not None]
         if not deadlines:
             return 0.25
         return max(0.0, min(0.25, min(deadlines) - time.monotonic() + 0.0005))
@@ -310,7 +301,7 @@ class VirtualBus:
         which came in before now and is to be taken first."""
         now = time.monotonic()
         with self._lock:
-            due = [s for s in self._servos if (d := s._watchdog_deadline()) is not None and d <= now]
+            due = [s for s in self._registry if (d := s.watchdog_deadline()) is not None and d <= now]
         if not due or self._input_pending():
             return
         with self._lock:
@@ -326,7 +317,7 @@ class VirtualBus:
     def _byte_time(self) -> float:
         return 10.0 / self.baudrate
 
-    def _send(self, replies: list[_Reply], t_rx: float, instruction_len: int) -> None:
+    def _send(self, replies: list[Reply], t_rx: float, instruction_len: int) -> None:
         due = t_rx + (instruction_len * self._byte_time() if self.emulate_byte_timing else 0.0)
         for reply in replies:
             due += reply.delay
@@ -345,48 +336,15 @@ class VirtualBus:
 
     # ----- instruction processing (returns the replies to send)
 
-    def _process(self, packet: p2.RawPacket | p2.CorruptPacket, now: float) -> list[_Reply]:
+    def _process(self, packet: RawPacket | CorruptPacket, now: float) -> list[Reply]:
         with self._lock:
-            if isinstance(packet, p2.CorruptPacket):
+            if isinstance(packet, CorruptPacket):
                 self.corrupt_instructions += 1
-                servo = self._attached(packet.id)
-                if servo is None or packet.id == BROADCAST_ID:
-                    return []
-                servo.update(now)
-                if not servo.may_answer("write"):
-                    return []
-                return self._finish([_status(servo, ErrorCode.CRC)])
+                return self._finish(answer_corrupt(self._registry, packet, now))
             if packet.instruction == Instruction.STATUS:
                 return []  # another device's answer
             self._log.append(LoggedPacket(now, packet.id, packet.instruction, packet.params))
-            handler = _HANDLERS.get(packet.instruction)
-            if handler is None:
-                return self._finish(_instruction_error(self, packet.id, now))
-            return self._finish(handler(self, packet, now))
-
-    def _attached(self, servo_id: int) -> VirtualServo | None:
-        for s in self._servos:
-            if s.attached and s.id == servo_id:
-                return s
-        return None
-
-    def _secondaries(self, servo_id: int) -> list[VirtualServo]:
-        if servo_id > p2.MAX_ID:
-            return []
-        return [
-            s for s in self._servos if s.attached and s.id != servo_id and s._raw("Secondary(Shadow) ID") == servo_id
-        ]
-
-    def _targets(self, packet_id: int) -> tuple[VirtualServo | None, list[VirtualServo]]:
-        """``(answering servo, silent servos)`` for an instruction sent to ``packet_id``."""
-        if packet_id == BROADCAST_ID:
-            return None, sorted((s for s in self._servos if s.attached), key=lambda s: s.id)
-        return self._attached(packet_id), self._secondaries(packet_id)
-
-    def _touch(self, servos: Iterable[VirtualServo], now: float) -> None:
-        for s in servos:
-            s.update(now)
-            s._last_rx = now
+            return self._finish(answer(self._registry, packet, now))
 
     # ----- reply faults
 
@@ -400,18 +358,18 @@ class VirtualBus:
             return True
         return False
 
-    def _finish(self, replies: list[_Reply]) -> list[_Reply]:
+    def _finish(self, replies: list[Reply]) -> list[Reply]:
         """Apply the drop/corrupt faults to the replies about to be sent."""
         out = []
         for reply in replies:
             ids = reply.servo_ids or ((reply.servo_id,) if reply.servo_id is not None else ())
             if self._take(self._drop, ids):
-                out.append(_Reply(reply.servo_id, b"", reply.delay))  # the time still passes
+                out.append(Reply(reply.servo_id, b"", reply.delay))  # the time still passes
                 continue
             if self._take(self._corrupt, ids) and len(reply.data) >= 2:
                 data = bytearray(reply.data)
                 data[-1] ^= 0xA5
                 data[-2] ^= 0x5A
-                reply = _Reply(reply.servo_id, bytes(data), reply.delay)
+                reply = Reply(reply.servo_id, bytes(data), reply.delay)
             out.append(reply)
         return out

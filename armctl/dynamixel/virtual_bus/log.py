@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from armctl.dynamixel import protocol2 as p2
 from armctl.dynamixel.protocol2 import Instruction
-from armctl.dynamixel.virtual_bus.instructions import _bulk_write_records, _sync_write_records
+
+__all__ = ["LoggedPacket", "WriteRecord", "write_spans"]
 
 
 @dataclass(frozen=True)
@@ -29,15 +31,15 @@ class WriteRecord:
     data: bytes
 
 
-def _write_spans(pkt: LoggedPacket) -> list[tuple[int, int, bytes]]:
-    """``[(servo_id, address, data), ...]`` written by one logged packet."""
+def write_spans(pkt: LoggedPacket) -> list[p2.WriteSpan]:
+    """The writes one logged packet carries (Write, Reg Write, Sync Write, Bulk Write; [] for other packets)."""
     params = pkt.params
     if pkt.instruction in (Instruction.WRITE, Instruction.REG_WRITE):
         if len(params) < 3:
             return []
-        return [(pkt.id, params[0] | params[1] << 8, params[2:])]
+        return [p2.WriteSpan(pkt.id, params[0] | params[1] << 8, params[2:], len(params) - 2)]
     if pkt.instruction == Instruction.SYNC_WRITE:
-        return _sync_write_records(params)
+        return p2.sync_write_spans(params)
     if pkt.instruction == Instruction.BULK_WRITE:
-        return [(sid, address, data) for sid, address, data, _ in _bulk_write_records(params)]
+        return p2.bulk_write_spans(params)
     return []

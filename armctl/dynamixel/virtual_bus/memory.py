@@ -1,10 +1,11 @@
 """Control-table memory of one emulated servo: the address map of a model, and the access rules of a write.
 
-:func:`_memory_map` lays out a model's items (addresses and sizes from :func:`armctl.model.servos.control_table`,
-defaults, access and ranges from :mod:`armctl.dynamixel.control_table_data`, Indirect Address/Data blocks included).
-:class:`_ControlTableMemory` is the part of :class:`~armctl.dynamixel.virtual_bus.servo.VirtualServo` that owns the bytes:
-typed access by item name, a protocol Read, and the checks a protocol Write must pass before anything is applied
-(the servo's side effects live in its ``_commit``).
+:func:`memory_map` lays out a model's items (:func:`armctl.dynamixel.control_table.control_table`: addresses and
+sizes from the SDK's model files, defaults, access and ranges from :mod:`armctl.dynamixel.control_table_data`,
+Indirect Address/Data blocks included). :class:`ControlTableMemory`, the base of
+:class:`~armctl.dynamixel.virtual_bus.servo.VirtualServo`, owns the bytes: typed access by item name, a protocol
+Read, and the checks a protocol Write must pass before anything is applied (the servo's side effects are its
+:meth:`~ControlTableMemory._commit`).
 """
 
 from __future__ import annotations
@@ -14,95 +15,50 @@ from dataclasses import dataclass
 from functools import cache
 
 from armctl.dynamixel import control_table_data as ctd
+from armctl.dynamixel.control_table import MULTI_TURN_MODES, ControlItem, control_table
 from armctl.dynamixel.protocol2 import ErrorCode
-from armctl.model.servos import ServoModel, control_table
+from armctl.model.servos import ServoModel
+
+__all__ = ["MemoryMap", "memory_map", "ControlTableMemory", "GOAL_ITEMS"]
 
 
 @dataclass(frozen=True)
-class _Item:
-    name: str
-    address: int
-    size: int
-    info: ctd.ItemInfo
-    indirect_data: int | None = None  # address of the Indirect Address item this data byte follows
+class MemoryMap:
+    """A model's control table laid out in memory: its items by name, the item owning each address (None: a
+    gap), and the size in bytes."""
 
-
-@dataclass(frozen=True)
-class _MemoryMap:
-    items: dict[str, _Item]
-    owner: tuple[_Item | None, ...]  # per address
+    items: Mapping[str, ControlItem]
+    owner: tuple[ControlItem | None, ...]  # per address
     size: int
 
 
 @cache
-def _memory_map(model_name: str) -> _MemoryMap:
-    table = control_table(model_name)
-    data = ctd.DATA[model_name]
-    items: dict[str, _Item] = {}
-    for name, entry in table.items():
-        if name.startswith("Indirect "):
-            continue  # built from INDIRECT_BLOCKS below (the SDK lists only anchors and aliases)
-        info = data.get(name)
-        if info is None:
-            area = "EEPROM" if entry.address < ctd.EEPROM_END else "RAM"
-            info = ctd.ItemInfo(area, "RW", 0)
-        items[name] = _Item(name, entry.address, entry.size, info)
-    for addr_anchor, data_anchor, count, addr_range in ctd.INDIRECT_BLOCKS.get(model_name, ()):
-        a0, d0 = table[addr_anchor].address, table[data_anchor].address
-        first = int(addr_anchor.rsplit(" ", 1)[-1]) if addr_anchor[-1].isdigit() else None
-        if first is None:  # an alias anchor: number the block after the preceding one
-            first = 1 + sum(1 for n in items if n.startswith("Indirect Address "))
-        for k in range(count):
-            n = first + k
-            items[f"Indirect Address {n}"] = _Item(
-                f"Indirect Address {n}", a0 + 2 * k, 2, ctd.ItemInfo("RAM", "RW", d0 + k, addr_range)
-            )
-            items[f"Indirect Data {n}"] = _Item(
-                f"Indirect Data {n}", d0 + k, 1, ctd.ItemInfo("RAM", "RW", 0, (0, 255)), indirect_data=a0 + 2 * k
-            )
+def memory_map(model_name: str) -> MemoryMap:
+    """The :class:`MemoryMap` of ``model_name``."""
+    items = control_table(model_name)
     size = max(it.address + it.size for it in items.values())
-    owner: list[_Item | None] = [None] * size
+    owner: list[ControlItem | None] = [None] * size
     for it in items.values():
         for a in range(it.address, it.address + it.size):
             owner[a] = it
-    return _MemoryMap(items, tuple(owner), size)
+    return MemoryMap(items, tuple(owner), size)
 
 
-def _to_unsigned(value: int, size: int) -> int:
-    return value & ((1 << (8 * size)) - 1)
+#: The goal items: read-only while a fired Bus Watchdog is not cleared; a write can turn torque on (Drive Mode).
+GOAL_ITEMS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
 
 
-def _to_signed(value: int, size: int) -> int:
-    bits = 8 * size
-    return value - (1 << bits) if value & (1 << (bits - 1)) else value
+class ControlTableMemory:
+    """Bytes of a ``model`` servo's control table (all zero until the servo loads its defaults) and the rules for
+    reading and writing them. A subclass adds the side effects of a write in :meth:`_commit`."""
 
+    def __init__(self, model: ServoModel) -> None:
+        self.model = model
+        self._map = memory_map(model.name)
+        self.mem = bytearray(self._map.size)
 
-def _to_bytes(value: int, size: int) -> bytes:
-    """``value`` as the ``size`` little-endian bytes of an item (negative values in two's complement)."""
-    return _to_unsigned(int(value), size).to_bytes(size, "little")
-
-
-def _from_bytes(it: _Item, data: bytes | bytearray) -> int:
-    """The value of item ``it`` held in ``data`` (its bytes), signed where the item is."""
-    value = int.from_bytes(data, "little")
-    return _to_signed(value, it.size) if it.info.signed else value
-
-
-_GOAL_ITEMS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
-_POSITION_MODES = (3, 4, 5)
-
-
-class _ControlTableMemory:
-    """Bytes of a servo's control table and the rules for reading and writing them (a mixin of ``VirtualServo``).
-
-    The host sets ``model``, ``_map`` and ``mem`` and provides ``hardware_error`` and ``_commit(item, value, now)``.
-    """
-
-    model: ServoModel
-    _map: _MemoryMap
-    mem: bytearray
-
-    def _item(self, name: str) -> _Item:
+    def item(self, name: str) -> ControlItem:
+        """The control-table item called ``name``; ``KeyError`` naming the model when it has none."""
         try:
             return self._map.items[name]
         except KeyError:
@@ -111,25 +67,45 @@ class _ControlTableMemory:
     def has(self, name: str) -> bool:
         return name in self._map.items
 
+    @property
+    def id(self) -> int:
+        """The ID register."""
+        return self._raw("ID")
+
+    @property
+    def hardware_error(self) -> int:
+        """The Hardware Error Status register (0: no error latched)."""
+        return self._raw("Hardware Error Status")
+
     def _raw(self, name: str) -> int:
         it = self._map.items[name]
-        return _from_bytes(it, self.mem[it.address : it.address + it.size])
+        return it.decode(self.mem[it.address : it.address + it.size])
+
+    @staticmethod
+    def _encode(it: ControlItem, value: int) -> bytes:
+        """``value`` as the bytes of ``it``, in two's complement and wrapped to its size (memory holds what it is
+        given; the range checks are :meth:`write_bytes`'s)."""
+        return (int(value) & ((1 << (8 * it.size)) - 1)).to_bytes(it.size, "little")
 
     def _store(self, name: str, value: int) -> None:
         it = self._map.items.get(name)
         if it is not None:
-            self.mem[it.address : it.address + it.size] = _to_bytes(value, it.size)
+            self.mem[it.address : it.address + it.size] = self._encode(it, value)
+
+    def _commit(self, it: ControlItem, value: int, now: float) -> None:
+        """Apply a checked write of ``value`` to ``it`` at time ``now`` (s): here, store it."""
+        self._store(it.name, value)
 
     def _load_defaults(self, *, eeprom: bool) -> None:
         """Every item of the EEPROM area (``eeprom``) or of the RAM area back to its factory default."""
         for it in self._map.items.values():
-            if (it.address < ctd.EEPROM_END) == eeprom:
+            if it.eeprom == eeprom:
                 self._store(it.name, it.info.default or 0)
 
-    def _indirect_target(self, it: _Item) -> int:
+    def _indirect_target(self, it: ControlItem) -> int:
         """The address Indirect Data item ``it`` maps to (its Indirect Address value)."""
-        assert it.indirect_data is not None
-        return int.from_bytes(self.mem[it.indirect_data : it.indirect_data + 2], "little")
+        assert it.indirect_address is not None
+        return int.from_bytes(self.mem[it.indirect_address : it.indirect_address + 2], "little")
 
     def read_bytes(self, address: int, length: int) -> tuple[int, bytes]:
         """``(error number, data)`` for a Read of ``length`` bytes at ``address`` (state must be up to date)."""
@@ -139,16 +115,17 @@ class _ControlTableMemory:
         owner = self._map.owner
         for i in range(length):
             it = owner[address + i]
-            if it is not None and it.indirect_data is not None:
+            if it is not None and it.indirect_address is not None:
                 target = self._indirect_target(it)
                 if 0 <= target < self._map.size:
                     data[i] = self.mem[target]
         return ErrorCode.NONE, bytes(data)
 
-    def _write(
+    def write_bytes(
         self, address: int, data: bytes, now: float, *, check: bool = True, apply: bool = True, secondary: bool = False
     ) -> tuple[int, str]:
-        """Validate (when ``check``) and apply (when ``apply``) a write; returns ``(error number, reason)``.
+        """Validate (when ``check``) and apply (when ``apply``) a protocol Write of ``data`` at ``address``;
+        ``secondary``: sent to this servo's Secondary ID. Returns ``(error number, reason)``.
 
         Nothing is applied when any check fails. Bytes written to Indirect Data go to the mapped address.
         """
@@ -163,7 +140,7 @@ class _ControlTableMemory:
             it = owner[a]
             if it is None:
                 return ErrorCode.ACCESS, f"address {a} is not defined"
-            if it.indirect_data is not None:
+            if it.indirect_address is not None:
                 target = self._indirect_target(it)
                 if not 0 <= target < size or owner[target] is None:
                     return ErrorCode.ACCESS, f"indirect target {target} is not defined"
@@ -181,8 +158,8 @@ class _ControlTableMemory:
         items = sorted((self._map.items[n] for n in new_bytes), key=lambda it: it.address)
         values: dict[str, int] = {}
         for it in items:
-            values[it.name] = _from_bytes(it, new_bytes[it.name])
-        if secondary and any(it.address < ctd.EEPROM_END for it in items):
+            values[it.name] = it.decode(new_bytes[it.name])
+        if secondary and any(it.eeprom for it in items):
             return ErrorCode.ACCESS, "EEPROM cannot be written through the Secondary ID"
         if check:
             torque_on = self._raw("Torque Enable") == 1
@@ -190,7 +167,7 @@ class _ControlTableMemory:
                 if it.info.access != "RW":
                     return ErrorCode.ACCESS, f"{it.name} is read-only"
             for it in items:
-                if it.address < ctd.EEPROM_END and torque_on:
+                if it.eeprom and torque_on:
                     return ErrorCode.ACCESS, f"{it.name} is in the EEPROM area and Torque Enable is 1"
             for it in items:
                 covered = sum(1 for a in range(it.address, it.address + it.size) if a in plain)
@@ -212,11 +189,11 @@ class _ControlTableMemory:
         name = bound.lstrip("-")
         return sign * (values[name] if name in values else self._raw(name))
 
-    def _check_value(self, it: _Item, value: int, values: Mapping[str, int]) -> tuple[int, str]:
+    def _check_value(self, it: ControlItem, value: int, values: Mapping[str, int]) -> tuple[int, str]:
         name, info = it.name, it.info
-        if name in _GOAL_ITEMS and self._raw("Bus Watchdog") == ctd.BUS_WATCHDOG_ERROR:
+        if name in GOAL_ITEMS and self._raw("Bus Watchdog") == ctd.BUS_WATCHDOG_ERROR:
             return ErrorCode.DATA_RANGE, f"{name} is read-only while the Bus Watchdog error is set"
-        if name == "Goal Position" and values.get("Operating Mode", self._raw("Operating Mode")) in (4, 5):
+        if name == "Goal Position" and values.get("Operating Mode", self._raw("Operating Mode")) in MULTI_TURN_MODES:
             low, high = ctd.EXTENDED_POSITION_RANGE
             if not low <= value <= high:
                 return ErrorCode.DATA_RANGE, f"{name} {value} outside {low} ~ {high}"

@@ -1,6 +1,6 @@
 """Motion of an emulated servo: the :class:`PhysicsHook` a simulator implements, and the default profile model.
 
-:class:`_ProfileMotion` is the part of :class:`~armctl.dynamixel.virtual_bus.servo.VirtualServo` that moves the shaft:
+:class:`ProfileMotion` is the part of :class:`~armctl.dynamixel.virtual_bus.servo.VirtualServo` that moves the shaft:
 the velocity-based and time-based profiles toward Goal Position (Profile Velocity / Profile Acceleration, 0 meaning
 the model's no-load speed / infinite acceleration), Velocity and PWM Control Mode, and the hand-off to a
 :class:`PhysicsHook` when one is installed on the bus.
@@ -9,14 +9,14 @@ the model's no-load speed / infinite acceleration), Velocity and PWM Control Mod
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 from armctl.dynamixel import control_table_data as ctd
-from armctl.dynamixel.virtual_bus.memory import _POSITION_MODES
+from armctl.dynamixel.control_table import POSITION_CONTROL_MODES, ControlMode
+from armctl.dynamixel.virtual_bus.memory import ControlTableMemory
 from armctl.model.servos import ServoModel
 
-if TYPE_CHECKING:
-    from armctl.dynamixel.virtual_bus.bus import VirtualBus
+__all__ = ["PhysicsHook", "ProfileMotion", "SERVO_SETTINGS"]
 
 _INF = math.inf
 
@@ -48,23 +48,21 @@ class PhysicsHook(Protocol):
     def set_torque(self, servo_id: int, on: bool) -> None: ...
 
 
-class _ProfileMotion:
-    """Kinematic state and profile model of a servo (a mixin of ``VirtualServo``).
+class ProfileMotion(ControlTableMemory):
+    """The control-table memory of a ``model`` servo with its motion: the shaft at ``position`` ticks, at rest, at
+    time ``now`` (s), moved by the profile model or, when ``physics`` is given, by that simulator."""
 
-    The host sets ``_bus`` and ``model`` and provides ``id``, ``_raw(name)`` and ``_store(name, value)``;
-    the state below is initialised by ``VirtualServo.__init__``.
-    """
-
-    _bus: VirtualBus
-    model: ServoModel
-    _pos: float
-    _vel: float
-    _t: float
-    _vmax: float
-    _amax: float
-    _ongoing: bool
-    _profile_bits: int
-    _phys_prev: tuple[float, float] | None
+    def __init__(self, model: ServoModel, position: float, now: float, physics: PhysicsHook | None) -> None:
+        super().__init__(model)
+        self._physics = physics
+        self._pos = float(position)  # Present Position, ticks (unrounded)
+        self._vel = 0.0  # ticks/s
+        self._t = now  # the time the state above holds for
+        self._vmax = self._no_load_tps()  # the profile's velocity (ticks/s) and acceleration (ticks/s²) limits
+        self._amax = _INF
+        self._ongoing = False  # a profile is under way
+        self._profile_bits = 0  # Moving Status profile type
+        self._phys_prev: tuple[float, float] | None = None  # (ticks, time) of the last physics read
 
     def _no_load_tps(self) -> float:
         return self.model.no_load_speed * self.model.ticks_per_rad
@@ -77,14 +75,14 @@ class _ProfileMotion:
         return ctd.ACCELERATION_UNIT_RPM2 / 3600.0 * self.model.ticks_per_rev
 
     def _position(self, now: float) -> float:
-        physics = self._bus._physics
+        physics = self._physics
         if physics is None:
             return self._pos
         return float(physics.read_ticks(self.id))
 
     def _fold_position(self) -> None:
         """Reset Present Position to an absolute value within one turn (homing offset still applied)."""
-        if self._bus._physics is not None:
+        if self._physics is not None:
             return
         offset = self._raw("Homing Offset")
         self._pos = math.fmod(self._pos - offset, self.model.ticks_per_rev)
@@ -93,7 +91,7 @@ class _ProfileMotion:
         self._pos += offset
 
     def _set_position(self, tick: float, now: float) -> None:
-        physics = self._bus._physics
+        physics = self._physics
         if physics is not None:
             setter = getattr(physics, "set_ticks", None)
             if setter is None:
@@ -103,13 +101,13 @@ class _ProfileMotion:
             return
         self._pos = float(tick)
         self._vel = 0.0
-        if self._raw("Torque Enable") and self._raw("Operating Mode") in _POSITION_MODES:
+        if self._raw("Torque Enable") and self._raw("Operating Mode") in POSITION_CONTROL_MODES:
             self._plan(now)
 
     def _plan(self, now: float) -> None:
         """Start a profile toward Goal Position from the present state (velocity override keeps ``_vel``)."""
         goal = self._raw("Goal Position")
-        physics = self._bus._physics
+        physics = self._physics
         if physics is not None:
             self._send_settings()
             physics.write_goal(self.id, goal)
@@ -145,7 +143,7 @@ class _ProfileMotion:
 
     def _send_settings(self) -> None:
         """Hand the controller's registers (:data:`SERVO_SETTINGS`) to a physics hook that wants them."""
-        setter = getattr(self._bus._physics, "servo_settings", None)
+        setter = getattr(self._physics, "servo_settings", None)
         if setter is not None:
             setter(self.id, {name: self._raw(name) for name in SERVO_SETTINGS if self.has(name)})
 
@@ -154,18 +152,18 @@ class _ProfileMotion:
         if dt <= 0:
             return
         self._t = t
-        if self._bus._physics is not None:
+        if self._physics is not None:
             return
         if not self._raw("Torque Enable"):
             self._vel = 0.0
             self._ongoing = False
             return
         mode = self._raw("Operating Mode")
-        if mode in _POSITION_MODES:
+        if mode in POSITION_CONTROL_MODES:
             self._integrate_position(dt)
-        elif mode == 1:
+        elif mode == ControlMode.VELOCITY:
             self._integrate_velocity(dt, self._raw("Goal Velocity") * self._vel_unit_tps())
-        elif mode == 16:
+        elif mode == ControlMode.PWM:
             self._integrate_velocity(dt, self._raw("Goal PWM") / 885.0 * self._no_load_tps(), instant=True)
         else:  # current control: no load model, the shaft does not move
             self._vel = 0.0

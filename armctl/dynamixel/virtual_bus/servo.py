@@ -7,28 +7,21 @@ The control-table bytes and the write checks are in :mod:`armctl.dynamixel.virtu
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel import protocol2 as p2
+from armctl.dynamixel.control_table import POSITION_CONTROL_MODES, ControlItem, ControlMode
 from armctl.dynamixel.protocol2 import ErrorCode
-from armctl.dynamixel.virtual_bus.memory import (
-    _GOAL_ITEMS,
-    _POSITION_MODES,
-    _ControlTableMemory,
-    _Item,
-    _memory_map,
-    _to_bytes,
-)
-from armctl.dynamixel.virtual_bus.profile import _INF, SERVO_SETTINGS, _ProfileMotion
+from armctl.dynamixel.virtual_bus.memory import GOAL_ITEMS
+from armctl.dynamixel.virtual_bus.profile import SERVO_SETTINGS, PhysicsHook, ProfileMotion
 from armctl.errors import ServoError
-from armctl.model.servos import ServoModel, servo_model
+from armctl.model.servos import servo_model
 
-if TYPE_CHECKING:
-    from armctl.dynamixel.virtual_bus.bus import VirtualBus
+__all__ = ["VirtualServoSpec", "VirtualServo", "PortSilence", "FIRMWARE_VERSION", "AMBIENT_TEMPERATURE_C"]
 
 FIRMWARE_VERSION = 48  # reported by Ping and Firmware Version; >= 45 so Fast Sync/Bulk Read are "supported"
 AMBIENT_TEMPERATURE_C = 30
@@ -48,7 +41,17 @@ class VirtualServoSpec:
     overrides: Mapping[str, int] = field(default_factory=dict)
 
 
-class VirtualServo(_ControlTableMemory, _ProfileMotion):
+@dataclass
+class PortSilence:
+    """What the bus saw of its port, shared with its servos: while an instruction is processed, the time up to
+    which the answering thread saw the port silent (None between instructions). The instruction arrived after it,
+    but exactly when is unknown if the thread was not scheduled for a while; a Bus Watchdog fires only on a
+    silence that was seen (see :meth:`VirtualServo.update`)."""
+
+    seen_until: float | None = None
+
+
+class VirtualServo(ProfileMotion):
     """State and control-table memory of one emulated servo. Get it with :meth:`VirtualBus.servo`.
 
     :meth:`read` / :meth:`write` give direct access by item name for tests (values signed where the item is).
@@ -57,28 +60,30 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
     Position with torque on starts a move). Writing Present Position moves the shaft (as by hand), Hardware
     Error Status latches those bits (as :meth:`VirtualBus.raise_hardware_error`), Present Temperature /
     Present Input Voltage set the emulated environment.
+
+    Built by the bus, which hands every servo its ``lock`` (held around direct access), its ``physics`` hook (or
+    None) and the :class:`PortSilence` it keeps.
     """
 
-    def __init__(self, bus: VirtualBus, spec: VirtualServoSpec, now: float):
-        self._bus = bus
+    def __init__(
+        self,
+        spec: VirtualServoSpec,
+        now: float,
+        *,
+        lock: threading.RLock,
+        physics: PhysicsHook | None = None,
+        silence: PortSilence | None = None,
+    ) -> None:
+        super().__init__(servo_model(spec.model_name), spec.initial_position_tick, now, physics)
         self.spec = spec
-        self.model: ServoModel = servo_model(spec.model_name)
-        self._map = _memory_map(self.model.name)
-        self.mem = bytearray(self._map.size)
+        self._lock = lock
+        self._silence = silence if silence is not None else PortSilence()
         self.attached = True  # False after VirtualBus.remove_servo
         self.temperature_c = AMBIENT_TEMPERATURE_C
         self.input_voltage_dv = round(self.model.voltage * 10)
-        self._pos = float(spec.initial_position_tick)
-        self._vel = 0.0
-        self._t = now
         self._boot_time = now
         self._last_rx: float | None = None
         self._registered: tuple[int, bytes] | None = None
-        self._vmax = self._no_load_tps()
-        self._amax = _INF
-        self._ongoing = False
-        self._profile_bits = 0
-        self._phys_prev: tuple[float, float] | None = None
         self._factory_eeprom()
         self._power_on(now)
         # The start position is taken as is (not folded into one turn), as if the shaft had been moved there.
@@ -88,24 +93,20 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
 
     # ----- direct access by item name
 
-    @property
-    def id(self) -> int:
-        return self._raw("ID")
-
     def read(self, name: str) -> int:
         """Current value of ``name`` (state brought up to date first; Indirect Data reads its target)."""
-        with self._bus._lock:
-            it = self._item(name)
+        with self._lock:
+            it = self.item(name)
             self.update(time.monotonic())
-            if it.indirect_data is not None:
+            if it.indirect_address is not None:
                 return self.read_bytes(it.address, 1)[1][0]
             return self._raw(name)
 
     def write(self, name: str, value: int, *, check: bool = False) -> None:
         """Set ``name``; see the class docstring for ``check`` and the special items."""
-        with self._bus._lock:
+        with self._lock:
             now = time.monotonic()
-            it = self._item(name)
+            it = self.item(name)
             self.update(now)
             if name == "Present Position":
                 self._set_position(float(value), now)
@@ -117,8 +118,8 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
             elif name == "Present Input Voltage":
                 self.input_voltage_dv = int(value)
             else:
-                data = _to_bytes(value, it.size)
-                code, why = self._write(it.address, data, now, check=check, apply=True)
+                data = self._encode(it, value)
+                code, why = self.write_bytes(it.address, data, now, check=check, apply=True)
                 if code:
                     raise ServoError(ErrorCode(code), why)
             self._refresh(now)
@@ -147,21 +148,20 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         self._t = now
         self._store("Goal Position", round(self._position(now)))
         self._phys_prev = None
-        physics = self._bus._physics
+        physics = self._physics
         if physics is not None and was_on:
             physics.set_torque(self.id, False)
         self._refresh(now)
 
     def _apply_overrides(self, overrides: Mapping[str, int], now: float) -> None:
         for name, value in overrides.items():
-            it = self._item(name)
+            it = self.item(name)
             if name == "Present Position":
                 self._set_position(float(value), now)
             elif name == "Hardware Error Status":
                 self.raise_hardware_error(int(value), now, respect_shutdown=False)
             else:
-                data = _to_bytes(value, it.size)
-                self._write(it.address, data, now, check=False, apply=True)
+                self.write_bytes(it.address, self._encode(it, value), now, check=False, apply=True)
         self._refresh(now)
 
     def reboot(self, now: float) -> None:
@@ -175,10 +175,6 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         self._power_on(now)
 
     # ----- hardware errors, torque off
-
-    @property
-    def hardware_error(self) -> int:
-        return self._raw("Hardware Error Status")
 
     def raise_hardware_error(self, bits: int, now: float, *, respect_shutdown: bool = True) -> int:
         """Latch ``bits`` (only those enabled in Shutdown unless told otherwise); torque goes off. Returns the
@@ -199,7 +195,7 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         self._store("Torque Enable", 0)
         self._vel = 0.0
         self._ongoing = False
-        physics = self._bus._physics
+        physics = self._physics
         if physics is not None:
             physics.set_torque(self.id, False)
 
@@ -212,15 +208,22 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         servo would have taken it at once)."""
         if now <= self._t:
             return
-        deadline = self._watchdog_deadline()
-        seen = self._bus.silence_seen_until
+        deadline = self.watchdog_deadline()
+        seen = self._silence.seen_until
         if deadline is not None and deadline <= (now if seen is None else min(now, seen)):
             self._advance(max(deadline, self._t))
             self._watchdog_fire(max(deadline, self._t))
         self._advance(now)
         self._refresh(now)
 
-    def _watchdog_deadline(self) -> float | None:
+    def heard(self, now: float) -> None:
+        """An instruction for this servo arrived at ``now``: bring the state up to date, and the Bus Watchdog's
+        count starts again."""
+        self.update(now)
+        self._last_rx = now
+
+    def watchdog_deadline(self) -> float | None:
+        """When the Bus Watchdog fires if no instruction comes (s, ``time.monotonic()``), or None when it is off."""
         wd = self._raw("Bus Watchdog")
         if wd <= 0 or not self._raw("Torque Enable") or self._last_rx is None:
             return None
@@ -232,23 +235,23 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         present = round(self._position(when))
         self._vel = 0.0
         self._ongoing = False
-        if mode in _POSITION_MODES:
+        if mode in POSITION_CONTROL_MODES:
             self._store("Goal Position", present)
-            physics = self._bus._physics
+            physics = self._physics
             if physics is not None:
                 physics.write_goal(self.id, present)
             else:
                 self._pos = float(present)
-        elif mode == 1:
+        elif mode == ControlMode.VELOCITY:
             self._store("Goal Velocity", 0)
-        elif mode == 16:
+        elif mode == ControlMode.PWM:
             self._store("Goal PWM", 0)
-        elif mode == 0:
+        elif mode == ControlMode.CURRENT:
             self._store("Goal Current", 0)
 
     def _refresh(self, now: float) -> None:
         """Write the state into the read-only items."""
-        physics = self._bus._physics
+        physics = self._physics
         if physics is not None:
             pos = float(physics.read_ticks(self.id))
             if self._phys_prev is not None and now > self._phys_prev[1]:
@@ -275,7 +278,7 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         moving = self._ongoing or abs(vel_units) > self._raw("Moving Threshold")
         self._store("Moving", 1 if moving else 0)
         status = 0
-        if torque and self._raw("Operating Mode") in _POSITION_MODES:
+        if torque and self._raw("Operating Mode") in POSITION_CONTROL_MODES:
             status = self._profile_bits
             if self._ongoing:
                 status |= ctd.MOVING_STATUS_PROFILE_ONGOING
@@ -285,10 +288,10 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
 
     # ----- side effects of a write, Reg Write / Action, Clear, status
 
-    def _commit(self, it: _Item, value: int, now: float) -> None:
+    def _commit(self, it: ControlItem, value: int, now: float) -> None:
         name = it.name
         old = self._raw(name)
-        physics = self._bus._physics
+        physics = self._physics
         if name == "Homing Offset" and physics is None:
             self._pos += value - old
         elif name == "Drive Mode" and physics is None and (old ^ value) & ctd.DRIVE_MODE_REVERSE:
@@ -300,17 +303,17 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
                 if self.hardware_error:  # unchecked writes still cannot beat the shutdown
                     self._store(name, 0)
                     return
-                if self._raw("Operating Mode") == 3:
+                if self._raw("Operating Mode") == ControlMode.POSITION:
                     self._fold_position()
                 self._vel = 0.0
                 self._last_rx = now
                 if physics is not None:
                     physics.set_torque(self.id, True)
-                if self._raw("Operating Mode") in _POSITION_MODES:
+                if self._raw("Operating Mode") in POSITION_CONTROL_MODES:
                     self._plan(now)
             elif value == 0 and old == 1:
                 self._torque_off(now)
-        elif name in _GOAL_ITEMS:
+        elif name in GOAL_ITEMS:
             if not self._raw("Torque Enable") and self._raw("Drive Mode") & ctd.DRIVE_MODE_TORQUE_ON_BY_GOAL:
                 if not self.hardware_error:
                     self._commit(self._map.items["Torque Enable"], 1, now)
@@ -318,10 +321,10 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
             if (
                 name == "Goal Position"
                 and self._raw("Torque Enable")
-                and self._raw("Operating Mode") in _POSITION_MODES
+                and self._raw("Operating Mode") in POSITION_CONTROL_MODES
             ):
                 self._plan(now)
-        elif name == "Operating Mode" and value == 3 and old != 3:
+        elif name == "Operating Mode" and value == ControlMode.POSITION and old != ControlMode.POSITION:
             self._fold_position()
         elif name == "Bus Watchdog":
             self._last_rx = now
@@ -338,14 +341,14 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
         address, data = self._registered
         self._registered = None
         self._store("Registered Instruction", 0)
-        self._write(address, data, now, check=True, apply=True)
+        self.write_bytes(address, data, now, check=True, apply=True)
         return True
 
     def clear_multi_turn(self, now: float) -> int:
         if self._ongoing or abs(self._vel) > 1e-9:
             return ErrorCode.RESULT_FAIL
         self._fold_position()
-        if self._raw("Torque Enable") and self._raw("Operating Mode") in _POSITION_MODES:
+        if self._raw("Torque Enable") and self._raw("Operating Mode") in POSITION_CONTROL_MODES:
             # The goal is not rewritten by Clear; keep the servo where it is rather than unwinding turns.
             self._store("Goal Position", round(self._pos))
             self._plan(now)
@@ -353,6 +356,16 @@ class VirtualServo(_ControlTableMemory, _ProfileMotion):
 
     def error_byte(self, code: int) -> int:
         return (code & 0x7F) | (p2.ALERT_BIT if self.hardware_error else 0)
+
+    @property
+    def secondary_id(self) -> int:
+        """The Secondary(Shadow) ID register (253 ~ 255: none)."""
+        return self._raw("Secondary(Shadow) ID")
+
+    @property
+    def return_delay(self) -> float:
+        """The Return Delay Time, s."""
+        return self._raw("Return Delay Time") * ctd.RETURN_DELAY_UNIT_US * 1e-6
 
     def may_answer(self, kind: str) -> bool:
         """Status Return Level: 0 ping only, 1 ping and reads, 2 everything."""
