@@ -46,7 +46,7 @@ def run_render(args: argparse.Namespace) -> int:
     if not (16 <= width <= 8192 and 16 <= height <= 8192):
         raise UsageError(f"--size must be 16..8192 pixels, got {width} {height}")
     from armctl.errors import BackendError
-    from armctl.twin.mjcf import render
+    from armctl.twin.render import render
 
     gripper = None if args.gripper is None else math.radians(args.gripper)
     try:

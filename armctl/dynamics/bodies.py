@@ -1,9 +1,10 @@
-"""The twin's geometry and mass model: one body per DH frame, link polylines, masses, load bounds, floor.
+"""The arm's nominal bodies and masses: one body per DH frame, link polylines, masses, load bounds, axis inertias.
 
-Pure numpy. Body i of the twin sits at ``M_{i-1} · Rz(θoffset_i)`` in its parent (``M`` from
-:func:`armctl.kinematics.chain.chain_constants`) and turns about its own z axis, so MuJoCo's ``qpos`` is ``q``. Links are
-drawn (and weighed) as capsules along each DH row's polyline — standard: ``Tz(d)`` then ``Tx(a)``; modified:
-``Tx(a)`` then the twisted ``Tz(d)`` — with a servo housing at every joint. Lengths m, masses kg, angles rad.
+Pure numpy. Body i sits at ``M_{i-1} · Rz(θoffset_i)`` in its parent (``M`` from
+:func:`armctl.kinematics.chain.chain_constants`) and turns about its own z axis, so the twin's ``qpos`` is ``q``. Links
+are weighed (and the twin draws them, :mod:`armctl.twin.geometry`) as tubes along each DH row's polyline — standard:
+``Tz(d)`` then ``Tx(a)``; modified: ``Tx(a)`` then the twisted ``Tz(d)`` — with a servo at every joint (its e-Manual
+mass, :attr:`armctl.model.servos.ServoModel.mass`). Lengths m, masses kg, angles rad.
 """
 
 from __future__ import annotations
@@ -15,16 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.dynamics.drives import (
-    GRAVITY,
-    SERVO_MASSES,
-    Drive,
-    derive_drives,
-    derive_gripper_drive,
-    link_radius,
-    servo_mass,
-)
 from armctl.kinematics.chain import dh_transform
+from armctl.model.servos import DEFAULT_SERVO
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm, Joint
@@ -32,24 +25,19 @@ if TYPE_CHECKING:
 __all__ = [
     "Body",
     "bodies",
-    "drives",
-    "gripper_drive",
+    "body_poses",
+    "servo_mass",
+    "gripper_mass",
     "load_bounds",
     "axis_inertia",
-    "floor_height",
-    "finger_opening",
     "LINK_DENSITY",
     "FINGER_MASS",
-    "FINGER_CLOSED",
-    "FINGER_OPEN",
-    "HOUSING_RADIUS",
-    "HOUSING_HALF_LENGTH",
+    "GRAVITY",
 ]
 
 LINK_DENSITY = 0.35  # kg per m of link tube (aluminium-profile class; the OM-X links come out at ~0.13 kg)
 FINGER_MASS = 0.01  # kg each
-FINGER_CLOSED, FINGER_OPEN = 0.004, 0.03  # m, finger distance from the tool point's xz plane (schematic)
-HOUSING_RADIUS, HOUSING_HALF_LENGTH = 1.4, 1.2  # servo housing cylinder, in link radii
+GRAVITY = 9.81  # m/s²
 
 
 @dataclass(frozen=True)
@@ -110,15 +98,28 @@ def _rz(angle: float) -> NDArray[np.float64]:
     return T
 
 
-def drives(arm: Arm) -> tuple[Drive, ...]:
-    """How each joint is driven (see :mod:`armctl.dynamics.drives`), from this geometry's load bounds."""
-    tau, inertia = load_bounds(arm)
-    return derive_drives(arm, list(tau), list(inertia), list(axis_inertia(arm, arm.home)))
+def body_poses(arm: Arm, q: ArrayLike) -> list[NDArray[np.float64]]:
+    """Pose (4x4, m) of each of the n bodies at joints ``q`` (n,) rad, in the frame :func:`bodies` starts from."""
+    _, chain = bodies(arm)
+    poses, T = [], np.eye(4)
+    for body, qi in zip(chain, np.asarray(q, dtype=float)):
+        T = T @ body.offset @ _rz(qi)
+        poses.append(T)
+    return poses
 
 
-def gripper_drive(arm: Arm) -> Drive:
-    """The gripper servo's drive (arms with a gripper)."""
-    return derive_gripper_drive(arm)
+def servo_mass(arm: Arm, i: int) -> float:
+    """Mass (kg) of the servo(s) at joint i (:data:`~armctl.model.servos.DEFAULT_SERVO` where the config has none)."""
+    servo = arm.joints[i].servo
+    return DEFAULT_SERVO.mass if servo is None else len(servo.ids) * servo.model.mass
+
+
+def gripper_mass(arm: Arm) -> float:
+    """Mass (kg) of the gripper, lumped at the tool point: its servo and two fingers (0 without a gripper)."""
+    g = arm.gripper
+    if g is None:
+        return 0.0
+    return (DEFAULT_SERVO if g.servo is None else g.servo.model).mass + 2 * FINGER_MASS
 
 
 def _masses(arm: Arm) -> list[list[tuple[float, NDArray[np.float64]]]]:
@@ -132,8 +133,7 @@ def _masses(arm: Arm) -> list[list[tuple[float, NDArray[np.float64]]]]:
             items.append((LINK_DENSITY * float(np.linalg.norm(b - a)), far))
         out.append(items)
     if arm.gripper is not None:
-        m = SERVO_MASSES.get(_gripper_servo(arm), 0.082)
-        out[-1].append((m + 2 * FINGER_MASS, arm.chain_constants[arm.n][:3, 3]))
+        out[-1].append((gripper_mass(arm), arm.chain_constants[arm.n][:3, 3]))
     return out
 
 
@@ -165,10 +165,7 @@ def axis_inertia(arm: Arm, q: ArrayLike) -> NDArray[np.float64]:
     ``q`` (rad): the diagonal of the joint-space mass matrix without armature. Links count as thin rods, servo
     housings and the gripper as point masses."""
     _, chain = bodies(arm)
-    poses, T = [], np.eye(4)
-    for body, qi in zip(chain, np.asarray(q, dtype=float)):
-        T = T @ body.offset @ _rz(qi)
-        poses.append(T)
+    poses = body_poses(arm, q)
     items: list[tuple[float, NDArray[np.float64], NDArray[np.float64]]] = []  # per body j: mass, ends (world)
     owners: list[int] = []
     for j, (body, Tj) in enumerate(zip(chain, poses)):
@@ -180,7 +177,7 @@ def axis_inertia(arm: Arm, q: ArrayLike) -> NDArray[np.float64]:
             owners.append(j)
     if arm.gripper is not None:
         tip = (poses[-1] @ arm.chain_constants[arm.n])[:3, 3]
-        items.append((SERVO_MASSES.get(_gripper_servo(arm), 0.082) + 2 * FINGER_MASS, tip, tip))
+        items.append((gripper_mass(arm), tip, tip))
         owners.append(arm.n - 1)
     out = np.zeros(arm.n)
     for i, Ti in enumerate(poses):
@@ -191,37 +188,3 @@ def axis_inertia(arm: Arm, q: ArrayLike) -> NDArray[np.float64]:
             pa, pb = a - o - np.dot(a - o, z) * z, b - o - np.dot(b - o, z) * z
             out[i] += m * (pa @ pa + pa @ (pb - pa) + (pb - pa) @ (pb - pa) / 3.0)
     return out
-
-
-def _gripper_servo(arm: Arm) -> str:
-    servo = arm.gripper.servo if arm.gripper is not None else None
-    return servo.model.name if servo is not None else "XM430-W350"
-
-
-def floor_height(arm: Arm) -> float:
-    """Floor z (m): 0, or lower when the arm at ``home`` reaches below z = 0 (the planar arms lie in z = 0); a
-    pedestal then carries the base. Counts the link capsules and the servo housings on the hinge axes."""
-    _, chain = bodies(arm)
-    r = link_radius(arm)
-    lowest = math.inf
-    T = np.eye(4)
-    for body, q in zip(chain, arm.home):
-        T = T @ body.offset @ _rz(q)
-        z = (T[:3, :3] @ body.path.T).T[:, 2] + T[2, 3]
-        axis_z = abs(T[2, 2])
-        housing = T[2, 3] - HOUSING_HALF_LENGTH * r * axis_z - HOUSING_RADIUS * r * math.sqrt(max(0.0, 1 - axis_z**2))
-        lowest = min(lowest, float(z.min()) - r, housing)
-    return 0.0 if lowest >= -1e-9 else _round_down(lowest)
-
-
-def _round_down(z: float) -> float:
-    return math.floor(z * 20.0 - 1.0) / 20.0  # 5 cm steps, at least one step of clearance
-
-
-def finger_opening(arm: Arm, servo_angle: float) -> float:
-    """Finger distance (m) from the tool's xz plane at a gripper servo angle (rad): linear closed → open."""
-    g = arm.gripper
-    if g is None:
-        raise ValueError(f"{arm.name} has no gripper")
-    s = (servo_angle - g.closed) / (g.open - g.closed)
-    return FINGER_CLOSED + s * (FINGER_OPEN - FINGER_CLOSED)

@@ -18,9 +18,10 @@ each joint as (SI units, joint side):
   D Gain) topping the damping up to ``DAMPING_RATIO`` at the joint's worst-case inertia.
 
 Joints with two servos (a shadow servo) get twice the torque, stiffness, damping and armature. Arms without
-servos (the textbook chains) get the :data:`DEFAULT_SERVO` behind a gearbox of ratio G ≥ 1, chosen so the joint
-holds twice its worst-case gravity torque and reaches a small-signal bandwidth of :data:`BANDWIDTH` rad/s with
-its worst-case inertia: torque × G, speed ÷ G, stiffness, damping and armature × G².
+servos (the textbook chains) get the :data:`~armctl.model.servos.DEFAULT_SERVO` behind a gearbox of ratio G ≥ 1,
+chosen so the joint holds twice its worst-case gravity torque and reaches a small-signal bandwidth of
+:data:`BANDWIDTH` rad/s with its worst-case inertia: torque × G, speed ÷ G, stiffness, damping and armature × G².
+The load bounds and inertias come from the arm's bodies (:mod:`armctl.dynamics.bodies`).
 """
 
 from __future__ import annotations
@@ -29,32 +30,21 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from armctl.model.servos import SERVO_MODELS, ServoModel
+from armctl.dynamics.bodies import axis_inertia, load_bounds
+from armctl.model.servos import DEFAULT_SERVO, ServoModel
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Drive", "derive_drives", "derive_gripper_drive", "servo_mass", "link_radius", "DEFAULT_SERVO"]
+__all__ = ["Drive", "drives", "gripper_drive"]
 
-DEFAULT_SERVO = "XM430-W350"
 P_GAIN_DEFAULT, PWM_LIMIT = 800, 885  # Dynamixel X firmware defaults (Position P Gain, PWM Limit)
 ARMATURE_REF, FRICTION_REF = 0.045, 0.1  # XM430-W350: kg·m², N·m·s/rad (see module docstring)
 DAMPING_RATIO = 0.8  # target small-signal damping ratio at the worst-case inertia
 INTEGRAL_TIME = 0.25  # s: ki = kp / INTEGRAL_TIME
 BANDWIDTH = 12.0  # rad/s: small-signal natural frequency a gearbox should reach (servo-less arms)
 SPEED_MARGIN = 1.0  # ... while its no-load speed stays at least this many times the joint's max_velocity
-GRAVITY = 9.81  # m/s²
 HOLD_MARGIN, IMAX_FLOOR = 1.25, 0.05  # integral authority: 1.25 × gravity bound + 5 % of the force range
-# e-Manual masses (kg) of the models in armctl.model.servos.
-SERVO_MASSES = {
-    "XM430-W350": 0.082,
-    "XM430-W210": 0.082,
-    "XH430-W350": 0.082,
-    "XL430-W250": 0.057,
-    "XM540-W270": 0.165,
-    "XM540-W150": 0.165,
-    "XL330-M288": 0.018,
-}
 
 
 @dataclass(frozen=True)
@@ -84,24 +74,11 @@ class Drive:
         return self.force / self.damping
 
 
-def link_radius(arm: Arm) -> float:
-    """Capsule radius (m) of the twin's links: a tenth of the median link segment, within [1, 4] cm."""
-    lengths = [abs(v) for j in arm.joints for v in (j.a, j.d) if abs(v) > 1e-9]
-    median = sorted(lengths)[len(lengths) // 2] if lengths else 0.1
-    return min(max(0.1 * median, 0.01), 0.04)
-
-
 def _servo(arm: Arm, i: int) -> tuple[ServoModel, int]:
     servo = arm.joints[i].servo
     if servo is None:
-        return SERVO_MODELS[DEFAULT_SERVO], 1
+        return DEFAULT_SERVO, 1
     return servo.model, len(servo.ids)
-
-
-def servo_mass(arm: Arm, i: int) -> float:
-    """Mass (kg) of the servo(s) at joint i."""
-    model, count = _servo(arm, i)
-    return count * SERVO_MASSES.get(model.name, 0.082)
 
 
 def _e_sat(model: ServoModel) -> float:
@@ -110,7 +87,7 @@ def _e_sat(model: ServoModel) -> float:
 
 def _drive(model: ServoModel, count: int, gear: int, inertia: float, gravity_torque: float) -> Drive:
     """``inertia``: the load about the axis (kg·m², at home) that sets ``kv``."""
-    b_ref = SERVO_MODELS[DEFAULT_SERVO].stall_torque / SERVO_MODELS[DEFAULT_SERVO].no_load_speed
+    b_ref = DEFAULT_SERVO.stall_torque / DEFAULT_SERVO.no_load_speed
     emf = model.stall_torque / model.no_load_speed
     scale = count * gear * gear
     kp = scale * model.stall_torque / _e_sat(model)
@@ -134,14 +111,14 @@ def _drive(model: ServoModel, count: int, gear: int, inertia: float, gravity_tor
         damping,
         armature,
         friction,
-        count * SERVO_MASSES.get(model.name, 0.082),
+        count * model.mass,
     )
 
 
 def _gear(model: ServoModel, gravity_torque: float, inertia: float, max_velocity: float) -> int:
     """Gearbox for a servo-less joint: the smallest that reaches BANDWIDTH at ``inertia``, but no larger than
     still lets the joint run at ``max_velocity`` (rad/s) — and in any case large enough to hold 2× gravity."""
-    b_ref = SERVO_MODELS[DEFAULT_SERVO].stall_torque / SERVO_MODELS[DEFAULT_SERVO].no_load_speed
+    b_ref = DEFAULT_SERVO.stall_torque / DEFAULT_SERVO.no_load_speed
     kp1 = model.stall_torque / _e_sat(model)
     armature1 = ARMATURE_REF * (model.stall_torque / model.no_load_speed) / b_ref
     g_hold = 2.0 * gravity_torque / model.stall_torque
@@ -151,26 +128,23 @@ def _gear(model: ServoModel, gravity_torque: float, inertia: float, max_velocity
     return max(1, math.ceil(g_hold - 1e-9), min(math.ceil(g_band - 1e-9), g_speed))
 
 
-def derive_drives(
-    arm: Arm, gravity_torque: list[float], inertia: list[float], home_inertia: list[float]
-) -> tuple[Drive, ...]:
-    """Every joint's :class:`Drive`, from per-joint bounds over all configurations on the gravity torque (N·m)
-    and on the load inertia about the joint axis (kg·m², without armature; sizes a gearbox), and the load inertia
-    at the home pose (kg·m²; sets the velocity feedback)."""
+def drives(arm: Arm) -> tuple[Drive, ...]:
+    """Every joint's :class:`Drive`, from the bodies' bounds over all configurations on each joint's gravity
+    torque (N·m) and load inertia about its axis (kg·m², without armature; they size a gearbox), and the load
+    inertia at the home pose (kg·m²; it sets the velocity feedback)."""
+    gravity_torque, inertia = load_bounds(arm)
+    home_inertia = axis_inertia(arm, arm.home)
     out = []
     for i in range(arm.n):
         model, count = _servo(arm, i)
-        gear = (
-            1
-            if arm.joints[i].servo is not None
-            else _gear(model, gravity_torque[i], inertia[i], arm.joints[i].max_velocity)
-        )
+        joint = arm.joints[i]
+        gear = 1 if joint.servo is not None else _gear(model, gravity_torque[i], inertia[i], joint.max_velocity)
         out.append(_drive(model, count, gear, home_inertia[i], gravity_torque[i]))
     return tuple(out)
 
 
-def derive_gripper_drive(arm: Arm, inertia: float = 1e-4) -> Drive:
-    """The gripper servo's :class:`Drive` (its load: the horn and two fingers)."""
+def gripper_drive(arm: Arm, inertia: float = 1e-4) -> Drive:
+    """The gripper servo's :class:`Drive` (its load, ``inertia`` kg·m²: the horn and two fingers)."""
     g = arm.gripper
-    model = g.servo.model if g is not None and g.servo is not None else SERVO_MODELS[DEFAULT_SERVO]
+    model = g.servo.model if g is not None and g.servo is not None else DEFAULT_SERVO
     return _drive(model, 1, 1, inertia, 0.0)

@@ -38,7 +38,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.dynamics.bodies import axis_inertia, drives
+from armctl.dynamics.bodies import axis_inertia
+from armctl.dynamics.drives import drives
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.calibration import Calibration, load_calibration
 from armctl.dynamixel.control_table import Item, Registers

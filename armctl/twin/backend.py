@@ -25,18 +25,18 @@ from __future__ import annotations
 
 import time
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.dynamics.bodies import finger_opening
 from armctl.errors import BackendError
 from armctl.motion.backend import Backend
 from armctl.motion.gate import GatedCommand
 from armctl.twin.feedforward import GoalRate, motion_torque
-from armctl.twin.mjcf import load_model
+from armctl.twin.geometry import finger_opening
+from armctl.twin.mjcf import FF, POS, VEL, load_model
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -44,8 +44,6 @@ if TYPE_CHECKING:
 __all__ = ["MujocoBackend", "ServoLoop"]
 
 HAND_STIFFNESS_FACTOR = 10.0  # a firm hand: spring stiffness = this × the joint servo's kp (N·m/rad)
-# pid actuator inputs, in ctrl order (the twin writes input="pos vel ff")
-POS, VEL, FF = 0, 1, 2
 
 
 class ServoLoop(Enum):
@@ -53,6 +51,15 @@ class ServoLoop(Enum):
 
     TUNED = "tuned"
     STOCK = "stock"
+
+
+class _GoalRamp(NamedTuple):
+    """The joints' position goals (n,) rad moving from ``start`` to ``goal`` over ``period`` s from time ``t0``."""
+
+    start: NDArray[np.float64]
+    goal: NDArray[np.float64]
+    t0: float
+    period: float
 
 
 class MujocoBackend(Backend):
@@ -78,6 +85,7 @@ class MujocoBackend(Backend):
         self._model: mujoco.MjModel | None = None
         self._data: mujoco.MjData | None = None
         self._torque = False
+        self._ramp: _GoalRamp | None = None  # the first-order hold of the last command (TUNED)
 
     # ---------------------------------------------------------------------------------------- connection
 
@@ -174,7 +182,7 @@ class MujocoBackend(Backend):
         data.ctrl[self._cadr + VEL] = velocity
         data.ctrl[self._cadr + FF] = motion_torque(model, data, self._dadr, velocity, acceleration, damping, self._mass)
         if period > 0:  # first-order hold: the goal ramps from where it is to q over one period (see wait)
-            self._ramp = (data.ctrl[self._cadr + POS].copy(), q, data.time, period)
+            self._ramp = _GoalRamp(data.ctrl[self._cadr + POS].copy(), q, float(data.time), period)
         else:
             data.ctrl[self._cadr + POS] = q
             self._ramp = None

@@ -35,26 +35,62 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.dynamics.bodies import finger_opening
 from armctl.dynamixel.servo_map import Channel, Role, ServoMap
 from armctl.twin.feedforward import GoalRate, motion_torque
-from armctl.twin.mjcf import TIMESTEP, load_model
+from armctl.twin.geometry import finger_opening
+from armctl.twin.mjcf import FF, POS, TIMESTEP, VEL, load_model
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
 __all__ = ["TwinPhysics"]
 
-POS, VEL, FF = 0, 1, 2  # pid actuator inputs, in ctrl order (the twin writes input="pos vel ff")
 MAX_GOAL_PERIOD = 0.1  # s: a goal later than this after the previous one is a step, not a stream
 STREAM_TIMEOUT = 0.05  # s
 SAME_GOAL = 0.001  # s: goals of one joint's servos closer than this count as one
 CLOCK_SAMPLES = 20  # goal periods averaged for a stream's clock (arrival times jitter with the bus)
+
+
+class _Address(NamedTuple):
+    """Where one joint (or the gripper) lives in the MuJoCo model."""
+
+    actuator: int  # actuator id
+    qpos: int  # qpos address of the joint
+    dof: int  # dof address of the joint
+
+
+@dataclass(frozen=True)
+class _Ramp:
+    """A feed-forward joint's position goal (rad): from ``start`` to ``goal`` over ``period`` s from simulated time
+    ``t0`` (``period`` 0: held at ``goal``), with the desired ``velocity`` (rad/s) and ``acceleration`` (rad/s²)."""
+
+    start: float
+    goal: float
+    t0: float
+    period: float
+    velocity: float
+    acceleration: float
+
+    @classmethod
+    def hold(cls, goal: float, t0: float) -> _Ramp:
+        """Held at ``goal`` from ``t0``: no stream, no feed-forward of motion."""
+        return cls(goal, goal, t0, 0.0, 0.0, 0.0)
+
+
+class _StreamClock(NamedTuple):
+    """A joint's goal stream: the last goal's arrival (s, simulated), the stream time it stood for, the mean period
+    between goals (s) and how many periods went into it."""
+
+    arrival: float
+    stream: float
+    period: float
+    periods: int
 
 
 class TwinPhysics:
@@ -86,13 +122,13 @@ class TwinPhysics:
         # every actuator in its own group, so that each can be disabled on its own (opt.disableactuator)
         model.actuator_group[:] = np.arange(model.nactuator)
         self._damping = model.actuator_damping.copy()
-        self._adr: dict[int, tuple[int, int, int]] = {}  # joint index -> (actuator, qpos adr, dof adr)
+        self._adr: dict[int, _Address] = {}  # joint index (n: the gripper) -> where it is in the model
         self._ctrl: dict[int, int] = {}  # actuator -> its position input in data.ctrl
         names = [j.name for j in arm.joints] + ([arm.gripper.name] if arm.gripper is not None else [])
         for index, name in enumerate(names):
             joint = model.joint(name)
             actuator = model.actuator(name).id
-            self._adr[index] = (actuator, int(joint.qposadr[0]), int(joint.dofadr[0]))
+            self._adr[index] = _Address(actuator, int(joint.qposadr[0]), int(joint.dofadr[0]))
             self._ctrl[actuator] = int(model.actuator_ctrladr[actuator])
         self._fingers = []
         if arm.gripper is not None:
@@ -100,7 +136,7 @@ class TwinPhysics:
         if q0 is not None:
             q0 = np.asarray(q0, dtype=float)
             for i in range(arm.n):
-                data.qpos[self._adr[i][1]] = q0[i]
+                data.qpos[self._adr[i].qpos] = q0[i]
         if gripper is not None and arm.gripper is not None:
             self._place_gripper(float(gripper))
         data.qvel[:] = 0.0
@@ -118,13 +154,11 @@ class TwinPhysics:
         self._goal = {c.servo_id: self._joint_q(c) for c in self.servo_map.channels}
         self._ffon = {c.servo_id: False for c in self.servo_map.channels}  # non-zero Feedforward gains
         self._inputs = {a: int(model.actuator_ctrlnum[a]) for a in range(model.nactuator)}
-        # joints driven with feed-forward: index -> [ramp start, goal, t0, period, velocity, acceleration]
-        self._drive: dict[int, list[float]] = {}
+        self._drive: dict[int, _Ramp] = {}  # the joints driven with feed-forward, by index
         self._rate = {i: GoalRate(SAME_GOAL) for i in range(arm.n)}
-        # index -> (last arrival, its stream time, mean period, periods seen)
-        self._clock: dict[int, tuple[float, float, float, int]] = {}
+        self._clock: dict[int, _StreamClock] = {}
         self._fdamp = {
-            i: float(self._damping[self._adr[i][0]] + model.dof_damping[self._adr[i][2]]) for i in range(arm.n)
+            i: float(self._damping[self._adr[i].actuator] + model.dof_damping[self._adr[i].dof]) for i in range(arm.n)
         }
         self._mass = np.zeros((model.nv, model.nv))
         self._lock = threading.Lock()
@@ -145,7 +179,7 @@ class TwinPhysics:
         with self._lock:
             self._advance(self._catch_up_steps)
             q = self._joint_q(c)
-        return c.zero_tick + c.sign * q * c.model.ticks_per_rad
+        return c.to_tick_unrounded(q)
 
     def write_goal(self, servo_id: int, tick: int) -> None:
         """A servo's Goal Position took effect: aim its joint's actuator there."""
@@ -187,9 +221,9 @@ class TwinPhysics:
             if c.role is Role.GRIPPER:
                 self._place_gripper(q)
             else:
-                _, qadr, dadr = self._adr[c.index]
-                self.data.qpos[qadr] = q
-                self.data.qvel[dadr] = 0.0
+                adr = self._adr[c.index]
+                self.data.qpos[adr.qpos] = q
+                self.data.qvel[adr.dof] = 0.0
             self._mj.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------------------------------------ lifecycle
@@ -220,7 +254,7 @@ class TwinPhysics:
     def positions(self) -> NDArray[np.float64]:
         """The simulated joints (n,) rad."""
         with self._lock:
-            return np.array([self.data.qpos[self._adr[i][1]] for i in range(self.arm.n)])
+            return np.array([self.data.qpos[self._adr[i].qpos] for i in range(self.arm.n)])
 
     # ------------------------------------------------------------------------------------------ internals
 
@@ -258,7 +292,7 @@ class TwinPhysics:
             self.error = f"the twin of {self.arm.name} became unstable at t = {data.time:.3f} s"
 
     def _joint_q(self, c: Channel) -> float:
-        return float(self.data.qpos[self._adr[c.index][1]])
+        return float(self.data.qpos[self._adr[c.index].qpos])
 
     def _update_actuator(self, index: int, new_goal: bool = False) -> None:
         """Actuator of joint ``index``: on while any of its servos is; aimed at the mean goal of those that are.
@@ -271,7 +305,7 @@ class TwinPhysics:
         was_on = not model.opt.disableactuator & bit
         ctrl = self._ctrl[actuator]
         driven = (
-            index < self.arm.n and self._inputs[actuator] >= 3 and any(self._ffon[i] for i in servos if self._on[i])
+            index < self.arm.n and self._inputs[actuator] > FF and any(self._ffon[i] for i in servos if self._on[i])
         )
         if active:
             goal = math.fsum(active) / len(active)
@@ -280,78 +314,77 @@ class TwinPhysics:
                 model.actuator_damping[actuator] = self._damping[actuator]
             if driven != (index in self._drive) or not was_on:
                 self._drive.pop(index, None)
-                data.ctrl[ctrl + 1 : ctrl + self._inputs[actuator]] = 0.0
+                data.ctrl[ctrl + VEL : ctrl + self._inputs[actuator]] = 0.0  # velocity and feed-forward inputs
                 if driven:
                     self._rate[index].reset()
                     self._clock.pop(index, None)
-                    self._drive[index] = [goal, goal, float(data.time), 0.0, 0.0, 0.0]  # holds: not a stream
-                    data.ctrl[ctrl] = goal
+                    self._drive[index] = _Ramp.hold(goal, float(data.time))  # not a stream
+                    data.ctrl[ctrl + POS] = goal
                 self._preload(actuator, dof, driven)
             if driven and new_goal:
                 self._new_goal(index, goal)
-            elif driven and goal != self._drive[index][1]:  # the servos aimed otherwise (torque of one of two)
-                self._drive[index] = [goal, goal, float(data.time), 0.0, 0.0, 0.0]
+            elif driven and goal != self._drive[index].goal:  # the servos aimed otherwise (torque of one of two)
+                self._drive[index] = _Ramp.hold(goal, float(data.time))
             elif not driven:
-                data.ctrl[ctrl] = goal
+                data.ctrl[ctrl + POS] = goal
         elif was_on:
             model.opt.disableactuator |= bit
             model.actuator_damping[actuator] = 0.0  # open windings: no back-EMF braking
             self._drive.pop(index, None)
-            data.ctrl[ctrl + 1 : ctrl + self._inputs[actuator]] = 0.0
+            data.ctrl[ctrl + VEL : ctrl + self._inputs[actuator]] = 0.0
 
     def _new_goal(self, index: int, goal: float) -> None:
         """A goal for feed-forward joint ``index``: ramp to it from the present desired position over the time
         since the previous goal, with that rate (and its change) as the desired velocity (acceleration)."""
-        d, now = self._drive[index], float(self.data.time)
-        t = self._stream_time(index, now)
-        velocity, acceleration, period = self._rate[index].update([goal], t)
-        t = now
-        start = float(self.data.ctrl[self._ctrl[self._adr[index][0]]])
+        now = float(self.data.time)
+        velocity, acceleration, period = self._rate[index].update([goal], self._stream_time(index, now))
+        start = float(self.data.ctrl[self._ctrl[self._adr[index].actuator] + POS])
         if 0 < period <= MAX_GOAL_PERIOD:
-            d[:] = [start, goal, t, period, float(velocity[0]), float(acceleration[0])]
+            self._drive[index] = _Ramp(start, goal, now, period, float(velocity[0]), float(acceleration[0]))
         else:  # the first goal of a stream, or one after a pause: a step, no feed-forward of motion
-            d[:] = [goal, goal, t, 0.0, 0.0, 0.0]
+            self._drive[index] = _Ramp.hold(goal, now)
 
     def _stream_time(self, index: int, now: float) -> float:
         """The time a goal of joint ``index`` arriving at ``now`` stands for: goals come at a steady rate but
         arrive with the bus's jitter, so within a stream its clock advances by the mean period between arrivals
         (differences of raw arrival times would make the acceleration mostly noise)."""
         last = self._clock.get(index)
-        if last is not None and 0 <= now - last[0] < SAME_GOAL:
-            return last[1]
-        if last is None or not 0 < now - last[0] <= MAX_GOAL_PERIOD:
-            self._clock[index] = (now, now, 0.0, 0)
+        if last is not None and 0 <= now - last.arrival < SAME_GOAL:
+            return last.stream
+        if last is None or not 0 < now - last.arrival <= MAX_GOAL_PERIOD:
+            self._clock[index] = _StreamClock(now, now, 0.0, 0)
             return now
-        arrival, stream, period, count = last
-        raw = now - arrival
-        if count:  # an outlier (a late goal, or two close together) counts as at most twice / half the mean
-            raw = min(max(raw, 0.5 * period), 2.0 * period)
-        count += 1
-        period += (raw - period) / min(count, CLOCK_SAMPLES)  # the running mean, then a moving average
-        self._clock[index] = (now, stream + period, period, count)
-        return stream + period
+        raw = now - last.arrival
+        if last.periods:  # an outlier (a late goal, or two close together) counts as at most twice / half the mean
+            raw = min(max(raw, 0.5 * last.period), 2.0 * last.period)
+        periods = last.periods + 1
+        period = last.period + (raw - last.period) / min(periods, CLOCK_SAMPLES)  # running mean, then moving average
+        self._clock[index] = _StreamClock(now, last.stream + period, period, periods)
+        return last.stream + period
 
     def _drive_inputs(self, t: float) -> None:
         """Set the feed-forward joints' actuator inputs for the step around ``t`` (after mj_step1)."""
         model, data = self.model, self.data
         indices = sorted(self._drive)
-        dofs = [self._adr[i][2] for i in indices]
+        dofs = [self._adr[i].dof for i in indices]
         velocity, acceleration = np.zeros(len(indices)), np.zeros(len(indices))
         for k, index in enumerate(indices):
-            start, goal, t0, period, v, a = d = self._drive[index]
-            ctrl = self._ctrl[self._adr[index][0]]
-            if period > 0:
-                data.ctrl[ctrl + POS] = start + min(1.0, (t - t0) / period) * (goal - start)
-                if t > t0 + period + STREAM_TIMEOUT:  # the stream stopped: hold there
-                    d[:] = [goal, goal, t0, 0.0, 0.0, 0.0]
+            ramp = self._drive[index]
+            ctrl = self._ctrl[self._adr[index].actuator]
+            v, a = ramp.velocity, ramp.acceleration
+            if ramp.period > 0:
+                s = min(1.0, (t - ramp.t0) / ramp.period)
+                data.ctrl[ctrl + POS] = ramp.start + s * (ramp.goal - ramp.start)
+                if t > ramp.t0 + ramp.period + STREAM_TIMEOUT:  # the stream stopped: hold there
+                    self._drive[index] = _Ramp.hold(ramp.goal, ramp.t0)
                     v = a = 0.0
             else:
-                data.ctrl[ctrl + POS] = goal
+                data.ctrl[ctrl + POS] = ramp.goal
             velocity[k], acceleration[k] = v, a
         torque = motion_torque(model, data, dofs, velocity, acceleration, [self._fdamp[i] for i in indices], self._mass)
         torque += data.qfrc_bias[dofs]  # gravity and the velocity-dependent bias of the present state
         for k, index in enumerate(indices):
-            ctrl = self._ctrl[self._adr[index][0]]
+            ctrl = self._ctrl[self._adr[index].actuator]
             data.ctrl[ctrl + VEL] = velocity[k]
             data.ctrl[ctrl + FF] = torque[k]
 
@@ -369,9 +402,10 @@ class TwinPhysics:
 
     def _place_gripper(self, angle: float) -> None:
         g = self.arm.gripper
+        assert g is not None  # only called for an arm with a gripper
         angle = float(np.clip(angle, g.lower, g.upper))
-        _, qadr, dadr = self._adr[self.arm.n]
-        self.data.qpos[qadr] = angle
-        self.data.qvel[dadr] = 0.0
-        for adr in self._fingers:
-            self.data.qpos[adr] = finger_opening(self.arm, angle)
+        horn = self._adr[self.arm.n]
+        self.data.qpos[horn.qpos] = angle
+        self.data.qvel[horn.dof] = 0.0
+        for finger in self._fingers:
+            self.data.qpos[finger] = finger_opening(self.arm, angle)

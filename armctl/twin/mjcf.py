@@ -7,45 +7,58 @@ Each body also carries a ``<joint>_frame`` site at DH frame i (``arm.fk_all(q)[i
 
 Files (see ``sim/README.md``): ``sim/<arm>/<arm>.xml`` is the arm (bodies, joints, actuators, gripper, ``home``
 keyframe), ``sim/<arm>/scene.xml`` adds floor, light and camera and includes it. The text is pure numpy + string
-work; MuJoCo is imported only by :func:`load_model` and :func:`render`. Bodies, masses and load bounds are
-:mod:`armctl.dynamics.bodies`; how each joint is driven (gains, damping, armature) is :mod:`armctl.dynamics.drives`.
+work; MuJoCo is imported only by :func:`load_model` (pictures: :mod:`armctl.twin.render`). Bodies, masses and load
+bounds are :mod:`armctl.dynamics.bodies`; how each joint is driven (gains, damping, armature) is
+:mod:`armctl.dynamics.drives`; the drawn shapes (link radius, housings, fingers, floor) are :mod:`armctl.twin.geometry`.
+
+Each joint actuator is a ``pid`` with the inputs :data:`JOINT_INPUTS` = ``"pos vel ff"``: in ``data.ctrl`` the
+position setpoint (rad) at :data:`POS`, the velocity setpoint (rad/s) at :data:`VEL` and the feed-forward torque
+(N·m) at :data:`FF`, counted from the actuator's ``actuator_ctrladr``.
 """
 
 from __future__ import annotations
 
 import math
-import struct
-import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.dynamics.bodies import (
+from armctl.dynamics.bodies import FINGER_MASS, LINK_DENSITY, bodies
+from armctl.dynamics.drives import Drive, drives, gripper_drive
+from armctl.twin.geometry import (
     FINGER_CLOSED,
-    FINGER_MASS,
     FINGER_OPEN,
     HOUSING_HALF_LENGTH,
     HOUSING_RADIUS,
-    LINK_DENSITY,
-    bodies,
-    drives,
     finger_opening,
     floor_height,
-    gripper_drive,
+    link_radius,
 )
-from armctl.dynamics.drives import Drive, link_radius
 
 if TYPE_CHECKING:
     import mujoco
 
     from armctl.model.arm import Arm
 
-__all__ = ["model_xml", "scene_xml", "export", "export_twin", "load_model", "render", "write_png", "TIMESTEP"]
+__all__ = [
+    "model_xml",
+    "scene_xml",
+    "export",
+    "export_twin",
+    "load_model",
+    "TIMESTEP",
+    "JOINT_INPUTS",
+    "POS",
+    "VEL",
+    "FF",
+]
 
 
 TIMESTEP = 0.002  # s, default physics step
+JOINT_INPUTS = "pos vel ff"  # each joint actuator's pid inputs, written into the MJCF
+POS, VEL, FF = 0, 1, 2  # their offsets in data.ctrl: position (rad), velocity (rad/s), feed-forward torque (N·m)
 ARM_GROUP, GRIPPER_GROUP = 0, 1  # actuator groups
 CONTYPE_ARM, CONTYPE_WORLD = 2, 1  # arm geoms touch the floor, never each other
 
@@ -73,17 +86,17 @@ def _quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
     k = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
     if k == 0:
         s = 2.0 * math.sqrt(1.0 + t)
-        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+        wxyz = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
     elif k == 1:
         s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+        wxyz = [(R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
     elif k == 2:
         s = 2.0 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s]
+        wxyz = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s]
     else:
         s = 2.0 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4]
-    q = np.array(q)
+        wxyz = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4]
+    q = np.array(wxyz)
     q /= np.linalg.norm(q)
     return -q if q[0] < 0 else q
 
@@ -222,7 +235,7 @@ def _actuator(name: str, joint: str, d: Drive, lo: float, hi: float, group: int,
 def _actuators(arm: Arm, arm_drives: tuple[Drive, ...]) -> list[str]:
     lines = ["  <actuator>"]
     for joint, d in zip(arm.joints, arm_drives):
-        lines.append(_actuator(joint.name, joint.name, d, joint.lower, joint.upper, ARM_GROUP, "pos vel ff"))
+        lines.append(_actuator(joint.name, joint.name, d, joint.lower, joint.upper, ARM_GROUP, JOINT_INPUTS))
     g = arm.gripper
     if g is not None:
         lines.append(_actuator(g.name, g.name, gripper_drive(arm), g.lower, g.upper, GRIPPER_GROUP, "pos"))
@@ -324,57 +337,3 @@ def load_model(arm: Arm, *, scene: bool = True, gravcomp: bool = False) -> mujoc
     arm_xml = model_xml(arm, gravcomp=gravcomp)
     assets = {f"{arm.name}.xml": arm_xml.encode("utf-8")}
     return mujoco.MjModel.from_xml_string(scene_xml(arm) if scene else arm_xml, assets)
-
-
-def render(
-    arm: Arm,
-    q: ArrayLike,
-    path: str | Path,
-    width: int = 640,
-    height: int = 480,
-    *,
-    gripper: float | None = None,
-    camera: str = "overview",
-) -> Path:
-    """Render the arm at joints ``q`` (n,) rad (and gripper servo angle rad) offscreen to a PNG at ``path``.
-
-    Needs an OpenGL context (``MUJOCO_GL=egl`` or ``osmesa`` without a display). Returns the path.
-    """
-    import mujoco
-
-    model = load_model(arm)
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.qpos[: arm.n] = np.asarray(q, dtype=float)
-    if arm.gripper is not None and gripper is not None:
-        g = arm.gripper.name
-        data.qpos[model.joint(g).qposadr] = gripper
-        for side in ("left", "right"):
-            data.qpos[model.joint(f"{g}_finger_{side}").qposadr] = finger_opening(arm, gripper)
-    mujoco.mj_forward(model, data)
-    with mujoco.Renderer(model, height=height, width=width) as renderer:
-        renderer.update_scene(data, camera=camera)
-        pixels = renderer.render()
-    return write_png(path, pixels)
-
-
-def write_png(path: str | Path, rgb: NDArray[np.uint8]) -> Path:
-    """Write an (H, W, 3) uint8 image as an 8-bit RGB PNG (zlib, no filter). Returns the path."""
-    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
-    h, w, channels = rgb.shape
-    if channels != 3:
-        raise ValueError(f"expected an (H, W, 3) image, got {rgb.shape}")
-    raw = np.concatenate([np.zeros((h, 1), dtype=np.uint8), rgb.reshape(h, w * 3)], axis=1).tobytes()
-
-    def chunk(kind: bytes, body: bytes) -> bytes:
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
-
-    png = (
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-        + chunk(b"IDAT", zlib.compress(raw, 6))
-        + chunk(b"IEND", b"")
-    )
-    path = Path(path)
-    path.write_bytes(png)
-    return path

@@ -1,0 +1,77 @@
+"""Pictures of the twin: :func:`render` draws the arm in a pose offscreen, :func:`write_png` saves the pixels.
+
+MuJoCo is imported only when a picture is made; it needs an OpenGL context (``MUJOCO_GL=egl`` or ``osmesa``
+without a display).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armctl.twin.geometry import finger_opening
+from armctl.twin.mjcf import load_model
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = ["render", "write_png"]
+
+
+def render(
+    arm: Arm,
+    q: ArrayLike,
+    path: str | Path,
+    width: int = 640,
+    height: int = 480,
+    *,
+    gripper: float | None = None,
+    camera: str = "overview",
+) -> Path:
+    """Render the arm at joints ``q`` (n,) rad (and gripper servo angle rad) offscreen to a PNG at ``path``.
+
+    Needs an OpenGL context (``MUJOCO_GL=egl`` or ``osmesa`` without a display). Returns the path.
+    """
+    import mujoco
+
+    model = load_model(arm)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.qpos[: arm.n] = np.asarray(q, dtype=float)
+    if arm.gripper is not None and gripper is not None:
+        g = arm.gripper.name
+        data.qpos[model.joint(g).qposadr] = gripper
+        for side in ("left", "right"):
+            data.qpos[model.joint(f"{g}_finger_{side}").qposadr] = finger_opening(arm, gripper)
+    mujoco.mj_forward(model, data)
+    with mujoco.Renderer(model, height=height, width=width) as renderer:
+        renderer.update_scene(data, camera=camera)
+        pixels = renderer.render()
+    return write_png(path, pixels)
+
+
+def write_png(path: str | Path, rgb: NDArray[np.uint8]) -> Path:
+    """Write an (H, W, 3) uint8 image as an 8-bit RGB PNG (zlib, no filter). Returns the path."""
+    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    h, w, channels = rgb.shape
+    if channels != 3:
+        raise ValueError(f"expected an (H, W, 3) image, got {rgb.shape}")
+    raw = np.concatenate([np.zeros((h, 1), dtype=np.uint8), rgb.reshape(h, w * 3)], axis=1).tobytes()
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    png = (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(raw, 6))
+        + chunk(b"IEND", b"")
+    )
+    path = Path(path)
+    path.write_bytes(png)
+    return path
