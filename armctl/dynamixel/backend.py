@@ -27,7 +27,6 @@ One thread at a time: the backend is not thread-safe.
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from collections.abc import Iterator
@@ -38,8 +37,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.dynamics.bodies import axis_inertia
-from armctl.dynamics.drives import drives
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.calibration import Calibration, load_calibration
 from armctl.dynamixel.control_table import Item, Registers
@@ -50,13 +47,15 @@ from armctl.dynamixel.preflight import (
     apply_eeprom,
     apply_ram,
     check_hardware_errors,
+    feedforward_gains,
     identify,
+    profile_limits,
     read_settings,
 )
 from armctl.dynamixel.protocol2 import ALERT_BIT
 from armctl.dynamixel.servo_map import Role, ServoMap
 from armctl.dynamixel.torque import switch_torque
-from armctl.dynamixel.units import feedforward_units
+from armctl.dynamixel.watchdog import check_stopped_at_rest, fired_watchdogs, watchdog_units
 from armctl.errors import BackendError
 from armctl.motion.backend import Backend
 from armctl.motion.gate import GatedCommand
@@ -67,9 +66,6 @@ if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
 __all__ = ["DynamixelBackend", "CloseAction", "Feedback", "LatencyTimerWarning"]
-
-GRIPPER_ACCELERATION_FACTOR = 4.0  # gripper profile acceleration = this × its max velocity per second
-WATCHDOG_REARM_TOLERANCE = math.radians(2.0)  # a servo its watchdog stopped this close to its goal was at rest
 
 
 class CloseAction(Enum):
@@ -131,13 +127,7 @@ class DynamixelBackend(Backend):
                 "joint limits beyond Position mode's range (use operating_mode = "
                 '"extended_position" or narrower limits): ' + "; ".join(problems)
             )
-        if watchdog is not None and watchdog > 0:
-            units = round(watchdog * 1000.0 / ctd.BUS_WATCHDOG_UNIT_MS)
-            if not 1 <= units <= 127:
-                raise ValueError(f"watchdog must be 0.02 ~ 2.54 s, got {watchdog} s")
-            self._watchdog_units = units
-        else:
-            self._watchdog_units = 0
+        self._watchdog_units = watchdog_units(watchdog)
         self.regs = Registers.of(self.servo_map)
         self.port = port or arm.bus.port
         self.baudrate = int(baudrate or arm.bus.baudrate)
@@ -230,7 +220,7 @@ class DynamixelBackend(Backend):
             settings = read_settings(link, regs, smap)
             check_hardware_errors(smap, settings)
             self.eeprom_changes = apply_eeprom(link, regs, smap, settings, self._options)
-            apply_ram(link, regs, smap, settings, self._profile_limits(), self.feedforward_gains())
+            apply_ram(link, regs, smap, settings, profile_limits(self.arm, smap), self.feedforward_gains())
             self._link = link
             self._prepare_cycle(link)
             self._torque = any(s[Item.TORQUE_ENABLE] for s in settings.values())
@@ -368,33 +358,9 @@ class DynamixelBackend(Backend):
     # ------------------------------------------------------------------------------------------ internals
 
     def feedforward_gains(self) -> dict[int, tuple[int, int]]:
-        """``{id: (Feedforward 1st Gain, Feedforward 2nd Gain)}`` that :meth:`connect` writes to each joint servo
-        (the gripper's are left alone): ``feedforward`` × the arm's nominal drive model
-        (:mod:`armctl.dynamics.drives`): velocity gain = back-EMF line + gearbox friction, acceleration gain = reflected
-        rotor inertia + the inertia the joint carries at the home pose (config geometry and e-Manual masses),
-        split equally between a joint's servos. A starting point for a real arm, to be tuned there (the e-Manual
-        leaves the gains' units open); ``feedforward=0`` writes zeros (the factory setting)."""
-        arm, out = self.arm, {}
-        arm_drives, inertia = drives(arm), axis_inertia(arm, arm.home)
-        for c in self.servo_map.channels:
-            if c.index >= arm.n:
-                continue
-            d = arm_drives[c.index]
-            velocity = self.feedforward * (d.damping + d.friction) / d.count
-            acceleration = self.feedforward * (d.armature + inertia[c.index]) / d.count
-            out[c.servo_id] = feedforward_units(velocity, acceleration, c.model.stall_torque)
-        return out
-
-    def _profile_limits(self) -> dict[int, tuple[float, float]]:
-        arm, out = self.arm, {}
-        for c in self.servo_map.channels:
-            if c.index < arm.n:
-                out[c.servo_id] = (float(arm.max_velocity[c.index]), float(arm.max_acceleration[c.index]))
-            else:
-                assert arm.gripper is not None  # a channel past the joints is the gripper's
-                v = arm.gripper.max_velocity
-                out[c.servo_id] = (v, GRIPPER_ACCELERATION_FACTOR * v)
-        return out
+        """``{id: (Feedforward 1st Gain, Feedforward 2nd Gain)}`` that :meth:`connect` writes to each joint servo:
+        :func:`armctl.dynamixel.preflight.feedforward_gains` scaled by ``feedforward`` (0: the factory zeros)."""
+        return feedforward_gains(self.arm, self.servo_map, self.feedforward)
 
     def _prepare_cycle(self, link: Link) -> None:
         regs = self.regs
@@ -491,8 +457,7 @@ class DynamixelBackend(Backend):
 
     def _check_watchdog_gap(self) -> None:
         """After a silence longer than half the watchdog period, look at the servos' Bus Watchdog. One that fired
-        (goal := present, goal writes refused) is re-armed when it stopped within ``WATCHDOG_REARM_TOLERANCE`` of
-        its last goal (the arm was at rest: resuming cannot make it jump); otherwise that is a fault."""
+        is re-armed when it stopped at rest, else that is a fault (:mod:`armctl.dynamixel.watchdog`)."""
         if not self._watchdog_units or not self._torque:
             return
         silence = time.monotonic() - self._last_io
@@ -502,33 +467,11 @@ class DynamixelBackend(Backend):
     def _rearm_after(self, silence: float, last_goal: dict[int, int]) -> bool:
         """After ``silence`` s without an instruction: re-arm the servos whose Bus Watchdog fired if each stopped
         within tolerance of ``last_goal`` (its last goal taken), else a fault. True if any had fired."""
-        start = self.regs.address(Item.BUS_WATCHDOG)
-        reader = self.link.sync_reader(start, 1, self.servo_map.ids)
-        fired = [
-            i
-            for i, (data, _) in self.link.sync_read(reader, what="Bus Watchdog").items()
-            if self.regs.decode(data, start, Item.BUS_WATCHDOG) == ctd.BUS_WATCHDOG_ERROR
-        ]
+        fired = fired_watchdogs(self.link, self.regs, self.servo_map)
         if not fired:
             return False
         present = dict(zip(self.servo_map.ids, self._present_ticks().tolist()))
-        moving = [
-            i
-            for i in fired
-            if i in last_goal
-            and abs(self.servo_map.channel(i).to_rad(present[i]) - self.servo_map.channel(i).to_rad(last_goal[i]))
-            > WATCHDOG_REARM_TOLERANCE
-        ]
-        if moving:
-            c = self.servo_map.channel(moving[0])
-            raise BackendError(
-                f"{', '.join(self.servo_map.channel(i).label for i in moving)} stopped short of its "
-                f"goal by the Bus Watchdog: armctl sent nothing for {silence * 1000:.0f} ms (limit "
-                f"{self._watchdog_s * 1000:.0f} ms) while the arm was moving; it holds where it stopped; "
-                "connect again to resume",
-                servo_id=c.servo_id,
-                joint=c.name,
-            )
+        check_stopped_at_rest(self.servo_map, fired, present, last_goal, silence, self._watchdog_s)
         for servo_id in fired:  # at rest: clear the watchdog error and arm it again
             self._write(servo_id, Item.BUS_WATCHDOG, 0)
             self._write(servo_id, Item.BUS_WATCHDOG, self._watchdog_units)

@@ -17,15 +17,21 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
+from armctl.dynamics.bodies import axis_inertia
+from armctl.dynamics.drives import drives
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.control_table import ControlMode, Item, Registers
 from armctl.dynamixel.hints import Hint
 from armctl.dynamixel.link import Link, PingReply, describe_status
 from armctl.dynamixel.servo_map import Channel, ServoMap
-from armctl.dynamixel.units import profile_units
+from armctl.dynamixel.units import feedforward_units, profile_units
 from armctl.errors import BackendError
 from armctl.model.servos import model_by_number
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
 
 __all__ = [
     "SetupOptions",
@@ -34,7 +40,12 @@ __all__ = [
     "check_hardware_errors",
     "apply_eeprom",
     "apply_ram",
+    "profile_limits",
+    "feedforward_gains",
+    "GRIPPER_ACCELERATION_FACTOR",
 ]
+
+GRIPPER_ACCELERATION_FACTOR = 4.0  # gripper profile acceleration = this × its max velocity per second
 
 _EEPROM_ITEMS = (
     Item.RETURN_DELAY_TIME,
@@ -202,6 +213,39 @@ def apply_ram(
             start, _ = regs.span((Item.FEEDFORWARD_2ND_GAIN, Item.FEEDFORWARD_1ST_GAIN))
             data = regs.encode(Item.FEEDFORWARD_2ND_GAIN, ff2) + regs.encode(Item.FEEDFORWARD_1ST_GAIN, ff1)
             _check(c, link.write(c.servo_id, start, data, what="Feedforward 2nd/1st Gain"), "Feedforward gains")
+
+
+def profile_limits(arm: Arm, servo_map: ServoMap) -> dict[int, tuple[float, float]]:
+    """``{id: (max velocity rad/s, max acceleration rad/s²)}`` for each servo's profile: its joint's limits, and
+    the gripper's max velocity with :data:`GRIPPER_ACCELERATION_FACTOR` × it per second."""
+    out = {}
+    for c in servo_map.channels:
+        if c.index < arm.n:
+            out[c.servo_id] = (float(arm.max_velocity[c.index]), float(arm.max_acceleration[c.index]))
+        else:
+            assert arm.gripper is not None  # a channel past the joints is the gripper's
+            v = arm.gripper.max_velocity
+            out[c.servo_id] = (v, GRIPPER_ACCELERATION_FACTOR * v)
+    return out
+
+
+def feedforward_gains(arm: Arm, servo_map: ServoMap, scale: float = 1.0) -> dict[int, tuple[int, int]]:
+    """``{id: (Feedforward 1st Gain, Feedforward 2nd Gain)}`` for each joint servo (the gripper's are left
+    alone): ``scale`` × the arm's nominal drive model (:mod:`armctl.dynamics.drives`): velocity gain = back-EMF
+    line + gearbox friction, acceleration gain = reflected rotor inertia + the inertia the joint carries at the
+    home pose (config geometry and e-Manual masses), split equally between a joint's servos. A starting point for
+    a real arm, to be tuned there (the e-Manual leaves the gains' units open); ``scale=0`` gives zeros (the
+    factory setting)."""
+    out = {}
+    arm_drives, inertia = drives(arm), axis_inertia(arm, arm.home)
+    for c in servo_map.channels:
+        if c.index >= arm.n:
+            continue
+        d = arm_drives[c.index]
+        velocity = scale * (d.damping + d.friction) / d.count
+        acceleration = scale * (d.armature + inertia[c.index]) / d.count
+        out[c.servo_id] = feedforward_units(velocity, acceleration, c.model.stall_torque)
+    return out
 
 
 def _checked_write(link: Link, regs: Registers, c: Channel, item: Item, value: int) -> None:
