@@ -2,7 +2,8 @@
 effects of a write, Reg Write / Action, Clear, and the state shown in the read-only items.
 
 The control-table bytes and the write checks are in :mod:`armctl.dynamixel.virtual_bus.memory`, the motion model in
-:mod:`armctl.dynamixel.virtual_bus.profile`; :class:`VirtualServo` puts them together.
+:mod:`armctl.dynamixel.virtual_bus.profile`; :class:`VirtualServo` extends them (one line of inheritance: memory,
+profile, servo).
 """
 
 from __future__ import annotations
