@@ -213,6 +213,18 @@ _XL330_M288 = {
     "Present Current": ItemInfo(_R, "R", None, signed=True, unit="1 mA"),
 }
 
+# XL330-M077-T (Model Number 1190): the XL330-M288 table with its own speed limit and gains (e-Manual
+# docs/en/dxl/x/xl330-m077.md and docs/kr/dxl/x/xl330-m077-t.md agree; an older draft page, xl330_m077.md, lists
+# Current Limit 1150, Velocity I 1600 / P 300 and Position I 0 instead).
+_XL330_M077 = {
+    **_XL330_M288,
+    "Model Number": ItemInfo(_E, "R", 1190),
+    "Velocity Limit": ItemInfo(_E, "RW", 1620, (0, 2047), unit="0.229 rev/min"),
+    "Velocity I Gain": ItemInfo(_R, "RW", 400, _GAIN),
+    "Velocity P Gain": ItemInfo(_R, "RW", 40, _GAIN),
+    "Position I Gain": ItemInfo(_R, "RW", 400, _GAIN),
+}
+
 #: ``DATA[model_name][sdk_item_name]`` for the models in :data:`armctl.model.servos.SERVO_MODELS`.
 DATA: dict[str, dict[str, ItemInfo]] = {
     "XM430-W350": _XM430_W350,
@@ -222,6 +234,7 @@ DATA: dict[str, dict[str, ItemInfo]] = {
     "XM540-W270": _XM540_W270,
     "XM540-W150": _XM540_W150,
     "XL330-M288": _XL330_M288,
+    "XL330-M077": _XL330_M077,
 }
 
 #: Indirect Address/Data blocks: ``(first address item, first data item, count, address range)``. The
@@ -240,4 +253,5 @@ INDIRECT_BLOCKS: dict[str, tuple[tuple[str, str, int, tuple[int, int]], ...]] = 
         for name in ("XM430-W350", "XM430-W210", "XH430-W350", "XL430-W250", "XM540-W270", "XM540-W150")
     },
     "XL330-M288": (("Indirect Address 1", "Indirect Data 1", 20, (64, 227)),),
+    "XL330-M077": (("Indirect Address 1", "Indirect Data 1", 20, (64, 227)),),  # SDK file identical to xl330_m288
 }

@@ -51,10 +51,11 @@ SERVO_MODELS: dict[str, ServoModel] = {
         ServoModel("XM430-W350", 1020, "xm430_w350.model", 4096, 4.1, _rpm(46.0), 12.0, 0.082),
         ServoModel("XM430-W210", 1030, "xm430_w210.model", 4096, 3.0, _rpm(77.0), 12.0, 0.082),
         ServoModel("XH430-W350", 1000, "xh430_w350.model", 4096, 3.4, _rpm(30.0), 12.0, 0.082),
-        ServoModel("XL430-W250", 1060, "xl430_w250.model", 4096, 1.5, _rpm(57.0), 12.0, 0.057),
+        ServoModel("XL430-W250", 1060, "xl430_w250.model", 4096, 1.5, _rpm(61.0), 12.0, 0.057),
         ServoModel("XM540-W270", 1120, "xm540_w270.model", 4096, 10.6, _rpm(30.0), 12.0, 0.165),
         ServoModel("XM540-W150", 1130, "xm540_w150.model", 4096, 7.3, _rpm(53.0), 12.0, 0.165),
         ServoModel("XL330-M288", 1200, "xl330_m288.model", 4096, 0.52, _rpm(103.0), 5.0, 0.018),
+        ServoModel("XL330-M077", 1190, "xl330_m077.model", 4096, 0.215, _rpm(383.0), 5.0, 0.018),
     )
 }
 

@@ -37,13 +37,13 @@
               <geom class="servo" size="0.035 0.03" mass="0.082"/>
               <site name="wrist_angle_frame" size="0.0125" quat="0.7071067811865476 -0.7071067811865475 0 0"/>
               <body name="wrist_rotate_link" quat="0.7071067811865476 -0.7071067811865475 0 0">
-                <joint name="wrist_rotate" type="hinge" axis="0 0 1" range="-3.141582653589793 3.141582653589793" damping="0.029525" actuatorgravcomp="true" actuatorfrcrange="-1.5 1.5"/>
+                <joint name="wrist_rotate" type="hinge" axis="0 0 1" range="-3.141582653589793 3.141582653589793" damping="0.027589" actuatorgravcomp="true" actuatorfrcrange="-1.5 1.5"/>
                 <geom class="servo" size="0.035 0.03" mass="0.057"/>
                 <geom class="link" type="capsule" size="0.025" fromto="0 0 0 0 0 0.158575" mass="0.0555012"/>
                 <site name="wrist_rotate_frame" size="0.0125" pos="0 0 0.158575"/>
                 <site name="tool" size="0.015" group="2" pos="0 0 0.158575" quat="0 0.7071067811865476 0 0.7071067811865475"/>
                 <body name="gripper_horn" pos="0 0 0.04607499999999998" quat="0 0.7071067811865476 0 0.7071067811865475">
-                  <joint name="gripper" type="hinge" axis="1 0 0" range="-0.3780383159819718 1.2685053003494788" damping="0.029525"/>
+                  <joint name="gripper" type="hinge" axis="1 0 0" range="-0.3780383159819718 1.2685053003494788" damping="0.027589"/>
                   <geom class="servo" size="0.03 0.02" quat="0.7071067811865476 0 0.7071067811865476 0" mass="0.057"/>
                 </body>
                 <body name="gripper_finger_left" pos="0 0 0.12107499999999999" quat="0 0.7071067811865476 0 0.7071067811865475">
@@ -67,8 +67,8 @@
     <pid name="elbow" joint="elbow" group="0" input="pos vel ff" kp="37.7512" kv="1.49607" ki="151.005" imax="0.0117097" ctrlrange="-2.1467549799530254 1.6057029118347832" forcerange="-8.2 8.2" damping="1.70227" armature="0.09"/>
     <pid name="forearm_roll" joint="forearm_roll" group="0" input="pos vel ff" kp="18.8756" kv="0.523475" ki="75.5024" imax="0.0207042" ctrlrange="-3.141582653589793 3.141582653589793" forcerange="-4.1 4.1" damping="0.851133" armature="0.045"/>
     <pid name="wrist_angle" joint="wrist_angle" group="0" input="pos vel ff" kp="18.8756" kv="0.56231" ki="75.5024" imax="0.00612765" ctrlrange="-1.7453292519943295 2.1467549799530254" forcerange="-4.1 4.1" damping="0.851133" armature="0.045"/>
-    <pid name="wrist_rotate" joint="wrist_rotate" group="0" input="pos vel ff" kp="6.90571" kv="0.203825" ki="27.6228" imax="0.0120427" ctrlrange="-3.141582653589793 3.141582653589793" forcerange="-1.5 1.5" damping="0.251297" armature="0.0132863"/>
-    <pid name="gripper" joint="gripper" group="1" input="pos" kp="6.90571" kv="0.205645" ki="27.6228" imax="0.00271515" ctrlrange="-0.3780383159819718 1.2685053003494788" forcerange="-1.5 1.5" damping="0.251297" armature="0.0132863"/>
+    <pid name="wrist_rotate" joint="wrist_rotate" group="0" input="pos vel ff" kp="6.90571" kv="0.20608" ki="27.6228" imax="0.0120427" ctrlrange="-3.141582653589793 3.141582653589793" forcerange="-1.5 1.5" damping="0.234819" armature="0.012415"/>
+    <pid name="gripper" joint="gripper" group="1" input="pos" kp="6.90571" kv="0.207963" ki="27.6228" imax="0.00271515" ctrlrange="-0.3780383159819718 1.2685053003494788" forcerange="-1.5 1.5" damping="0.234819" armature="0.012415"/>
   </actuator>
   <equality>
     <joint joint1="gripper_finger_left" joint2="gripper" polycoef="0.009969472122111512 0.015790653671190803 0 0 0"/>
