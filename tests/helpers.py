@@ -39,6 +39,21 @@ def load(name: str) -> armctl.Arm:
     return armctl.load_arm(config(name))
 
 
+def hand_moved(arm: armctl.Arm) -> str | None:
+    """Why ``arm``'s own servos cannot hold it against gravity (a leader arm, moved by hand with torque off), or
+    None for an arm they can drive: the twin's worst-case gravity torque per joint against the stall torque."""
+    from armctl.dynamics.bodies import load_bounds
+
+    gravity, _ = load_bounds(arm)
+    for joint, torque in zip(arm.joints, gravity):
+        if joint.servo is not None and torque > len(joint.servo.ids) * joint.servo.model.stall_torque:
+            return (
+                f"{arm.name}: {joint.name} needs up to {torque:.2f} N·m against gravity, its "
+                f"{joint.servo.model.name} stalls at {joint.servo.model.stall_torque} N·m (a hand-moved leader)"
+            )
+    return None
+
+
 # ---------------------------------------------------------------------------------- the installed command
 
 

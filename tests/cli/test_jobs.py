@@ -18,7 +18,7 @@ from armctl.motion.controller import APPROACH_SPEED
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import read_trajectory, write_trajectory
 from armctl.transforms import rpy_from_matrix
-from tests.helpers import CONFIG_IDS, align, assert_clean_error, config, load
+from tests.helpers import CONFIG_IDS, align, assert_clean_error, config, hand_moved, load
 from tests.helpers import run_armctl as run
 
 
@@ -32,6 +32,8 @@ def _goal_for(arm: armctl.Arm, rng: np.random.Generator) -> np.ndarray:
 @pytest.mark.parametrize("name", CONFIG_IDS)
 def test_jog_reaches_the_goal_within_1mm_and_half_a_degree(name: str) -> None:
     arm = load(name)
+    if why := hand_moved(arm):
+        pytest.skip(why)
     T = _goal_for(arm, np.random.default_rng(CONFIG_IDS.index(name)))
     xyz = [str(v) for v in T[:3, 3]]
     full_pose = arm.n >= 6

@@ -12,12 +12,12 @@ are checked against the same data. Where every number comes from: ``hardware_con
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import armctl
+from tests.helpers import ROOT
 from tests.kinematics.vendor_models import (
     INTERBOTIX_ARMS,
     URDF_ARMS,
@@ -29,19 +29,19 @@ from tests.kinematics.vendor_models import (
     world_axis,
 )
 
-CONFIGS = Path(__file__).resolve().parents[2] / "hardware_configs"
+CONFIG_DIR = ROOT / "hardware_configs"
 
 
 @pytest.fixture(scope="module", params=sorted(URDF_ARMS))
 def case(request):
     vendor = URDF_ARMS[request.param]
-    return vendor, armctl.load_arm(CONFIGS / vendor.config)
+    return vendor, armctl.load_arm(CONFIG_DIR / vendor.config)
 
 
 @pytest.fixture(scope="module", params=sorted(INTERBOTIX_ARMS))
 def interbotix(request) -> tuple[InterbotixArm, armctl.Arm]:
     vendor = INTERBOTIX_ARMS[request.param]
-    return vendor, armctl.load_arm(CONFIGS / vendor.urdf.config)
+    return vendor, armctl.load_arm(CONFIG_DIR / vendor.urdf.config)
 
 
 def test_interbotix_data_is_self_consistent(interbotix):

@@ -23,7 +23,7 @@ from armctl.dynamics.drives import drives  # noqa: E402
 from armctl.transforms import rotation_angle  # noqa: E402
 from armctl.twin import mjcf as twin  # noqa: E402
 from armctl.twin.geometry import FINGER_CLOSED, FINGER_OPEN, finger_opening  # noqa: E402
-from tests.helpers import CONFIGS, ROOT, load  # noqa: E402
+from tests.helpers import CONFIGS, ROOT, hand_moved, load  # noqa: E402
 
 SIM = ROOT / "sim"
 TOL = 1e-9
@@ -134,6 +134,8 @@ def test_masses_and_inertias_are_plausible(arm: armctl.Arm) -> None:
 def test_servos_can_hold_the_arm_against_gravity(arm: armctl.Arm) -> None:
     """At random poses the gravity torque stays within the bound the drives were sized by, and within half the
     actuator's force range; a real servo's force range is its stall torque (twice with a shadow servo)."""
+    if why := hand_moved(arm):
+        pytest.skip(why)
     model = scene_model(arm)
     data = mujoco.MjData(model)
     qadr = joint_qadr(model, arm)
@@ -171,6 +173,8 @@ def test_scene_simulates_random_commands_for_2s_without_warnings(arm: armctl.Arm
 def test_30_degree_steps_settle_like_a_servo(arm: armctl.Arm) -> None:
     """From home with gravity on, a 30° step on each joint settles to within 0.5° in under 1.5 s of simulated
     time, is not instantaneous, and no joint leaves its range on the way."""
+    if why := hand_moved(arm):
+        pytest.skip(why)
     model = scene_model(arm)
     data = mujoco.MjData(model)
     qadr = joint_qadr(model, arm)
