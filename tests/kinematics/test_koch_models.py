@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 import armctl
 from tests.helpers import ROOT, hand_moved
-from tests.kinematics.vendor_models import (
+from tests.kinematics.vendor_koch import (
     KOCH_FOLLOWER,
     KOCH_FOLLOWER_CAD_BASE,
     KOCH_FOLLOWER_CAD_GRIPPER,
@@ -31,14 +31,9 @@ from tests.kinematics.vendor_models import (
     KOCH_LEADER_CAD_TRIGGER_CENTROID,
     KOCH_URDF_GRIPPER,
     KOCH_URDF_JOINTS,
-    VendorArm,
-    homogeneous,
     koch_leader_world,
-    random_in_limits,
-    rodrigues,
-    urdf_chain,
-    world_axis,
 )
+from tests.kinematics.vendor_models import VendorArm, homogeneous, random_in_limits, rodrigues, urdf_chain, world_axis
 
 CONFIG_DIR = ROOT / "hardware_configs"
 Line = tuple[NDArray[np.float64], NDArray[np.float64]]

@@ -18,6 +18,7 @@ import pytest
 
 import armctl
 from tests.helpers import ROOT
+from tests.kinematics.vendor_koch import KOCH_ARMS
 from tests.kinematics.vendor_models import (
     INTERBOTIX_ARMS,
     URDF_ARMS,
@@ -30,11 +31,12 @@ from tests.kinematics.vendor_models import (
 )
 
 CONFIG_DIR = ROOT / "hardware_configs"
+VENDOR_ARMS = {**URDF_ARMS, **KOCH_ARMS}
 
 
-@pytest.fixture(scope="module", params=sorted(URDF_ARMS))
+@pytest.fixture(scope="module", params=sorted(VENDOR_ARMS))
 def case(request):
-    vendor = URDF_ARMS[request.param]
+    vendor = VENDOR_ARMS[request.param]
     return vendor, armctl.load_arm(CONFIG_DIR / vendor.config)
 
 
