@@ -17,7 +17,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.cli.common import add_config_argument, arm_from, print_json
-from armctl.cli.session import ProgressBar, add_motion_options, check_speed, describe_pose, motion_session, pose_json
+from armctl.cli.session import (
+    ProgressBar,
+    add_force_flag,
+    add_motion_options,
+    check_speed,
+    describe_pose,
+    motion_session,
+    pose_json,
+)
 from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
 from armctl.transforms import pose
@@ -68,6 +76,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         default="off",
         help="off (default): limp, to guide the arm by hand; on: hold position",
     )
+    add_force_flag(p, "--out")
     add_motion_options(p, record=False)
     p.set_defaults(run=run_record)
 
@@ -76,6 +85,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("file", metavar="FILE", help="trajectory file (CSV) recorded for this arm")
     p.add_argument(
         "--retime", action="store_true", help="slow a file that is too fast for the limits instead of refusing it"
+    )
+    p.add_argument(
+        "--allow-gaps", action="store_true", help="accept samples more than 10 s apart (the arm holds between them)"
     )
     add_motion_options(p, speed_help="play K times as fast as recorded (default 1)", speed_max=None)
     p.set_defaults(run=run_replay)
@@ -169,7 +181,7 @@ def run_record(args: argparse.Namespace) -> int:
         dt = controller.dt
     # count what the file holds: a Ctrl-C can land between a row reaching the file and any counter
 
-    count = count_samples(out)
+    count = count_samples(out) if controller.recorder is not None and controller.recorder.opened else 0
     # without --duration only Ctrl-C ends a recording; with one, a recording that stopped short was interrupted
     interrupted = args.duration is None or count * dt < args.duration - 1e-9
     if args.json:
@@ -183,15 +195,16 @@ def run_record(args: argparse.Namespace) -> int:
 
 def run_replay(args: argparse.Namespace) -> int:
     from armctl.motion.trajectory import check_limits, retime
-    from armctl.motion.trajectory_file import read_trajectory
+    from armctl.motion.trajectory_file import MAX_GAP, read_trajectory
 
     arm = arm_from(args)
     speed = check_speed(args)
-    trajectory = read_trajectory(args.file, arm)  # the whole file is validated before anything connects
+    # the whole file is validated before anything connects
+    trajectory = read_trajectory(args.file, arm, max_gap=None if args.allow_gaps else MAX_GAP)
     if args.retime:
         trajectory = retime(arm, trajectory.scaled(1.0 / speed)).scaled(speed)
     check_limits(arm, trajectory, source=args.file, speed=speed)
-    with motion_session(args, arm, record_to=args.record) as controller:
+    with motion_session(args, arm, record_to=args.record, inputs=(args.file,)) as controller:
         try:
             with ProgressBar("replay") as bar:
                 report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)

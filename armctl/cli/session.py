@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "add_motion_options",
+    "add_force_flag",
     "check_speed",
     "motion_session",
     "ProgressBar",
@@ -76,7 +77,13 @@ def add_motion_options(
     p.set_defaults(speed_max=speed_max)
     if record:
         p.add_argument("--record", metavar="FILE", help="also record the measured joints to this trajectory file")
+        add_force_flag(p, "--record")
     add_json_flag(p)
+
+
+def add_force_flag(p: argparse.ArgumentParser, option: str) -> None:
+    """``--force``: replace an existing recording (``option`` names the flag that gives its file)."""
+    p.add_argument("--force", action="store_true", help=f"replace an existing {option} file (default: keep it)")
 
 
 def check_speed(args: argparse.Namespace) -> float:
@@ -114,25 +121,33 @@ def _backend(args: argparse.Namespace, arm: Arm) -> Backend:
 
 @contextlib.contextmanager
 def motion_session(
-    args: argparse.Namespace, arm: Arm, *, record_to: str | None = None, controller_speed: float | None = None
+    args: argparse.Namespace,
+    arm: Arm,
+    *,
+    record_to: str | None = None,
+    controller_speed: float | None = None,
+    inputs: tuple[str, ...] = (),
 ) -> Iterator[Controller]:
     """Check the motion flags, connect the chosen backend, build a controller (recording to ``record_to`` if
-    given; ``controller_speed`` (0, 1], default 1), and always close both."""
+    given, which must not be one of ``inputs`` nor, without ``--force``, exist; the file is created at the first
+    sample; ``controller_speed`` (0, 1], default 1), and always close both."""
     from armctl.motion.controller import Controller
     from armctl.motion.trajectory_file import TrajectoryWriter
 
     if not args.rate > 0:
         raise UsageError(f"--rate must be positive, got {args.rate}")
     margin = _margin(args, arm)
+    recorder: TrajectoryWriter | None = None
+    if record_to is not None:  # checked before connecting; the file itself is opened at the first sample
+        recorder = TrajectoryWriter(
+            record_to, arm, rate_hz=args.rate, with_gripper=arm.gripper is not None, force=args.force, inputs=inputs
+        )
     backend = _backend(args, arm)
     with contextlib.ExitStack() as stack:
         backend.connect()
         stack.callback(backend.close)
-        recorder: TrajectoryWriter | None = None
-        if record_to is not None:
-            recorder = stack.enter_context(
-                TrajectoryWriter(record_to, arm, rate_hz=args.rate, with_gripper=arm.gripper is not None)
-            )
+        if recorder is not None:
+            stack.enter_context(recorder)
         yield Controller(
             backend,
             rate_hz=args.rate,

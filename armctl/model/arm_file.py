@@ -3,11 +3,17 @@
 The file speaks degrees and metres (see README, "Arm description schema"); the ``Arm`` speaks radians, metres
 and seconds. A malformed file never produces an ``Arm``: every problem raises :class:`ConfigError` naming the
 file and the key path (``joints[2].upper``).
+
+Names (arm, joints, gripper) are identifiers (:data:`NAME_PATTERN`): they end up in MJCF, CSV headers and
+messages, so they cannot carry quotes, separators, white space or control characters. Every number is finite
+and inside a stated plausible range (the ``MAX_*``, ``MIN_*`` and ``*_RANGE`` constants), so that nothing downstream overflows or plans forever.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import unicodedata
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -16,12 +22,46 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import ConfigError
+from armctl.files import shorten
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
 from armctl.transforms import pose
 
-__all__ = ["load_arm", "parse_arm"]
+__all__ = [
+    "load_arm",
+    "parse_arm",
+    "NAME_PATTERN",
+    "MAX_LENGTH",
+    "MAX_ANGLE",
+    "MIN_RANGE",
+    "VELOCITY_RANGE",
+    "ACCELERATION_RANGE",
+    "check_name",
+]
+
+# A letter or "_" first, then up to 63 letters, digits, "_", "." or "-". Letters and digits of any script
+# (Python's \w; names in NFC form): unicode names round-trip through every file armctl writes, and \w already
+# excludes what does harm (quotes, <>&, commas, "/", white space, control and bidi-format characters).
+NAME_PATTERN = re.compile(r"[^\W\d][\w.-]{0,63}")
+_NAME_RULE = "a letter or _ followed by at most 63 letters, digits, _ . or -"
+
+# Plausible ranges of the numbers in a description, in its units (m, deg, deg/s, deg/s²): wide enough for any
+# desk or industrial arm, narrow enough that no product or sum of them overflows a float.
+MAX_LENGTH = 10.0  # m: |a|, |d|, |tool.xyz|, |base.xyz|
+MAX_ANGLE = 3600.0  # deg (ten turns, extended position): |alpha|, |theta_offset|, |rpy|, limits, gripper angles
+MIN_RANGE = 0.01  # deg: upper - lower, and a gripper's |open - closed|
+VELOCITY_RANGE = (1e-3, 1e5)  # deg/s: max_velocity of a joint or the gripper
+ACCELERATION_RANGE = (1e-3, 1e7)  # deg/s²: max_acceleration (the default, 4 × max_velocity, stays inside)
+
+
+def check_name(name: str) -> str | None:
+    """Why ``name`` is not a valid arm, joint or gripper name (None: it is)."""
+    if unicodedata.normalize("NFC", name) != name:
+        return "must be in Unicode NFC form"
+    if NAME_PATTERN.fullmatch(name) is None:
+        return f"must be {_NAME_RULE}"
+    return None
 
 
 def load_arm(path: str | Path) -> Arm:
@@ -57,6 +97,27 @@ class _Table(TomlTable):
             raise self.error(name, "must not be empty")
         return value
 
+    def identifier(self, name: str, default: str | None = None) -> str:
+        """A string obeying :data:`NAME_PATTERN`."""
+        value = self.string(name, default)
+        why = check_name(value)
+        if why is not None:
+            raise self.error(name, f"{shorten(repr(value))} {why}")
+        return value
+
+    def bounded(self, name: str, lo: float, hi: float, unit: str, default: float | None = None) -> float:
+        """A finite number in [lo, hi] (``unit`` for the message)."""
+        value = self.number(name, default)
+        if not lo <= value <= hi:
+            raise self.error(name, f"must be in [{lo:g}, {hi:g}] {unit}, got {value:.6g}")
+        return value
+
+    def length(self, name: str, default: float | None = None) -> float:
+        return self.bounded(name, -MAX_LENGTH, MAX_LENGTH, "m", default)
+
+    def angle(self, name: str, default: float | None = None) -> float:
+        return self.bounded(name, -MAX_ANGLE, MAX_ANGLE, "deg", default)
+
     def choice(self, name: str, enum: type[Enum], default: Enum | None = None) -> Any:
         value = self.string(name, None if default is None else default.value)
         try:
@@ -65,13 +126,18 @@ class _Table(TomlTable):
             valid = ", ".join(repr(e.value) for e in enum)
             raise self.error(name, f"unknown value {value!r}; valid: {valid}") from None
 
-    def vector3(self, name: str) -> NDArray[np.float64]:
+    def vector3(self, name: str, bound: float, unit: str) -> NDArray[np.float64]:
+        """Three finite numbers, each within ±``bound`` ``unit`` (absent: zeros)."""
         value = self.get(name, required=False)
         if value is None:
             return np.zeros(3)
         if not isinstance(value, list) or len(value) != 3:
             raise self.error(name, "must be a list of 3 numbers")
-        return self.numbers(value, name, (3,))
+        v = self.numbers(value, name, (3,))
+        for i, x in enumerate(v):
+            if abs(x) > bound:
+                raise self.error(f"{name}[{i}]", f"must be in [{-bound:g}, {bound:g}] {unit}, got {x:.6g}")
+        return v
 
 
 def _parse_servo(t: _Table) -> Servo:
@@ -103,24 +169,33 @@ def _parse_servo(t: _Table) -> Servo:
     )
 
 
+def _rate(t: _Table, name: str, bounds: tuple[float, float], unit: str, default: float | None = None) -> float:
+    """A positive velocity or acceleration within ``bounds``."""
+    lo, hi = bounds
+    value = t.number(name, default)
+    if value <= 0:
+        raise t.error(name, f"must be positive, got {value:.6g} {unit}")
+    if not lo <= value <= hi:
+        raise t.error(name, f"must be in [{lo:g}, {hi:g}] {unit}, got {value:.6g}")
+    return value
+
+
 def _parse_joint(t: _Table) -> Joint:
-    name = t.string("name")
-    a, d = t.number("a"), t.number("d")
-    alpha, offset = t.number("alpha"), t.number("theta_offset", 0.0)
-    lower, upper = t.number("lower"), t.number("upper")
+    name = t.identifier("name")
+    a, d = t.length("a"), t.length("d")
+    alpha, offset = t.angle("alpha"), t.angle("theta_offset", 0.0)
+    lower, upper = t.angle("lower"), t.angle("upper")
     if lower >= upper:
-        raise t.error("upper", f"must be greater than lower ({lower} ≥ {upper} deg)")
+        raise t.error("upper", f"must be greater than lower ({lower:g} ≥ {upper:g} deg)")
     if upper - lower > 720.0:
-        raise t.error("upper", f"range {upper - lower} deg exceeds two turns")
-    max_velocity = t.number("max_velocity")
-    if max_velocity <= 0:
-        raise t.error("max_velocity", f"must be positive, got {max_velocity} deg/s")
-    max_acceleration = t.number("max_acceleration", 4.0 * max_velocity)
-    if max_acceleration <= 0:
-        raise t.error("max_acceleration", f"must be positive, got {max_acceleration} deg/s²")
+        raise t.error("upper", f"range {upper - lower:g} deg exceeds two turns")
+    if upper - lower < MIN_RANGE:
+        raise t.error("upper", f"range {upper - lower:.3g} deg is below {MIN_RANGE:g} deg")
+    max_velocity = _rate(t, "max_velocity", VELOCITY_RANGE, "deg/s")
+    max_acceleration = _rate(t, "max_acceleration", ACCELERATION_RANGE, "deg/s²", 4.0 * max_velocity)
     home = t.number("home", min(max(0.0, lower), upper))
     if not lower <= home <= upper:
-        raise t.error("home", f"{home} deg is outside [{lower}, {upper}] deg")
+        raise t.error("home", f"{home:.6g} deg is outside [{lower:g}, {upper:g}] deg")
     servo_table = t.table("servo")
     servo = _parse_servo(servo_table) if servo_table is not None else None
     t.finish()
@@ -140,13 +215,15 @@ def _parse_joint(t: _Table) -> Joint:
 
 
 def _parse_gripper(t: _Table) -> Gripper:
-    name = t.string("name", "gripper")
-    open_, closed = t.number("open"), t.number("closed")
+    name = t.identifier("name", "gripper")
+    open_, closed = t.angle("open"), t.angle("closed")
     if open_ == closed:
         raise t.error("closed", "must differ from open")
-    max_velocity = t.number("max_velocity", 90.0)
-    if max_velocity <= 0:
-        raise t.error("max_velocity", f"must be positive, got {max_velocity} deg/s")
+    if abs(open_ - closed) < MIN_RANGE:
+        raise t.error("closed", f"{abs(open_ - closed):.3g} deg from open is below {MIN_RANGE:g} deg")
+    if abs(open_ - closed) > 720.0:
+        raise t.error("closed", f"{abs(open_ - closed):g} deg from open exceeds two turns")
+    max_velocity = _rate(t, "max_velocity", VELOCITY_RANGE, "deg/s", 90.0)
     servo_table = t.table("servo")
     servo = _parse_servo(servo_table) if servo_table is not None else None
     t.finish()
@@ -156,7 +233,7 @@ def _parse_gripper(t: _Table) -> Gripper:
 def _parse_transform(t: _Table | None) -> NDArray[np.float64]:
     if t is None:
         return np.eye(4)
-    xyz, rpy = t.vector3("xyz"), t.vector3("rpy")
+    xyz, rpy = t.vector3("xyz", MAX_LENGTH, "m"), t.vector3("rpy", MAX_ANGLE, "deg")
     t.finish()
     return pose(xyz, np.radians(rpy))
 
@@ -177,7 +254,7 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
     """Validate parsed TOML ``data`` (from the file at ``path``, for messages) into an :class:`Arm`."""
     path = Path(path)
     top = _Table(data, path, "")
-    name = top.string("name")
+    name = top.identifier("name")
     description = top.string("description", "")
     source = top.string("source", "")
     convention = top.choice("dh", DHConvention)

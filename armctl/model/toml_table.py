@@ -3,14 +3,13 @@
 :func:`read_toml` turns a file into a dict or raises :class:`~armctl.errors.ConfigError` saying why not;
 :class:`TomlTable` reads one table of it with typed getters whose errors name the key path
 (``joints[2].upper``) and a :meth:`~TomlTable.finish` that refuses unknown keys. File formats subclass it
-for their own getters. :func:`read_text`, the step before parsing, also serves the trajectory files.
+for their own getters. Reading goes through :func:`armctl.files.read_text` (regular files only, size-bounded).
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Self
 
@@ -18,37 +17,47 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import ConfigError
+from armctl.files import MAX_CONFIG_BYTES, read_text, shorten
 
-__all__ = ["read_text", "read_toml", "TomlTable", "type_name", "describe"]
+__all__ = ["read_toml", "TomlTable", "type_name", "describe", "MAX_DEPTH"]
 
-
-def read_text(path: Path, error: Callable[[str], Exception], *, refuse_nul: bool = False) -> str:
-    """The UTF-8 text of the file at ``path``, else ``error(reason)`` raised: "no such file", "cannot read: ...",
-    "not UTF-8 text (byte k)", and with ``refuse_nul`` "not a text file (NUL byte at offset k)" (a format whose
-    parser would not say so itself). ``error`` builds the caller's own error class from the reason."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise error("no such file") from None
-    except OSError as exc:
-        raise error(f"cannot read: {exc.strerror or exc}") from None
-    nul = raw.find(b"\x00") if refuse_nul else -1
-    if nul >= 0:
-        raise error(f"not a text file (NUL byte at offset {nul})")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(f"not UTF-8 text (byte {exc.start})") from None
+MAX_DEPTH = 16  # nesting of tables and arrays in one file; the formats need at most 5 (lattice.child[i].move[j].by)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """The parsed TOML file at ``path``; :class:`ConfigError` if it is missing, unreadable, not UTF-8 or not TOML."""
+    """The parsed TOML file at ``path``; :class:`ConfigError` if it is missing, not a regular file, larger than
+    :data:`~armctl.files.MAX_CONFIG_BYTES`, not UTF-8 (a byte-order mark is fine), not TOML, or nested deeper
+    than :data:`MAX_DEPTH` tables and arrays."""
     path = Path(path)
-    text = read_text(path, lambda reason: ConfigError(path, None, reason))
+    text = read_text(path, lambda reason: ConfigError(path, None, reason), limit=MAX_CONFIG_BYTES)
+    too_deep = ConfigError(path, None, f"nested deeper than {MAX_DEPTH} tables and arrays")
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, None, f"TOML syntax error: {exc}") from None
+        raise ConfigError(path, None, f"TOML syntax error: {shorten(str(exc), 200)}") from None
+    except RecursionError:  # the parser recurses once per level
+        raise too_deep from None
+    if _depth(data) > MAX_DEPTH:
+        raise too_deep
+    return data
+
+
+def _depth(value: Any) -> int:
+    """How deeply tables and arrays nest in ``value`` (a scalar: 0), without recursion."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            children: Any = item.values()
+        elif isinstance(item, list):
+            children = item
+        else:
+            deepest = max(deepest, depth)
+            continue
+        deepest = max(deepest, depth + 1)
+        if depth + 1 <= MAX_DEPTH:  # beyond it the answer is already "too deep"
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def type_name(value: Any) -> str:

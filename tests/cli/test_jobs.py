@@ -70,8 +70,7 @@ def test_unreachable_goal_exits_1_and_the_arm_does_not_move(tmp_path: Path) -> N
     rec = tmp_path / "none.csv"
     result = run("jog", config("wx250s"), "--to", "2", "0", "0.3", "--record", str(rec))
     assert_clean_error(result, 1, "not reachable", "closest")
-    text = rec.read_text().splitlines()
-    assert [line for line in text if not line.startswith("#")] == [f"t,{','.join(load('wx250s').joint_names)},gripper"]
+    assert not rec.exists()  # the recording is created at its first sample
 
 
 def test_relative_jog_in_the_tool_frame() -> None:

@@ -1,49 +1,15 @@
-"""armctl.model.toml_table: reading a text file or a TOML file into errors that name the file, and typed getters
-whose errors name the key path."""
+"""armctl.model.toml_table: reading a TOML file into errors that name the file, and typed getters whose errors
+name the key path. (The bytes-level rules, special files, size limit, BOM, are armctl.files: tests/test_files.py.)"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from armctl.errors import ConfigError, TrajectoryError
-from armctl.model.toml_table import TomlTable, read_text, read_toml
-
-
-def _trajectory_error(path: Path) -> Callable[[str], TrajectoryError]:
-    """The error a caller of read_text builds from the reason."""
-    return lambda reason: TrajectoryError(f"{path}: {reason}")
-
-
-@pytest.mark.parametrize(
-    "content,refuse_nul,reason",
-    [
-        (None, False, "no such file"),
-        (b"t,a\n\xff\xfe", False, "not UTF-8 text (byte 4)"),
-        (b"t,a\n\x00\xff", True, "not a text file (NUL byte at offset 4)"),
-        (b"t,a\n\x00\xff", False, "not UTF-8 text (byte 5)"),  # a format whose parser reports NULs itself
-    ],
-)
-def test_read_text_says_why_a_file_is_not_text_in_the_callers_error(
-    tmp_path: Path, content: bytes | None, refuse_nul: bool, reason: str
-) -> None:
-    path = tmp_path / "f.csv"
-    if content is not None:
-        path.write_bytes(content)
-    with pytest.raises(TrajectoryError) as info:
-        read_text(path, _trajectory_error(path), refuse_nul=refuse_nul)
-    assert str(info.value) == f"{path}: {reason}"
-
-
-def test_read_text_returns_the_text_and_a_directory_cannot_be_read(tmp_path: Path) -> None:
-    path = tmp_path / "ok.txt"
-    path.write_text("héllo\n", encoding="utf-8")
-    assert read_text(path, _trajectory_error(path), refuse_nul=True) == "héllo\n"
-    with pytest.raises(TrajectoryError, match="cannot read"):
-        read_text(tmp_path, _trajectory_error(tmp_path))
+from armctl.errors import ConfigError
+from armctl.model.toml_table import MAX_DEPTH, TomlTable, read_toml
 
 
 def test_read_toml_names_the_file_in_a_config_error(tmp_path: Path) -> None:
@@ -53,6 +19,25 @@ def test_read_toml_names_the_file_in_a_config_error(tmp_path: Path) -> None:
         read_toml(path)
     path.write_text('name = "x"\n[bus]\nport = "/dev/ttyUSB0"\n')
     assert read_toml(path) == {"name": "x", "bus": {"port": "/dev/ttyUSB0"}}
+
+
+@pytest.mark.parametrize("depth", [MAX_DEPTH + 1, 5000])
+@pytest.mark.parametrize("kind", ["array", "inline table"])
+def test_read_toml_refuses_deep_nesting_in_one_line(tmp_path: Path, depth: int, kind: str) -> None:
+    path = tmp_path / "deep.toml"
+    opening, closing = ("[", "]") if kind == "array" else ("{a = ", "}")
+    path.write_text("x = " + opening * depth + "1" + closing * depth + "\n")
+    with pytest.raises(ConfigError, match=f"deep.toml: nested deeper than {MAX_DEPTH} tables and arrays"):
+        read_toml(path)
+
+
+def test_read_toml_takes_nesting_up_to_the_limit_and_a_byte_order_mark(tmp_path: Path) -> None:
+    path = tmp_path / "ok.toml"
+    path.write_bytes(b"\xef\xbb\xbfx = " + b"[" * (MAX_DEPTH - 1) + b"1" + b"]" * (MAX_DEPTH - 1) + b"\n")
+    value = read_toml(path)["x"]
+    for _ in range(MAX_DEPTH - 1):
+        value = value[0]
+    assert value == 1
 
 
 class _Table(TomlTable):
