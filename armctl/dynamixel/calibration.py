@@ -27,7 +27,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from armctl.dynamixel.servo_map import Role, ServoMap
-from armctl.errors import ConfigError
+from armctl.errors import ConfigError, ParameterError
+from armctl.files import MAX_CONFIG_BYTES, atomic_write, read_text, shorten
+from armctl.model.arm_file import check_name
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -133,24 +135,24 @@ class Calibration:
         return json.dumps(body, indent=2) + "\n"
 
     def save(self, path: str | Path) -> Path:
-        """Write the file atomically (a temporary file renamed over it)."""
+        """Write the file atomically (a uniquely named temporary file, fsync'ed, renamed over it; see
+        :func:`armctl.files.atomic_write`). Any failure is a :class:`ConfigError` and leaves the old file."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.to_json(), encoding="utf-8")
-        tmp.replace(path)
+        with atomic_write(path, lambda reason: ConfigError(path, None, reason)) as f:
+            f.write(self.to_json())
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
+        """Read a calibration file (a regular file of at most 1 MiB; a byte-order mark is fine)."""
         path = Path(path)
+        text = read_text(path, lambda reason: ConfigError(path, None, reason), limit=MAX_CONFIG_BYTES)
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(path, None, "no such file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(path, None, f"cannot read: {exc}") from None
+            data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ConfigError(path, None, f"not JSON: {exc.msg} (line {exc.lineno})") from None
+        except RecursionError:
+            raise ConfigError(path, None, "nested too deeply") from None
         return cls.from_dict(data, path)
 
     @classmethod
@@ -201,8 +203,12 @@ def _field(obj: dict[str, Any], name: str, kind: type, path: str | Path, key: st
 
 def calibration_path(config_path: str | Path, name: str | None = None) -> Path:
     """Where the calibration of the arm described by ``config_path`` lives (``name`` tells apart several
-    physical arms that share one config)."""
+    physical arms that share one config; an identifier, like an arm's name: it becomes part of a file name)."""
     config_path = Path(config_path)
+    if name:
+        why = check_name(name)
+        if why is not None:
+            raise ParameterError(f"calibration name {shorten(repr(name))} {why}")
     middle = f".{name}" if name else ""
     return config_path.with_name(f"{config_path.stem}{middle}{SUFFIX}")
 

@@ -2,7 +2,8 @@
 
 Units: metres (and m/s); a file holds exactly one deformation, a ``[lattice]`` or a ``[grid]`` table. Every
 problem raises :class:`~armctl.errors.ConfigError` naming the file and the key path (``lattice.move[1].index``),
-unknown keys included.
+unknown keys included. Every number is bounded (:data:`MAX_COORDINATE`, the ``MAX_*_DIVISIONS``,
+:data:`MAX_CHILDREN`), so a file cannot ask for more memory or time than a few megabytes' worth.
 
 A lattice (Sederberg–Parry FFD; points outside the lattice are left unchanged, so keep the outer control
 points at rest for a smooth edit)::
@@ -59,9 +60,20 @@ from numpy.typing import NDArray
 
 from armctl.deform import Grid2D, HierarchicalFFD, Lattice, MovingLattice, deform_poses
 from armctl.errors import ConfigError, DeformError
+from armctl.files import shorten
 from armctl.model.toml_table import TomlTable, describe, read_toml, type_name
 
-__all__ = ["load_deformation", "parse_deformation", "LatticeFile", "GridFile", "ControlNet"]
+__all__ = [
+    "load_deformation",
+    "parse_deformation",
+    "LatticeFile",
+    "GridFile",
+    "ControlNet",
+    "MAX_COORDINATE",
+    "MAX_LATTICE_DIVISIONS",
+    "MAX_CHILDREN",
+    "MAX_GRID_DIVISIONS",
+]
 
 
 class ControlNet(NamedTuple):
@@ -74,13 +86,32 @@ class ControlNet(NamedTuple):
 # ---------------------------------------------------------------------------------------------- reader
 
 
+MAX_COORDINATE = 10.0  # m: every position, edge, displacement and margin; m/s: a moving lattice's speed
+MAX_LATTICE_DIVISIONS = 32  # per axis, a lattice's or child's: at most 33³ control points (0.9 MB)
+MAX_CHILDREN = 64  # refined cells of one lattice
+MAX_GRID_DIVISIONS = 256  # per axis of a grid: at most 257² vertices (1.6 MB)
+
+
 class _Table(TomlTable):
-    """A table of a deformation file: :class:`~armctl.model.toml_table.TomlTable` plus vectors and index triples."""
+    """A table of a deformation file: :class:`~armctl.model.toml_table.TomlTable` plus bounded vectors and
+    index triples."""
 
-    def vector(self, name: str, sizes: tuple[int, ...] = (3,)) -> NDArray[np.float64]:
-        return self.numbers(self.get(name), name, sizes)
+    def bounded_numbers(self, value: object, name: str, sizes: tuple[int, ...], unit: str = "m") -> NDArray[np.float64]:
+        """:meth:`numbers`, each within ±:data:`MAX_COORDINATE` ``unit``."""
+        v = self.numbers(value, name, sizes)
+        for i, x in enumerate(v):
+            if abs(x) > MAX_COORDINATE:
+                raise self.error(
+                    f"{name}[{i}]", f"must be in [{-MAX_COORDINATE:g}, {MAX_COORDINATE:g}] {unit}, got {x:.6g}"
+                )
+        return v
 
-    def integers(self, name: str, count: int, minimum: int, default: tuple[int, ...] | None = None) -> tuple[int, ...]:
+    def vector(self, name: str, sizes: tuple[int, ...] = (3,), unit: str = "m") -> NDArray[np.float64]:
+        return self.bounded_numbers(self.get(name), name, sizes, unit)
+
+    def integers(
+        self, name: str, count: int, minimum: int, default: tuple[int, ...] | None = None, *, maximum: int | None = None
+    ) -> tuple[int, ...]:
         value = self.get(name, required=default is None)
         if value is None:
             assert default is not None  # absent and not required: there is a default
@@ -92,7 +123,9 @@ class _Table(TomlTable):
             if isinstance(v, bool) or not isinstance(v, int):
                 raise self.error(f"{name}[{i}]", f"must be an integer, got {type_name(v)}")
             if v < minimum:
-                raise self.error(f"{name}[{i}]", f"must be ≥ {minimum}, got {v}")
+                raise self.error(f"{name}[{i}]", f"must be ≥ {minimum}, got {shorten(str(v))}")
+            if maximum is not None and v > maximum:
+                raise self.error(f"{name}[{i}]", f"must be ≤ {maximum}, got {shorten(str(v))}")
             out.append(v)
         return tuple(out)
 
@@ -100,7 +133,7 @@ class _Table(TomlTable):
         value = self.get(name)
         if not isinstance(value, list) or len(value) != count:
             raise self.error(name, f"must be an array of {count} points [x, y, z], got {describe(value)}")
-        return np.stack([self.numbers(v, f"{name}[{i}]", (3,)) for i, v in enumerate(value)])
+        return np.stack([self.bounded_numbers(v, f"{name}[{i}]", (3,)) for i, v in enumerate(value)])
 
 
 # ---------------------------------------------------------------------------------------------- lattice
@@ -192,27 +225,30 @@ def _displaced(m: _Table, rest: NDArray[np.float64], by_sizes: tuple[int, ...]) 
 
 def _lattice(t: _Table) -> LatticeFile:
     origin, S, T, U = t.vector("origin"), t.vector("s"), t.vector("t"), t.vector("u")
-    divisions = t.integers("divisions", 3, 1)
+    divisions = t.integers("divisions", 3, 1, maximum=MAX_LATTICE_DIVISIONS)
     try:
         rest = Lattice(origin, S, T, U, divisions)
     except DeformError as exc:
         raise ConfigError(t.path, f"{t.sub('s')}, {t.sub('t')}, {t.sub('u')}", str(exc)) from None
     lattice = _moves(t, "move", rest)
     children = []
-    for c in t.tables("child"):
+    child_tables = t.tables("child")
+    if len(child_tables) > MAX_CHILDREN:
+        raise t.error("child", f"{len(child_tables)} refined cells; at most {MAX_CHILDREN}")
+    for c in child_tables:
         cell = c.integers("cell", 3, 0)
         if any(i >= d for i, d in zip(cell, divisions)):
             raise c.error(
                 "cell",
                 f"{list(cell)} is out of range for the parent's divisions {list(divisions)} (0 ≤ cell < divisions)",
             )
-        child = rest.cell(cell, c.integers("divisions", 3, 1, default=(1, 1, 1)))
+        child = rest.cell(cell, c.integers("divisions", 3, 1, default=(1, 1, 1), maximum=MAX_LATTICE_DIVISIONS))
         children.append(_moves(c, "move", child))
         c.finish()
     velocity = None
     motion = t.table("motion")
     if motion is not None:
-        velocity = motion.vector("velocity")
+        velocity = motion.vector("velocity", unit="m/s")
         motion.finish()
     t.finish()
     return LatticeFile(t.path, lattice, tuple(children), velocity)
@@ -263,10 +299,12 @@ class GridFile:
 
 
 def _grid(t: _Table) -> GridFile:
-    divisions = t.integers("divisions", 2, 1)
+    divisions = t.integers("divisions", 2, 1, maximum=MAX_GRID_DIVISIONS)
     margin = t.number("margin", 0.01)
     if margin < 0:
-        raise t.error("margin", f"must be ≥ 0, got {margin}")
+        raise t.error("margin", f"must be ≥ 0, got {margin:.6g}")
+    if margin > MAX_COORDINATE:
+        raise t.error("margin", f"must be ≤ {MAX_COORDINATE:g} m, got {margin:.6g}")
     corners = corners_by = None
     if t.has("corners") and t.has("corners_by"):
         raise t.error("corners", "give corners (new positions) or corners_by (displacements), not both")
