@@ -4,6 +4,8 @@ produce an Arm, and the ConfigError names the file and the key path."""
 from __future__ import annotations
 
 import math
+import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +13,7 @@ import pytest
 
 import armctl
 from armctl import ConfigError
+from armctl.model.arm_file import ACCELERATION_RANGE, MAX_ANGLE, MAX_LENGTH, MIN_RANGE, VELOCITY_RANGE
 from tests.helpers import CONFIGS, ROOT
 
 VALID = """\
@@ -162,3 +165,130 @@ def test_missing_file_and_non_utf8(tmp_path: Path) -> None:
     junk.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
     with pytest.raises(ConfigError, match="junk.toml"):
         armctl.load_arm(junk)
+
+
+# --------------------------------------------------------------------------------- names and plausible bounds
+
+BAD_NAMES = [
+    "/any/dir/x",
+    "../../pwned",
+    'j"/><bad x="',
+    "a<b",
+    "a&b",
+    "nul\x00byte",
+    "shoul,der",
+    "pla\nnar",
+    "planar ",
+    " planar",
+    "",
+    "1st",
+    "a" * 65,
+    "ärm ☃",
+    "tab\tname",
+    "bidi\u202eeman",
+    "e\u0301",  # NFD: e + combining acute
+]
+
+
+@pytest.mark.parametrize("where", ["arm", "joint", "gripper"])
+@pytest.mark.parametrize("name", BAD_NAMES, ids=[repr(n)[:20] for n in BAD_NAMES])
+def test_names_that_are_not_identifiers_are_refused(tmp_path: Path, where: str, name: str) -> None:
+    toml_name = name.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t")
+    toml_name = toml_name.replace("\x00", "\\u0000")
+    text = {
+        "arm": _edit('name = "test_arm"', f'name = "{toml_name}"'),
+        "joint": _edit('name = "j2"', f'name = "{toml_name}"'),
+        "gripper": VALID + f'[gripper]\nname = "{toml_name}"\nopen = 10.0\nclosed = -10.0\n',
+    }[where]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    key = {"arm": "name", "joint": "joints[1].name", "gripper": "gripper.name"}[where]
+    with pytest.raises(ConfigError, match=rf": {re.escape(key)}: ") as info:
+        armctl.load_arm(path)
+    assert "\n" not in str(info.value) and len(str(info.value)) < len(str(path)) + 200
+
+
+@pytest.mark.parametrize("name", ["wx250s", "_private", "joint.1", "a-b", "schulter_ß", "机械臂", "ärm", "A" * 64])
+def test_identifier_names_load_including_unicode_letters(tmp_path: Path, name: str) -> None:
+    path = tmp_path / "ok.toml"
+    path.write_text(_edit('name = "j2"', f'name = "{name}"'))
+    assert armctl.load_arm(path).joints[1].name == name
+
+
+# (case id, edit, key, word): every number finite and inside its stated plausible range
+ABSURD = [
+    ("a_1e200", ("a = 0.2", "a = 1e200"), "joints[1].a", "[-10, 10] m"),
+    ("d_1e308", ("d = 0.1", "d = 1e308"), "joints[0].d", "[-10, 10] m"),
+    ("a_huge_int", ("a = 0.2", "a = 9223372036854775807"), "joints[1].a", "[-10, 10] m"),
+    ("tool_xyz_1e308", ("xyz = [0.05, 0.0, 0.0]", "xyz = [0.05, 1e308, 0.0]"), "tool.xyz[1]", "[-10, 10] m"),
+    ("limits_1e10", ("upper = 45.0", "upper = 1e10"), "joints[1].upper", "[-3600, 3600] deg"),
+    ("alpha_1e6", ("alpha = 0.0", "alpha = 1e6"), "joints[1].alpha", "deg"),
+    ("range_tiny", ("upper = 45.0", "upper = -44.999999999999"), "joints[1].upper", "below 0.01 deg"),
+    ("maxvel_1e-300", ("max_velocity = 60.0", "max_velocity = 1e-300"), "joints[1].max_velocity", "[0.001, 100000]"),
+    ("maxvel_1e308", ("max_velocity = 60.0", "max_velocity = 1e308"), "joints[1].max_velocity", "deg/s"),
+    (
+        "maxacc_1e-300",
+        ("max_velocity = 60.0", "max_velocity = 60.0\nmax_acceleration = 1e-300"),
+        "joints[1].max_acceleration",
+        "deg/s²",
+    ),
+    ("rpy_1e300", ("rpy = [0.0, 90.0, 0.0]", "rpy = [0.0, 1e300, 0.0]"), "tool.rpy[1]", "deg"),
+]
+
+
+@pytest.mark.parametrize("edit,key,word", [c[1:] for c in ABSURD], ids=[c[0] for c in ABSURD])
+def test_physically_absurd_numbers_are_refused_naming_the_key(
+    tmp_path: Path, edit: tuple[str, str], key: str, word: str
+) -> None:
+    path = tmp_path / "absurd.toml"
+    path.write_text(_edit(*edit))
+    with pytest.raises(ConfigError, match=rf": {re.escape(key)}: ") as info:
+        armctl.load_arm(path)
+    assert word in str(info.value) and len(str(info.value)) < len(str(path)) + 120, str(info.value)
+
+
+@pytest.mark.parametrize(
+    "gripper,key,word",
+    [
+        ("open = 1e300\nclosed = 0.0", "gripper.open", "deg"),
+        ("open = 0.001\nclosed = 0.0", "gripper.closed", "below 0.01 deg"),
+        ("open = 10.0\nclosed = 0.0\nmax_velocity = 1e308", "gripper.max_velocity", "deg/s"),
+    ],
+)
+def test_absurd_gripper_numbers_are_refused(tmp_path: Path, gripper: str, key: str, word: str) -> None:
+    path = tmp_path / "g.toml"
+    path.write_text(VALID + f"[gripper]\n{gripper}\n")
+    with pytest.raises(ConfigError, match=rf": {re.escape(key)}: .*{re.escape(word)}"):
+        armctl.load_arm(path)
+
+
+def test_the_bounds_admit_every_shipped_arm_with_room_to_spare() -> None:
+    for path in CONFIGS:
+        arm = armctl.load_arm(path)
+        assert np.all(np.abs(np.r_[arm.dh_a, arm.dh_d, arm.tool[:3, 3]]) <= MAX_LENGTH / 10)
+        assert np.all(np.degrees(arm.max_velocity) >= VELOCITY_RANGE[0] * 100)
+        assert np.all(np.degrees(arm.max_velocity) <= VELOCITY_RANGE[1] / 100)
+        assert np.all(np.degrees(arm.max_acceleration) <= ACCELERATION_RANGE[1] / 100)
+        assert np.all(np.abs(np.degrees(np.r_[arm.lower, arm.upper])) <= MAX_ANGLE / 5)
+        assert np.all(np.degrees(arm.upper - arm.lower) >= MIN_RANGE * 100)
+
+
+def test_a_config_with_a_byte_order_mark_loads(tmp_path: Path) -> None:
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + VALID.encode())
+    assert armctl.load_arm(path).name == "test_arm"
+
+
+@pytest.mark.parametrize("special", ["fifo", "directory", "/dev/zero", "too_large"])
+def test_special_or_huge_files_are_refused_before_reading(tmp_path: Path, special: str) -> None:
+    path = tmp_path / "arm.toml"
+    if special == "fifo":
+        os.mkfifo(path)
+    elif special == "directory":
+        path.mkdir()
+    elif special == "too_large":
+        path.write_text(VALID + "#" * (1 << 20) + "\n")
+    else:
+        path = Path(special)
+    with pytest.raises(ConfigError, match="not a regular file|too large"):
+        armctl.load_arm(path)

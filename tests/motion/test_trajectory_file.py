@@ -4,15 +4,20 @@ column before anything can move."""
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from armctl import TrajectoryError
+from armctl.motion import trajectory_file
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import (
     LIMIT_TOLERANCE,
+    MAX_GAP,
+    MAX_LINE,
+    MAX_TIME,
     TrajectoryWriter,
     count_samples,
     read_trajectory,
@@ -174,3 +179,137 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+# --------------------------------------------------------------------------------------- bounded reading
+
+
+def test_a_byte_order_mark_and_crlf_lines_are_accepted(tmp_path: Path) -> None:
+    path = tmp_path / "excel.csv"
+    text = "\n".join(["# armctl trajectory", f"# arm: {ARM.name}", f"t,{NAMES}", *_good_rows(5)]) + "\n"
+    path.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    assert len(read_trajectory(path, ARM)) == 5
+
+
+def test_a_gap_above_the_limit_is_refused_unless_allowed(tmp_path: Path) -> None:
+    rows = _good_rows(3) + [f"1000000.0{','.join([''] + ['0.0'] * ARM.n)}"]
+    path = _file(tmp_path, rows)
+    with pytest.raises(
+        TrajectoryError, match=rf"t.csv:8:1: 1e\+06 s since the previous sample \(line 7\) is above {MAX_GAP:g} s"
+    ):
+        read_trajectory(path, ARM)
+    assert read_trajectory(path, ARM, max_gap=None).t[-1] == 1e6
+
+
+@pytest.mark.parametrize("t", ["1e300", "1e16", "-2e7"])
+def test_times_beyond_float_resolution_of_a_tick_are_refused(tmp_path: Path, t: str) -> None:
+    row = f"{t}" + ",0.0" * ARM.n
+    path = _file(tmp_path, [row, f"{float(t) + 0.01!r}" + ",0.0" * ARM.n] if t.startswith("-") else [row])
+    with pytest.raises(TrajectoryError, match=rf"t.csv:5:1: time .* s is beyond ±{re.escape(f'{MAX_TIME:g}')} s"):
+        read_trajectory(path, ARM, max_gap=None)
+
+
+@pytest.mark.parametrize("where", ["header", "field"])
+def test_a_huge_line_is_refused_and_the_message_stays_short(tmp_path: Path, where: str) -> None:
+    path = tmp_path / "long.csv"
+    long = "x" * (MAX_LINE + 10)
+    header = f"t,{NAMES}" + (long if where == "header" else "")
+    rows = _good_rows(3)
+    if where == "field":
+        rows[1] = rows[1].rsplit(",", 1)[0] + "," + long
+    path.write_text("\n".join([header, *rows]) + "\n")
+    with pytest.raises(TrajectoryError) as info:
+        read_trajectory(path, ARM)
+    assert f"line longer than {MAX_LINE} bytes" in str(info.value) and len(str(info.value)) < 200
+
+
+def test_quoted_input_in_messages_is_cut_to_80_characters(tmp_path: Path) -> None:
+    junk = "y" * 500
+    rows = _good_rows(3)
+    rows[1] = rows[1].rsplit(",", 1)[0] + "," + junk
+    with pytest.raises(TrajectoryError) as info:
+        read_trajectory(_file(tmp_path, rows), ARM)
+    assert "'" + "y" * 79 + "…" in str(info.value) and len(str(info.value)) < 200
+    header = f"t,{NAMES}," + junk
+    with pytest.raises(TrajectoryError, match="columns are .*…; expected") as info:
+        read_trajectory(_file(tmp_path, _good_rows(3), header=header, name="h.csv"), ARM)
+    assert len(str(info.value)) < 300
+    other = tmp_path / "other.csv"
+    other.write_text(f"# arm: {junk}\nt,{NAMES}\n" + "\n".join(_good_rows(2)) + "\n")
+    with pytest.raises(TrajectoryError, match="recorded on arm .*…, not 'wx250s'"):
+        read_trajectory(other, ARM)
+
+
+def test_special_files_are_refused_before_reading(tmp_path: Path) -> None:
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    for path in (fifo, tmp_path, Path("/dev/zero")):
+        with pytest.raises(TrajectoryError, match="not a regular file"):
+            read_trajectory(path, ARM)
+
+
+def test_reading_keeps_memory_at_the_size_of_the_result(tmp_path: Path) -> None:
+    """40 k rows (1.2 MB of text): the arrays are sized from the file and trimmed in place, so the peak of
+    allocations (traced at their full size, pages touched or not) stays under 2.5× the result (1.9× here; the
+    old list of lists of floats took ~25×)."""
+    import tracemalloc
+
+    n = 40_000
+    path = tmp_path / "big.csv"
+    with path.open("w") as f:
+        f.write(f"# arm: {ARM.name}\nt,{NAMES}\n")
+        f.writelines(f"{i * 0.01:.2f},0.1,0,0.2,0,0,0\n" for i in range(n))
+    tracemalloc.start()
+    try:
+        trajectory = read_trajectory(path, ARM)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    result = trajectory.q.nbytes + trajectory.t.nbytes
+    assert len(trajectory) == n and trajectory.t[-1] == pytest.approx((n - 1) * 0.01)
+    assert peak < 2.5 * result, f"peak {peak / 1e6:.1f} MB for a {result / 1e6:.1f} MB result"
+
+
+def test_more_samples_than_the_cap_are_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(trajectory_file, "MAX_SAMPLES", 10)
+    with pytest.raises(TrajectoryError, match="t.csv:15: more than 10 samples"):
+        read_trajectory(_file(tmp_path, _good_rows(11)), ARM)
+    assert len(read_trajectory(_file(tmp_path, _good_rows(10), name="ten.csv"), ARM)) == 10
+
+
+# ------------------------------------------------------------------------------------------ safe writing
+
+
+def test_a_recording_is_created_at_its_first_sample_and_an_existing_one_is_kept(tmp_path: Path) -> None:
+    path = tmp_path / "rec.csv"
+    with TrajectoryWriter(path, ARM, rate_hz=100) as writer:
+        assert not path.exists() and not writer.opened
+    assert not path.exists()  # nothing recorded, nothing created
+    path.write_text("precious\n")
+    with pytest.raises(TrajectoryError, match="rec.csv: already exists"):
+        TrajectoryWriter(path, ARM)
+    with TrajectoryWriter(path, ARM, force=True) as writer:
+        assert path.read_text() == "precious\n"  # kept until the first sample
+        writer.write(0.0, ARM.home)
+    assert len(read_trajectory(path, ARM)) == 1
+
+
+def test_a_recording_cannot_be_its_own_input_or_a_special_file(tmp_path: Path) -> None:
+    source = _file(tmp_path, _good_rows(3))
+    with pytest.raises(TrajectoryError, match="is also an input"):
+        TrajectoryWriter(source, ARM, force=True, inputs=[str(source)])
+    with pytest.raises(TrajectoryError, match="not a regular file"):
+        TrajectoryWriter(Path("/dev/null"), ARM, force=True)
+
+
+def test_atomic_writing_refuses_a_device_and_writes_through_a_symlink(tmp_path: Path) -> None:
+    trajectory = Trajectory(np.arange(5) * 0.01, np.tile(ARM.home, (5, 1)))
+    fifo = tmp_path / "null"
+    os.mkfifo(fifo)
+    with pytest.raises(TrajectoryError, match="null: not a regular file"):
+        write_trajectory_atomic(fifo, ARM, trajectory)
+    target = _file(tmp_path, _good_rows(3), name="target.csv")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    write_trajectory_atomic(link, ARM, trajectory)
+    assert link.is_symlink() and len(read_trajectory(target, ARM)) == 5
