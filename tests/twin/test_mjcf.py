@@ -241,6 +241,71 @@ def test_export_twin_writes_a_loadable_scene(tmp_path: Path) -> None:
     assert model.njnt == 2
 
 
+def test_export_is_named_after_the_config_file_not_the_arm_name(tmp_path: Path) -> None:
+    config = tmp_path / "my_arm.toml"
+    text = (ROOT / "hardware_configs" / "planar_2link.toml").read_text()
+    config.write_text(text)
+    paths = twin.export_twin(config, sim_root=tmp_path / "sim")
+    assert paths == [tmp_path / "sim" / "my_arm" / "my_arm.xml", tmp_path / "sim" / "my_arm" / "scene.xml"]
+    assert 'include file="my_arm.xml"' in paths[1].read_text()
+    assert mujoco.MjModel.from_xml_path(str(paths[1])).njnt == 2
+
+
+@pytest.mark.parametrize("evil", ["/tmp/armctl_pwned/evil", "../../pwned2", "a/b"])
+def test_a_path_as_the_arm_name_is_refused_and_nothing_is_written(tmp_path: Path, evil: str) -> None:
+    text = (ROOT / "hardware_configs" / "planar_2link.toml").read_text()
+    config = tmp_path / "cfg" / "planar.toml"
+    config.parent.mkdir()
+    config.write_text(text.replace('name = "planar_2link"', f'name = "{evil}"', 1))
+    with pytest.raises(armctl.ConfigError, match=r"planar.toml: name: .* must be a letter"):
+        twin.export_twin(config, sim_root=tmp_path / "sim")
+    assert not (tmp_path / "sim").exists() and not Path("/tmp/armctl_pwned").exists()
+
+
+def test_export_refuses_a_folder_outside_the_sim_root_and_a_file_name_that_is_no_identifier(tmp_path: Path) -> None:
+    text = (ROOT / "hardware_configs" / "planar_2link.toml").read_text()
+    elsewhere, root = tmp_path / "elsewhere", tmp_path / "sim"
+    elsewhere.mkdir()
+    root.mkdir()
+    (root / "planar").symlink_to(elsewhere)  # sim/planar -> a folder outside sim/
+    config = tmp_path / "planar.toml"
+    config.write_text(text)
+    with pytest.raises(armctl.ParameterError, match="outside"):
+        twin.export_twin(config, sim_root=root)
+    odd = tmp_path / "my arm.toml"
+    odd.write_text(text)
+    with pytest.raises(armctl.ConfigError, match="the file name 'my arm', which names the twin's folder"):
+        twin.export_twin(odd, sim_root=root)
+    assert list(elsewhere.iterdir()) == [] and sorted(p.name for p in root.iterdir()) == ["planar"]
+
+
+def test_export_refuses_to_replace_what_is_not_a_regular_file(tmp_path: Path) -> None:
+    import os
+
+    arm = load("planar_2link")
+    out = tmp_path / "planar_2link"
+    out.mkdir()
+    os.mkfifo(out / "scene.xml")
+    with pytest.raises(armctl.ParameterError, match="scene.xml: not a regular file"):
+        twin.export(arm, out)
+
+
+@pytest.mark.parametrize("name", ['j"/><bad x="', "a<b&c", "nul\x00", "tool\n"])
+def test_an_arm_built_in_python_with_a_hostile_name_is_refused_not_pasted(name: str) -> None:
+    import dataclasses
+
+    arm = load("planar_2link")
+    joints = (dataclasses.replace(arm.joints[0], name=name), *arm.joints[1:])
+    for hostile in (dataclasses.replace(arm, joints=joints), dataclasses.replace(arm, name=name)):
+        with pytest.raises(armctl.ParameterError, match="name .* must be"):
+            twin.model_xml(hostile)
+
+
+def test_names_are_quoted_as_xml_attribute_values() -> None:
+    assert twin._attr("wx250s") == '"wx250s"'
+    assert twin._attr('a"b<c&') == "'a\"b&lt;c&amp;'"
+
+
 def test_import_armctl_needs_no_mujoco() -> None:
     code = (
         "import sys, armctl, armctl.twin.mjcf, armctl.twin.render, armctl.twin.geometry, armctl.bench.twin, "
