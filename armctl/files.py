@@ -12,7 +12,8 @@ power cut leaves either the old file or the whole new one. :func:`check_output` 
 input or (unless forced) an existing file.
 
 Each function takes ``error``, which builds the caller's own error class from a reason ("not a regular file (a
-FIFO)"), so a message names the file the way its format does. :func:`shorten` bounds quoted input in messages.
+FIFO)"), so a message names the file the way its format does. :func:`shorten` and :func:`quoted` bound quoted
+input in messages.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ __all__ = [
     "MAX_CONFIG_BYTES",
     "QUOTE_LIMIT",
     "shorten",
+    "quoted",
     "open_regular",
     "read_bytes",
     "read_text",
@@ -46,6 +48,11 @@ _BOM = "\ufeff"
 def shorten(text: str, limit: int = QUOTE_LIMIT) -> str:
     """``text`` cut to ``limit`` characters plus "…" when longer (for quoting input in a message)."""
     return text if len(text) <= limit else text[:limit] + "…"
+
+
+def quoted(text: str, limit: int = QUOTE_LIMIT) -> str:
+    r"""``text`` :func:`shorten`\ ed and quoted as Python would (``'abc…'``; control characters escaped)."""
+    return repr(shorten(text, limit))
 
 
 def _kind(mode: int) -> str:

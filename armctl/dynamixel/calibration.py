@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from armctl.dynamixel.servo_map import Role, ServoMap
 from armctl.errors import ConfigError, ParameterError
-from armctl.files import MAX_CONFIG_BYTES, atomic_write, read_text, shorten
+from armctl.files import MAX_CONFIG_BYTES, atomic_write, quoted, read_text
 from armctl.model.arm_file import check_name
 
 if TYPE_CHECKING:
@@ -208,7 +208,7 @@ def calibration_path(config_path: str | Path, name: str | None = None) -> Path:
     if name:
         why = check_name(name)
         if why is not None:
-            raise ParameterError(f"calibration name {shorten(repr(name))} {why}")
+            raise ParameterError(f"calibration name {quoted(name)} {why}")
     middle = f".{name}" if name else ""
     return config_path.with_name(f"{config_path.stem}{middle}{SUFFIX}")
 

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import ConfigError
-from armctl.files import shorten
+from armctl.files import quoted, shorten
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
@@ -80,7 +80,7 @@ class _Table(TomlTable):
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {type_name(value)}")
         if not lo <= value <= hi:
-            raise self.error(name, f"must be in [{lo}, {hi}], got {value}")
+            raise self.error(name, f"must be in [{lo}, {hi}], got {shorten(str(value), 20)}")
         return value
 
     def optional_integer(self, name: str, *, lo: int, hi: int) -> int | None:
@@ -102,7 +102,7 @@ class _Table(TomlTable):
         value = self.string(name, default)
         why = check_name(value)
         if why is not None:
-            raise self.error(name, f"{shorten(repr(value))} {why}")
+            raise self.error(name, f"{quoted(value)} {why}")
         return value
 
     def bounded(self, name: str, lo: float, hi: float, unit: str, default: float | None = None) -> float:

@@ -21,6 +21,7 @@ from armctl.files import MAX_CONFIG_BYTES, read_text, shorten
 
 __all__ = ["read_toml", "TomlTable", "type_name", "describe", "MAX_DEPTH"]
 
+MAX_INTEGER = 10**18  # an integer beyond it is refused before it can overflow a float or flood a message
 MAX_DEPTH = 16  # nesting of tables and arrays in one file; the formats need at most 5 (lattice.child[i].move[j].by)
 
 
@@ -37,6 +38,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(path, None, f"TOML syntax error: {shorten(str(exc), 200)}") from None
     except RecursionError:  # the parser recurses once per level
         raise too_deep from None
+    except ValueError as exc:  # an integer of more than 4300 digits (Python's int-from-text limit)
+        raise ConfigError(path, None, f"TOML value error: {shorten(str(exc).split(':')[0], 120)}") from None
     if _depth(data) > MAX_DEPTH:
         raise too_deep
     return data
@@ -112,6 +115,8 @@ class TomlTable:
         """``value`` (found at key ``name``) as a finite float, else an error naming the key."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(name, f"must be a number, got {type_name(value)}")
+        if isinstance(value, int) and abs(value) > MAX_INTEGER:
+            raise self.error(name, f"{shorten(str(value), 20)} is too large (beyond ±1e18)")
         if not math.isfinite(value):
             raise self.error(name, f"must be finite, got {value}")
         return float(value)

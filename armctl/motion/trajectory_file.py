@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from armctl._version import __version__
 from armctl.errors import TrajectoryError
-from armctl.files import atomic_write, check_output, open_new, open_regular, shorten
+from armctl.files import atomic_write, check_output, open_new, open_regular, quoted
 from armctl.motion.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -301,9 +301,9 @@ def _header(lines: _Lines) -> tuple[dict[str, str], tuple[int, str] | None]:
 def _check_meta(path: Path, meta: dict[str, str], arm: Arm) -> None:
     """Refuse a file in other units or recorded on another arm (when its header says so)."""
     if "units" in meta and meta["units"].replace(" ", "") != "rad,s":
-        raise _error(path, 1, f"units are {shorten(repr(meta['units']))}; armctl trajectory files are in 'rad, s'")
+        raise _error(path, 1, f"units are {quoted(meta['units'])}; armctl trajectory files are in 'rad, s'")
     if "arm" in meta and meta["arm"] != arm.name:
-        raise _error(path, 1, f"recorded on arm {shorten(repr(meta['arm']))}, not {arm.name!r}")
+        raise _error(path, 1, f"recorded on arm {quoted(meta['arm'])}, not {arm.name!r}")
 
 
 def _columns(path: Path, header: str, header_line: int, arm: Arm) -> tuple[list[str], bool]:
@@ -317,7 +317,7 @@ def _columns(path: Path, header: str, header_line: int, arm: Arm) -> tuple[list[
         raise _error(
             path,
             header_line,
-            f"columns are {shorten(repr(','.join(columns)))}; expected {','.join(expected)!r}"
+            f"columns are {quoted(','.join(columns))}; expected {','.join(expected)!r}"
             + (f" (optionally ,{gripper_name})" if gripper_name else ""),
         )
     return columns, with_gripper
@@ -369,7 +369,7 @@ def _number(path: Path, line: int, column: int, field: bytes, columns: list[str]
     try:
         return float(field)
     except ValueError:
-        text = shorten(repr(field.strip().decode("utf-8", errors="replace")))
+        text = quoted(field.strip().decode("utf-8", errors="replace"))
         raise _error(path, line, f"{text} is not a number ({columns[column - 1]})", column) from None
 
 

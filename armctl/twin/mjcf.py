@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from armctl.dynamics.bodies import FINGER_MASS, LINK_DENSITY, bodies
 from armctl.dynamics.drives import Drive, drives, gripper_drive
 from armctl.errors import ConfigError, ParameterError
-from armctl.files import atomic_write, shorten
+from armctl.files import atomic_write, quoted
 from armctl.twin.geometry import (
     FINGER_CLOSED,
     FINGER_OPEN,
@@ -214,7 +214,7 @@ def _check_names(arm: Arm) -> None:
     for kind, name in names:
         why = check_name(name)
         if why is not None:
-            raise ParameterError(f"{kind} name {shorten(repr(name))} {why}")
+            raise ParameterError(f"{kind} name {quoted(name)} {why}")
 
 
 def _gripper_bodies(arm: Arm, tool: NDArray[np.float64], r: float, indent: str, body_extra: str) -> list[str]:
@@ -375,9 +375,7 @@ def export_twin(config_path: str | Path, sim_root: str | Path = "sim") -> list[P
     stem = config_path.stem
     why = check_name(stem)
     if why is not None:
-        raise ConfigError(
-            config_path, None, f"the file name {shorten(repr(stem))}, which names the twin's folder, {why}"
-        )
+        raise ConfigError(config_path, None, f"the file name {quoted(stem)}, which names the twin's folder, {why}")
     root = Path(sim_root).resolve()
     out_dir = (root / stem).resolve()
     if out_dir.parent != root:

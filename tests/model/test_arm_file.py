@@ -219,7 +219,7 @@ def test_identifier_names_load_including_unicode_letters(tmp_path: Path, name: s
 ABSURD = [
     ("a_1e200", ("a = 0.2", "a = 1e200"), "joints[1].a", "[-10, 10] m"),
     ("d_1e308", ("d = 0.1", "d = 1e308"), "joints[0].d", "[-10, 10] m"),
-    ("a_huge_int", ("a = 0.2", "a = 9223372036854775807"), "joints[1].a", "[-10, 10] m"),
+    ("a_huge_int", ("a = 0.2", "a = 9223372036854775807"), "joints[1].a", "too large"),
     ("tool_xyz_1e308", ("xyz = [0.05, 0.0, 0.0]", "xyz = [0.05, 1e308, 0.0]"), "tool.xyz[1]", "[-10, 10] m"),
     ("limits_1e10", ("upper = 45.0", "upper = 1e10"), "joints[1].upper", "[-3600, 3600] deg"),
     ("alpha_1e6", ("alpha = 0.0", "alpha = 1e6"), "joints[1].alpha", "deg"),

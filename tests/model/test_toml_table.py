@@ -62,3 +62,17 @@ def test_getters_name_the_key_path_and_sub_tables_keep_the_class(tmp_path: Path)
         top.finish()
     with pytest.raises(ConfigError, match=r"missing required key"):
         top.get("name")
+
+
+def test_read_toml_refuses_an_integer_too_long_to_read(tmp_path: Path) -> None:
+    path = tmp_path / "big.toml"
+    path.write_text("x = " + "9" * 5000 + "\n")
+    with pytest.raises(ConfigError, match="big.toml: TOML value error: Exceeds the limit") as info:
+        read_toml(path)
+    assert len(str(info.value)) < len(str(path)) + 150
+
+
+def test_a_huge_integer_is_refused_as_a_number_before_it_overflows(tmp_path: Path) -> None:
+    table = _Table({"a": 9 * 10**400}, tmp_path / "f.toml", "")
+    with pytest.raises(ConfigError, match=r"f.toml: a: 90{19}… is too large"):
+        table.number("a")
