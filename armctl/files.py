@@ -83,6 +83,8 @@ def open_regular(path: str | Path, error: ErrorFactory) -> IO[bytes]:
         raise error("no such file") from None
     except OSError as exc:
         raise error(f"cannot read: {_reason(exc)}") from None
+    except ValueError:  # a NUL in the name
+        raise error("not a valid file name") from None
     try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
@@ -131,7 +133,7 @@ def read_text(path: str | Path, error: ErrorFactory, *, limit: int = MAX_CONFIG_
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return a.exists() and b.exists() and os.path.samefile(a, b)
-    except OSError:
+    except (OSError, ValueError):
         return False
 
 
@@ -154,6 +156,8 @@ def check_output(
         return path
     except OSError as exc:
         raise error(f"cannot write: {_reason(exc)}") from None
+    except ValueError:  # a NUL in the name
+        raise error("not a valid file name") from None
     if not stat.S_ISREG(mode):
         raise error(f"not a regular file ({_kind(mode)}); refusing to replace it")
     if not force:

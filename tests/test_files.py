@@ -130,3 +130,11 @@ def test_open_new_keeps_an_existing_file_unless_forced_and_refuses_an_input(tmp_
     with open_new(tmp_path / "fresh.csv", _error(path)) as f:
         f.write("x\n")
     assert (tmp_path / "fresh.csv").read_text() == "x\n"
+
+
+def test_a_name_with_a_nul_byte_is_an_error_not_a_crash(tmp_path: Path) -> None:
+    bad = tmp_path / "a\x00b"
+    with pytest.raises(TrajectoryError, match="not a valid file name"):
+        read_bytes(bad, _error(bad))
+    with pytest.raises(TrajectoryError, match="not a valid file name"):
+        check_output(bad, _error(bad))

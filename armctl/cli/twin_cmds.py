@@ -13,7 +13,9 @@ from armctl.errors import UsageError
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("twin", help="the MuJoCo twin: export its model and scene to sim/")
     twin = p.add_subparsers(dest="twin_command", metavar="ACTION", required=True)
-    e = twin.add_parser("export", help="write sim/<arm>/<arm>.xml and sim/<arm>/scene.xml from a config")
+    e = twin.add_parser(
+        "export", help="write sim/<stem>/<stem>.xml and sim/<stem>/scene.xml, <stem> the config file's name"
+    )
     add_config_argument(e)
     e.add_argument("--sim-root", default="sim", metavar="DIR", help="folder of the scenes (default ./sim)")
     e.set_defaults(run=run_export)

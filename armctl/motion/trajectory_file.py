@@ -274,10 +274,10 @@ class _Lines:
 _BOM = "\ufeff".encode()
 
 
-def _error(path: Path, line: int, message: str, column: int | None = None) -> TrajectoryError:
+def _error(path: Path, line: int, message: str, column: int | None = None, hint: str | None = None) -> TrajectoryError:
     """An error at ``line`` (1-based) and optionally ``column`` (1-based) of the file ``path``."""
     where = f"{path}:{line}" + (f":{column}" if column is not None else "")
-    return TrajectoryError(f"{where}: {message}")
+    return TrajectoryError(f"{where}: {message}", hint=hint)
 
 
 def _header(lines: _Lines) -> tuple[dict[str, str], tuple[int, str] | None]:
@@ -394,6 +394,7 @@ def _check_times(path: Path, t: NDArray[np.float64], line_numbers: NDArray[np.in
             int(line_numbers[i]),
             f"{steps[i - 1]:.6g} s since the previous sample (line {line_numbers[i - 1]}) is above {max_gap:g} s",
             1,
+            hint="allow long gaps explicitly if the arm is meant to hold that long",
         )
 
 
