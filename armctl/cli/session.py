@@ -129,8 +129,8 @@ def motion_session(
     inputs: tuple[str, ...] = (),
 ) -> Iterator[Controller]:
     """Check the motion flags, connect the chosen backend, build a controller (recording to ``record_to`` if
-    given, which must not be one of ``inputs`` nor, without ``--force``, exist; the file is created at the first
-    sample; ``controller_speed`` (0, 1], default 1), and always close both."""
+    given, which must not be the config or one of ``inputs`` nor, without ``--force``, exist; the file is created
+    at the first sample; ``controller_speed`` (0, 1], default 1), and always close both."""
     from armctl.motion.controller import Controller
     from armctl.motion.trajectory_file import TrajectoryWriter
 
@@ -140,7 +140,12 @@ def motion_session(
     recorder: TrajectoryWriter | None = None
     if record_to is not None:  # checked before connecting; the file itself is opened at the first sample
         recorder = TrajectoryWriter(
-            record_to, arm, rate_hz=args.rate, with_gripper=arm.gripper is not None, force=args.force, inputs=inputs
+            record_to,
+            arm,
+            rate_hz=args.rate,
+            with_gripper=arm.gripper is not None,
+            force=args.force,
+            inputs=(args.config, *inputs),
         )
     backend = _backend(args, arm)
     with contextlib.ExitStack() as stack:
