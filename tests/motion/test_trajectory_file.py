@@ -229,7 +229,7 @@ def test_quoted_input_in_messages_is_cut_to_80_characters(tmp_path: Path) -> Non
     rows[1] = rows[1].rsplit(",", 1)[0] + "," + junk
     with pytest.raises(TrajectoryError) as info:
         read_trajectory(_file(tmp_path, rows), ARM)
-    assert "'" + "y" * 79 + "…" in str(info.value) and len(str(info.value)) < 200
+    assert "'" + "y" * 80 + "…'" in str(info.value) and len(str(info.value)) < 200
     header = f"t,{NAMES}," + junk
     with pytest.raises(TrajectoryError, match="columns are .*…; expected") as info:
         read_trajectory(_file(tmp_path, _good_rows(3), header=header, name="h.csv"), ARM)
