@@ -147,7 +147,7 @@ def check_output(
     path = Path(path)
     for source in inputs:
         if _same_file(path, Path(source)):
-            raise error(f"is also an input ({source}); write to another file")
+            raise error("is also an input of this command; write to another file")
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:

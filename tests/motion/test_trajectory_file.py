@@ -231,12 +231,12 @@ def test_quoted_input_in_messages_is_cut_to_80_characters(tmp_path: Path) -> Non
         read_trajectory(_file(tmp_path, rows), ARM)
     assert "'" + "y" * 80 + "…'" in str(info.value) and len(str(info.value)) < 200
     header = f"t,{NAMES}," + junk
-    with pytest.raises(TrajectoryError, match="columns are .*…; expected") as info:
+    with pytest.raises(TrajectoryError, match="columns are .*…'; expected") as info:
         read_trajectory(_file(tmp_path, _good_rows(3), header=header, name="h.csv"), ARM)
     assert len(str(info.value)) < 300
     other = tmp_path / "other.csv"
     other.write_text(f"# arm: {junk}\nt,{NAMES}\n" + "\n".join(_good_rows(2)) + "\n")
-    with pytest.raises(TrajectoryError, match="recorded on arm .*…, not 'wx250s'"):
+    with pytest.raises(TrajectoryError, match="recorded on arm .*…', not 'wx250s'"):
         read_trajectory(other, ARM)
 
 
