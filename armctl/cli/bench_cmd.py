@@ -8,8 +8,11 @@ import argparse
 from pathlib import Path
 
 from armctl.cli.common import print_json
+from armctl.cli.numbers import SEED, Integer
 from armctl.errors import UsageError
 from armctl.text import table
+
+TARGETS = Integer(1, 1_000_000)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -21,8 +24,14 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--bus", action="store_true", help="the Dynamixel backend on the virtual bus at 1 Mbps")
     p.add_argument("--loop", action="store_true", help="controller tick cost on the twin and the virtual bus")
     p.add_argument("--kinematics", action="store_true", help="FK/IK (the default when no section is named)")
-    p.add_argument("--targets", type=int, default=1000, metavar="N", help="IK targets per arm (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--targets",
+        type=TARGETS,
+        default=1000,
+        metavar="N",
+        help=f"IK targets per arm, {TARGETS.describe()} (default 1000)",
+    )
+    p.add_argument("--seed", type=SEED, default=0, help=f"random seed, {SEED.describe()} (default 0)")
     p.add_argument("--no-peer", action="store_true", help="skip the Robotics Toolbox comparison")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run_bench)
@@ -42,8 +51,6 @@ def run_bench(args: argparse.Namespace) -> int:
 
     configs = _configs(args)
     arms = [load_arm(c) for c in configs]  # every config is validated before anything is timed
-    if args.targets < 1:
-        raise UsageError(f"--targets must be at least 1, got {args.targets}")
     kinematics = args.kinematics or not (args.sim or args.bus or args.loop)
     report: dict[str, object] = {}
     text: list[str] = []

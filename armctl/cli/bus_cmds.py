@@ -20,6 +20,7 @@ from enum import Enum
 from typing import TYPE_CHECKING
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
+from armctl.cli.numbers import BAUD, SERVO_ID
 from armctl.errors import UsageError
 from armctl.text import table
 
@@ -37,21 +38,23 @@ class SimPhysics(Enum):
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("scan", help="list the servos on a bus (id, model, firmware)")
     p.add_argument("--port", required=True, metavar="PORT", help="serial port, e.g. /dev/ttyUSB0")
-    p.add_argument("--baud", type=int, metavar="BPS", help="one baud rate (default: every standard one)")
+    p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"one baud rate, {BAUD.describe()} (default: every one)")
     add_json_flag(p)
     p.set_defaults(run=run_scan)
 
     p = commands.add_parser("reboot", help="reboot servos (clears a latched hardware error; torque goes off)")
     p.add_argument("config", nargs="?", metavar="CONFIG", help="arm description: its servos, port and baud rate")
     p.add_argument("--port", metavar="PORT", help="serial port (default: the config's)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's, else 1000000)")
+    p.add_argument(
+        "--baud", type=BAUD, metavar="BPS", help=f"baud rate, {BAUD.describe()} (default: the config's, else 1000000)"
+    )
     p.add_argument(
         "--id",
-        type=int,
+        type=SERVO_ID,
         action="append",
         dest="ids",
         metavar="N",
-        help="servo id (repeatable; default: every servo of CONFIG)",
+        help=f"servo id, {SERVO_ID.describe()} (repeatable; default: every servo of CONFIG)",
     )
     p.add_argument("--force", action="store_true", help="reboot servos even if their torque is on (drops the arm)")
     p.set_defaults(run=run_reboot)
@@ -59,7 +62,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("calibrate", help="record each servo's zero tick with the arm posed at its zero pose")
     add_config_argument(p)
     p.add_argument("--port", metavar="PORT", help="serial port (default: the config's)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
+    p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"baud rate, {BAUD.describe()} (default: the config's)")
     p.add_argument(
         "--name", metavar="NAME", help="tell apart arms sharing this config: <config>.<NAME>.calibration.json"
     )
@@ -75,7 +78,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         default=SimPhysics.TWIN.value,
         help="twin (default): the MuJoCo twin moves the servos; profile: velocity profiles, no load",
     )
-    p.add_argument("--baud", type=int, metavar="BPS", help="nominal baud rate (default: the config's)")
+    p.add_argument(
+        "--baud", type=BAUD, metavar="BPS", help=f"nominal baud rate, {BAUD.describe()} (default: the config's)"
+    )
     p.add_argument("--byte-timing", action="store_true", help="delay replies by their wire time at the baud rate")
     p.set_defaults(run=run_sim_bus)
 
@@ -154,17 +159,14 @@ def run_reboot(args: argparse.Namespace) -> int:
         port, baud, ids = args.port, args.baud or 1_000_000, args.ids
     if not port:
         raise UsageError("no port: give --port or set [bus] port in the config")
-    for servo_id in ids:
-        if not 0 <= servo_id <= 252:
-            raise UsageError(f"--id must be 0 ~ 252, got {servo_id}")
-    failed = 0
+    silent: list[str] = []  # servos that did not answer
+    refused: dict[str, list[str]] = {}  # why -> the servos refused for it
     with Link(port, baud) as link:
         for servo_id in ids:
             label = names.get(servo_id, f"servo {servo_id}")
             reply = link.ping(servo_id)
             if reply is None:
-                print(f"armctl reboot: {label} does not answer on {port} at {baud} bps", file=sys.stderr)
-                failed += 1
+                silent.append(label)
                 continue
             model = model_by_number(reply.model_number)
             torque, hardware = None, None
@@ -176,23 +178,24 @@ def run_reboot(args: argparse.Namespace) -> int:
                 torque = regs.decode(data, start, Item.TORQUE_ENABLE)
                 hardware = regs.decode(data, start, Item.HARDWARE_ERROR_STATUS)
             if (torque is None or torque) and not args.force:
-                why = (
-                    "has torque on (it may be holding the arm)"
-                    if torque
-                    else (f"is an unknown model (number {reply.model_number}), its torque state unknown")
-                )
-                print(
-                    f"armctl reboot: {label} {why}: a reboot turns torque off; support the arm and use --force",
-                    file=sys.stderr,
-                )
-                failed += 1
+                why = "torque on (it may be holding the arm)" if torque else "an unknown model, torque state unknown"
+                refused.setdefault(why, []).append(label if torque else f"{label} (model {reply.model_number})")
                 continue
             link.reboot(servo_id)
             if not _answers_again(link, servo_id):
                 raise BackendError(f"{label} did not come back after the reboot", servo_id=servo_id)
             cleared = f"cleared {describe_status(0x80, hardware)}" if hardware else "no hardware error was latched"
             print(f"{label}: rebooted ({cleared}; torque off)")
-    return 1 if failed else 0
+    problems = [f"{', '.join(labels)}: {why}" for why, labels in refused.items()]
+    if silent:
+        problems.append(
+            f"{', '.join(silent)} {'does' if len(silent) == 1 else 'do'} not answer on {port} at {baud} bps"
+        )
+    if problems:  # one line for every servo not rebooted
+        advice = "; a reboot turns torque off: support the arm and use --force" if refused else ""
+        print(f"armctl reboot: not rebooted: {'; '.join(problems)}{advice}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _answers_again(link: Link, servo_id: int, timeout: float = 3.0) -> bool:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,5 +40,32 @@ def joint_angles_deg(arm: Arm, values: Sequence[float] | None, flag: str) -> NDA
     return q
 
 
+_json_printed = False  # whether this command printed its JSON object (main() adds one for a failure if not)
+
+
+def output_path(path: str, flag: str) -> Path:
+    """``path`` as an output file: UsageError (exit 2) naming ``flag`` if its folder does not exist or it names
+    a folder."""
+    out = Path(path)
+    if out.is_dir():
+        raise UsageError(f"{flag} {path} is a folder: give a file name")
+    if not out.parent.is_dir():
+        raise UsageError(f"{flag} {path}: the folder {out.parent} does not exist")
+    return out
+
+
 def print_json(obj: Any) -> None:
-    print(json.dumps(obj, indent=None, allow_nan=False))
+    """Print ``obj`` as one line of JSON (NaN refused: JSON has none)."""
+    global _json_printed
+    print(json.dumps(obj, indent=None, allow_nan=False), flush=True)
+    _json_printed = True
+
+
+def json_printed() -> bool:
+    """Whether :func:`print_json` printed since the last :func:`reset_json_printed`."""
+    return _json_printed
+
+
+def reset_json_printed() -> None:
+    global _json_printed
+    _json_printed = False

@@ -17,12 +17,21 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
+from armctl.cli.numbers import DISPLACEMENT_MM, RATE, Integer, Real
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
 
 if TYPE_CHECKING:
     from armctl.edit.path_edit import Edit
     from armctl.motion.trajectory import Trajectory
+
+
+SAMPLE = Integer(0, 10**9)
+TIME = Real(-1e9, 1e9, "s")
+NEIGHBOURS = Integer(0, 1_000_000)
+FALLOFF = Real(-100.0, 100.0)
+TAPER = Real(0.01, 100.0)
+TWIST = Real(-36000.0, 36000.0, "deg/m")
 
 
 class _Step(argparse.Action):
@@ -45,29 +54,30 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_config_argument(p)
     p.add_argument("file", metavar="TRAJ", help="trajectory file (CSV) for this arm")
     where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--sample", type=int, metavar="I", help="the sample to drag (0 = the first)")
-    where.add_argument("--at", type=float, metavar="T", help="drag the sample nearest time T, s")
+    where.add_argument("--sample", type=SAMPLE, metavar="I", help="the sample to drag (0 = the first)")
+    where.add_argument("--at", type=TIME, metavar="T", help="drag the sample nearest time T, s")
     p.add_argument(
         "--by",
         nargs=3,
-        type=float,
+        type=DISPLACEMENT_MM,
         required=True,
         metavar=("DX", "DY", "DZ"),
-        help="displacement of the dragged sample, mm (base axes)",
+        help=f"displacement of the dragged sample (base axes): mm, or with a unit (2cm, 0.02m); "
+        f"{DISPLACEMENT_MM.describe()}",
     )
     p.add_argument(
         "--neighbours",
-        type=int,
+        type=NEIGHBOURS,
         default=10,
         metavar="N",
-        help="samples on each side that follow, with a falloff (default 10)",
+        help=f"samples on each side that follow, with a falloff, {NEIGHBOURS.describe()} (default 10)",
     )
     p.add_argument(
         "--falloff",
-        type=float,
+        type=FALLOFF,
         default=0.0,
         metavar="K",
-        help="falloff shape: 0 (default) smooth, > 0 flatter near the sample, < 0 a sharper peak",
+        help=f"falloff shape, {FALLOFF.describe()}: 0 (default) smooth, > 0 flatter near the sample, < 0 a sharper peak",
     )
     _add_output_options(p, orientation=False)
     p.set_defaults(run=run_warp)
@@ -88,9 +98,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         dest="steps",
         action=_Step,
         const="taper",
-        type=float,
+        type=TAPER,
         metavar="FACTOR",
-        help="taper about the vertical axis through the path's centroid: scale 1 at the path's lowest "
+        help=f"taper ({TAPER.describe()}) about the vertical axis through the path's centroid: scale 1 at the path's lowest "
         "point to FACTOR at its highest",
     )
     p.add_argument(
@@ -98,9 +108,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         dest="steps",
         action=_Step,
         const="twist",
-        type=float,
+        type=TWIST,
         metavar="DEG_PER_M",
-        help="twist about the vertical axis through the path's centroid, deg per m above its lowest point",
+        help=f"twist ({TWIST.describe()}) about the vertical axis through the path's centroid, deg per m above its lowest point",
     )
     _add_output_options(p, orientation=True)
     p.set_defaults(run=run_deform, steps=[])
@@ -123,9 +133,9 @@ def _add_output_options(p: argparse.ArgumentParser, *, orientation: bool) -> Non
     )
     p.add_argument(
         "--rate",
-        type=float,
+        type=RATE,
         metavar="HZ",
-        help="control rate it will be replayed at, Hz (default: the file's sample rate)",
+        help=f"control rate it will be replayed at, {RATE.describe()} (default: the file's sample rate)",
     )
     add_json_flag(p)
 
@@ -138,8 +148,6 @@ def _load(args: argparse.Namespace) -> tuple[Arm, Trajectory]:
     from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
-    if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
-        raise UsageError(f"--rate must be positive, got {args.rate}")
     trajectory = read_trajectory(args.file, arm)
     if not args.retime:
         check_limits(arm, trajectory, source=args.file)  # the input itself: exit 2, like replay
@@ -163,18 +171,12 @@ def run_warp(args: argparse.Namespace) -> int:
                 f"--at must be a time within {args.file}'s [{trajectory.t[0]:g}, {trajectory.t[-1]:g}] s, got {args.at}"
             )
         index = int(np.argmin(np.abs(trajectory.t - args.at)))
-    delta = np.asarray(args.by, dtype=float) / 1000.0
-    if not np.all(np.isfinite(delta)):
-        raise UsageError("--by: displacements must be finite numbers")
-    if args.neighbours < 0:
-        raise UsageError(f"--neighbours must be ≥ 0, got {args.neighbours}")
-    if not math.isfinite(args.falloff):
-        raise UsageError(f"--falloff must be finite, got {args.falloff}")
+    delta = np.asarray(args.by, dtype=float)  # m (the flag takes mm, or any length with its unit)
     edit = warp_edit(index, delta, args.neighbours, args.falloff)
     extra = {"sample": index, "sample_t_s": float(trajectory.t[index]), "by_m": delta.tolist()}
     what = (
         f"warping sample {index} (t = {trajectory.t[index]:.3f} s) by "
-        f"({', '.join(f'{v:.1f}' for v in args.by)}) mm, {args.neighbours} neighbours on each side"
+        f"({', '.join(f'{v * 1000:g}' for v in delta)}) mm, {args.neighbours} neighbours on each side"
     )
     return _finish(args, arm, trajectory, edit, "keep", what, extra)
 
@@ -192,13 +194,9 @@ def run_deform(args: argparse.Namespace) -> int:
             steps.append(load_deformation(value))  # every file is checked before the trajectory is touched
             names.append(Path(value).name)
         elif kind == "taper":
-            if not (math.isfinite(value) and value > 0):
-                raise UsageError(f"--taper must be a positive factor, got {value}")
             steps.append(taper_edit(value))
             names.append(f"taper {value:g}")
         else:
-            if not math.isfinite(value):
-                raise UsageError(f"--twist must be finite, got {value}")
             steps.append(twist_edit(math.radians(value)))
             names.append(f"twist {value:g} deg/m")
     arm, trajectory = _load(args)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_angles_deg, print_json
+from armctl.cli.numbers import ANGLE, JOINT_ANGLE, POSITION, SEED
 from armctl.errors import UsageError
 from armctl.text import fmt_deg, table
 from armctl.transforms import pose, rpy_from_matrix
@@ -21,22 +22,41 @@ def register(commands: argparse._SubParsersAction) -> None:
 
     p = commands.add_parser("fk", help="forward kinematics: tool pose at given joint angles")
     add_config_argument(p)
-    p.add_argument("--q", nargs="+", type=float, metavar="DEG", help="joint angles in degrees (default: home)")
+    p.add_argument(
+        "--q",
+        nargs="+",
+        type=JOINT_ANGLE,
+        metavar="DEG",
+        help=f"joint angles, {JOINT_ANGLE.describe()} (default: home)",
+    )
     add_json_flag(p)
     p.set_defaults(run=run_fk)
 
     p = commands.add_parser("ik", help="inverse kinematics: joint angles for a tool pose")
     add_config_argument(p)
-    p.add_argument("--xyz", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="position in metres")
+    p.add_argument(
+        "--xyz",
+        nargs=3,
+        type=POSITION,
+        required=True,
+        metavar=("X", "Y", "Z"),
+        help=f"position: m, or with a unit (300mm, 30cm, 0.3m); {POSITION.describe()}",
+    )
     p.add_argument(
         "--rpy",
         nargs=3,
-        type=float,
+        type=ANGLE,
         metavar=("R", "P", "Y"),
-        help="roll pitch yaw in degrees about the fixed x, y, z axes (omit for position only)",
+        help=f"roll pitch yaw about the fixed x, y, z axes, {ANGLE.describe()} (omit for position only)",
     )
-    p.add_argument("--q0", nargs="+", type=float, metavar="DEG", help="start angles in degrees (default: home)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random restarts (default 0)")
+    p.add_argument(
+        "--q0",
+        nargs="+",
+        type=JOINT_ANGLE,
+        metavar="DEG",
+        help=f"start angles, {JOINT_ANGLE.describe()} (default: home)",
+    )
+    p.add_argument("--seed", type=SEED, default=0, help=f"seed of the random restarts, {SEED.describe()} (default 0)")
     add_json_flag(p)
     p.set_defaults(run=run_ik)
 

@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 from armctl.errors import ArmctlError, Interrupted
 
-__all__ = ["HintRule", "HINT_RULES", "render_hint", "error_line"]
+__all__ = ["HintRule", "HINT_RULES", "MAX_MESSAGE", "render_hint", "error_message", "error_line", "failure_object"]
+
+MAX_MESSAGE = 500  # characters of an error message printed: a message quoting a huge input stays one short line
 
 
 @dataclass(frozen=True)
@@ -69,10 +71,21 @@ def render_hint(command: str, exc: ArmctlError, args: argparse.Namespace | None 
     return hint
 
 
+def error_message(exc: BaseException) -> str:
+    """``exc``'s message on one line (its lines joined by "; "), cut to :data:`MAX_MESSAGE` characters."""
+    message = "; ".join(part.strip() for part in str(exc).splitlines() if part.strip()) or type(exc).__name__
+    return message if len(message) <= MAX_MESSAGE else message[: MAX_MESSAGE - 1] + "…"
+
+
 def error_line(command: str, exc: ArmctlError, args: argparse.Namespace | None = None) -> str:
     """The one line printed for ``exc``: ``armctl CMD: interrupted``, or ``armctl CMD: error: MESSAGE (HINT)``."""
     if isinstance(exc, Interrupted):
         return f"armctl {command}: interrupted"
-    message = "; ".join(part.strip() for part in str(exc).splitlines() if part.strip()) or type(exc).__name__
     hint = render_hint(command, exc, args)
-    return f"armctl {command}: error: {message}" + (f" ({hint})" if hint else "")
+    return f"armctl {command}: error: {error_message(exc)}" + (f" ({hint})" if hint else "")
+
+
+def failure_object(error: str, exit_code: int, hint: str | None = None) -> dict[str, object]:
+    """What ``--json`` prints on failure (when the command printed no object of its own):
+    ``{"ok": false, "error": MESSAGE, "exit_code": N, "hint": HINT or null}``."""
+    return {"ok": False, "error": error, "exit_code": exit_code, "hint": hint}

@@ -9,39 +9,61 @@ command, starting at the home pose; for one simulated arm that persists across c
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from armctl.cli.common import add_config_argument, arm_from, print_json
-from armctl.cli.session import ProgressBar, add_motion_options, check_speed, describe_pose, motion_session, pose_json
+from armctl.cli.numbers import ANGLE, DISPLACEMENT, JOG_DURATION, PLAYBACK_SPEED, POSITION, RECORD_DURATION
+from armctl.cli.session import ProgressBar, add_motion_options, describe_pose, motion_session, pose_json
 from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
 from armctl.transforms import pose
 
+if TYPE_CHECKING:
+    from armctl.motion.controller import Controller
+    from armctl.motion.trajectory import Trajectory
+
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
+FINE_RATE = 100.0  # Hz: the default rate; a line that plans at it but not at a lower --rate is too coarsely sampled
 REPLAY_END_TOLERANCE = math.radians(0.5)  # rad: a replay succeeded if every joint ended this close to the last sample
 
 
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("jog", help="move the tool to a Cartesian goal (absolute or relative)")
     add_config_argument(p)
-    p.add_argument("--to", nargs=3, type=float, metavar=("X", "Y", "Z"), help="absolute goal position, m")
+    p.add_argument(
+        "--to",
+        nargs=3,
+        type=POSITION,
+        metavar=("X", "Y", "Z"),
+        help=f"absolute goal position: m, or with a unit (300mm, 30cm, 0.3m); {POSITION.describe()}",
+    )
     p.add_argument(
         "--rpy",
         nargs=3,
-        type=float,
+        type=ANGLE,
         metavar=("R", "P", "Y"),
-        help="absolute goal orientation, deg (omit: orientation free)",
+        help=f"absolute goal orientation, {ANGLE.describe()} (omit: orientation free)",
     )
     for axis in "xyz":
-        p.add_argument(f"--d{axis}", type=float, default=0.0, metavar="M", help=f"relative move along {axis}, m")
+        p.add_argument(
+            f"--d{axis}",
+            type=DISPLACEMENT,
+            default=0.0,
+            metavar="LEN",
+            help=f"relative move along {axis}: m, or with a unit (20mm, 2cm, 0.02m); {DISPLACEMENT.describe()}",
+        )
     for angle in ("roll", "pitch", "yaw"):
-        p.add_argument(f"--d{angle}", type=float, default=0.0, metavar="DEG", help=f"relative {angle}, deg")
+        p.add_argument(
+            f"--d{angle}", type=ANGLE, default=0.0, metavar="DEG", help=f"relative {angle}, {ANGLE.describe()}"
+        )
     p.add_argument(
         "--frame",
         choices=("base", "tool"),
@@ -54,14 +76,24 @@ def register(commands: argparse._SubParsersAction) -> None:
         default="line",
         help="line: straight Cartesian line (default); joint: smooth joint-space move",
     )
-    p.add_argument("--duration", type=float, metavar="S", help="move duration, s (default: from the limits)")
+    p.add_argument(
+        "--duration",
+        type=JOG_DURATION,
+        metavar="S",
+        help=f"move duration, {JOG_DURATION.describe()}, no shorter than the limits allow (default: the shortest)",
+    )
     add_motion_options(p)
     p.set_defaults(run=run_jog)
 
     p = commands.add_parser("record", help="record the arm's joint positions to a trajectory file")
     add_config_argument(p)
     p.add_argument("--out", required=True, metavar="FILE", help="trajectory file to write (CSV)")
-    p.add_argument("--duration", type=float, metavar="S", help="seconds to record (default: until Ctrl-C)")
+    p.add_argument(
+        "--duration",
+        type=RECORD_DURATION,
+        metavar="S",
+        help=f"seconds to record, {RECORD_DURATION.describe()} (default: until Ctrl-C)",
+    )
     p.add_argument(
         "--torque",
         choices=("off", "on"),
@@ -77,7 +109,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--retime", action="store_true", help="slow a file that is too fast for the limits instead of refusing it"
     )
-    add_motion_options(p, speed_help="play K times as fast as recorded (default 1)", speed_max=None)
+    add_motion_options(p, speed=PLAYBACK_SPEED)
     p.set_defaults(run=run_replay)
 
     p = commands.add_parser("gripper", help="open or close the gripper, or set its servo angle")
@@ -113,17 +145,54 @@ def _jog_goal(
     )
 
 
+def _plan_jog(
+    controller: Controller, args: argparse.Namespace, goal: NDArray[np.float64], mask: NDArray[np.float64]
+) -> Trajectory:
+    """The jog's plan. A plan that fails only because of the flags — a ``--duration`` shorter than the limits
+    allow, or a ``--rate`` too coarse to follow a straight line (the planner sees joints jump between samples, as
+    at a singularity) — is a UsageError naming the flag, not the planner's singularity message."""
+    from armctl.errors import PlanningError
+    from armctl.motion.planning import line_move
+
+    def plan(rate: float, duration: float | None) -> Trajectory:
+        if args.path == "line" and rate != args.rate:
+            q, speed = controller.q, controller.speed
+            return line_move(controller.plan_arm, q, goal, dt=1.0 / rate, speed=speed, mask=mask, duration=duration)
+        return controller.plan_move(goal, path=args.path, duration=duration, mask=mask)
+
+    try:
+        return plan(args.rate, args.duration)
+    except PlanningError as failed:
+        coarse = args.path == "line" and args.rate < FINE_RATE
+        for rate in (args.rate, FINE_RATE) if coarse else (args.rate,):
+            if args.duration is None:
+                break
+            with contextlib.suppress(PlanningError):
+                shortest = plan(rate, None).duration
+                if shortest > args.duration:
+                    raise UsageError(
+                        f"--duration {args.duration:g} s is shorter than the {shortest:.2f} s the limits allow"
+                    ) from failed
+                break
+        if coarse:
+            with contextlib.suppress(PlanningError):
+                plan(FINE_RATE, args.duration)
+                raise UsageError(
+                    f"--rate {args.rate:g} Hz samples the straight line too coarsely to follow it "
+                    f"(it plans at {FINE_RATE:g} Hz)"
+                ) from failed
+        raise
+
+
 def run_jog(args: argparse.Namespace) -> int:
     from armctl.kinematics.ik import pose_error
 
     arm = arm_from(args)
-    speed = check_speed(args)
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration must be positive, got {args.duration}")
+    speed = args.speed
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
         goal, mask = _jog_goal(args, arm, controller.pose())
         # planned in full before anything moves: a PlanningError (exit 1) leaves the arm where it was
-        plan = controller.plan_move(goal, path=args.path, duration=args.duration, mask=mask)
+        plan = _plan_jog(controller, args, goal, mask)
         with ProgressBar("jog") as bar:
             controller.follow(plan, progress=bar)  # Ctrl-C: the arm brakes and holds, Interrupted (exit 130)
         q = controller.q
@@ -159,8 +228,6 @@ def run_record(args: argparse.Namespace) -> int:
     from armctl.motion.trajectory_file import count_samples
 
     arm = arm_from(args)
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration must be positive, got {args.duration}")
     out = Path(args.out)
     with motion_session(args, arm, record_to=str(out)) as controller:
         controller.backend.set_torque(args.torque == "on")
@@ -186,7 +253,7 @@ def run_replay(args: argparse.Namespace) -> int:
     from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
-    speed = check_speed(args)
+    speed = args.speed
     trajectory = read_trajectory(args.file, arm)  # the whole file is validated before anything connects
     if args.retime:
         trajectory = retime(arm, trajectory.scaled(1.0 / speed)).scaled(speed)
@@ -253,10 +320,11 @@ def run_gripper(args: argparse.Namespace) -> int:
                 f"gripper angle {args.position} deg is outside [{math.degrees(g.lower):.1f}, "
                 f"{math.degrees(g.upper):.1f}] deg"
             )
-    speed = check_speed(args)
+    speed = args.speed
     with motion_session(args, arm, controller_speed=speed) as controller:
         hold = controller.q
-        duration = abs(target - (controller.backend.read_gripper() or target)) / (g.max_velocity * speed) + 0.5
+        start = controller.backend.read_gripper()  # None: no reading (0.0 rad is a reading)
+        duration = abs(target - (target if start is None else start)) / (g.max_velocity * speed) + 0.5
         for _ in range(int(duration / controller.dt) + 1):
             controller.tick(hold, gripper=target)
         measured = controller.backend.read_gripper()

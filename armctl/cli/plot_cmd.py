@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from armctl.cli.common import add_config_argument, arm_from
+from armctl.cli.common import add_config_argument, arm_from, output_path
 from armctl.errors import MissingDependencyError
 
 
@@ -37,6 +37,7 @@ def run_plot(args: argparse.Namespace) -> int:
     from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
+    output_path(args.out, "-o")
     trajectory = read_trajectory(args.file, arm)
     compare = read_trajectory(args.compare, arm) if args.compare else None
     nets = []

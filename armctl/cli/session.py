@@ -2,7 +2,7 @@
 
 ``jog``, ``record``, ``replay``, ``gripper`` (:mod:`armctl.cli.motion_cmds`) and ``teleop``
 (:mod:`armctl.cli.teleop_cmd`) take the same ``--backend/--port/--baud/--realtime/--rate/--margin/--speed
-[--record] --json`` flags (:func:`add_motion_options`), check them the same way before anything connects, and
+[--record] --json`` flags (:func:`add_motion_options`, their ranges from :mod:`armctl.cli.numbers`), and
 run inside one :func:`motion_session`: the backend connected, a :class:`~armctl.motion.controller.Controller`
 on it, a recorder if asked, and all of it closed on every way out. Human output is in mm and degrees.
 """
@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.cli.common import add_json_flag
+from armctl.cli.numbers import BAUD, MARGIN, RATE, SPEED, Real
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
 from armctl.transforms import rpy_from_matrix
@@ -32,7 +33,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "add_motion_options",
-    "check_speed",
     "motion_session",
     "ProgressBar",
     "pose_json",
@@ -40,11 +40,9 @@ __all__ = [
 ]
 
 
-def add_motion_options(
-    p: argparse.ArgumentParser, *, record: bool = True, speed_help: str | None = None, speed_max: float | None = 1.0
-) -> None:
-    """The flags of a motion command. ``record``: offer ``--record FILE``; ``speed_max``: the largest ``--speed``
-    (None: unbounded, as replay's playback factor)."""
+def add_motion_options(p: argparse.ArgumentParser, *, record: bool = True, speed: Real = SPEED) -> None:
+    """The flags of a motion command. ``record``: offer ``--record FILE``; ``speed``: the range of ``--speed``
+    (a fraction of the limits; replay's is a playback factor)."""
     p.add_argument(
         "--backend",
         choices=("sim", "dynamixel"),
@@ -52,39 +50,29 @@ def add_motion_options(
         help="sim (default): the MuJoCo twin; dynamixel: servos on --port",
     )
     p.add_argument("--port", metavar="PORT", help="serial port of the servos (default: the config's [bus] port)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
+    p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"baud rate: {BAUD.describe()} (default: the config's)")
     p.add_argument(
         "--realtime",
         action="store_true",
         help="sim: pace the twin to the wall clock (default: as fast as the CPU allows)",
     )
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate, Hz (default 100)")
+    p.add_argument(
+        "--rate", type=RATE, default=100.0, metavar="HZ", help=f"control rate, {RATE.describe()} (default 100)"
+    )
     p.add_argument(
         "--margin",
-        type=float,
+        type=MARGIN,
         default=0.0,
         metavar="DEG",
-        help="keep every command this far inside the joint limits, deg (default 0)",
+        help=f"keep every command this far inside the joint limits, {MARGIN.describe()} (default 0)",
     )
+    default_help = "fraction of the speed limits to use" if speed is SPEED else "play K times as fast as recorded"
     p.add_argument(
-        "--speed",
-        type=float,
-        default=1.0,
-        metavar="K",
-        help=speed_help or "fraction of the speed limits to use, (0, 1] (default 1)",
+        "--speed", type=speed, default=1.0, metavar="K", help=f"{default_help}, {speed.describe()} (default 1)"
     )
-    p.set_defaults(speed_max=speed_max)
     if record:
         p.add_argument("--record", metavar="FILE", help="also record the measured joints to this trajectory file")
     add_json_flag(p)
-
-
-def check_speed(args: argparse.Namespace) -> float:
-    """``--speed`` checked against its bounds (``args.speed_max``, set by :func:`add_motion_options`)."""
-    if not args.speed > 0 or (args.speed_max is not None and args.speed > args.speed_max):
-        bound = f"(0, {args.speed_max:g}]" if args.speed_max is not None else "> 0"
-        raise UsageError(f"--speed must be in {bound}, got {args.speed}")
-    return float(args.speed)
 
 
 def _margin(args: argparse.Namespace, arm: Arm) -> float:
@@ -121,8 +109,6 @@ def motion_session(
     from armctl.motion.controller import Controller
     from armctl.motion.trajectory_file import TrajectoryWriter
 
-    if not args.rate > 0:
-        raise UsageError(f"--rate must be positive, got {args.rate}")
     margin = _margin(args, arm)
     backend = _backend(args, arm)
     with contextlib.ExitStack() as stack:

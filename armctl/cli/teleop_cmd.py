@@ -2,7 +2,7 @@
 
 The terminal is put in cbreak mode (keys arrive one by one, unechoed; Ctrl-C still interrupts, Ctrl-Z is
 disabled) and the readout is drawn in place on the alternate screen with ANSI escapes; both are undone on every
-way out (q, Ctrl-C, SIGTERM, an error). Keys are read with ``select`` between control ticks, so the controller
+way out (q, Ctrl-C, SIGTERM, SIGHUP, an error). Keys are read with ``select`` between control ticks, so the controller
 keeps ticking (holding, or streaming a step) at ``--rate`` on the wall clock whatever the keyboard does. The logic
 (what a key does) is :class:`armctl.motion.teleop.Teleop`; this module is only the terminal.
 """
@@ -14,7 +14,6 @@ import contextlib
 import os
 import select
 import shutil
-import signal
 import sys
 import termios
 import textwrap
@@ -24,7 +23,7 @@ from collections.abc import Iterator
 from typing import TextIO
 
 from armctl.cli.common import add_config_argument, arm_from, print_json
-from armctl.cli.session import add_motion_options, check_speed, describe_pose, motion_session, pose_json
+from armctl.cli.session import add_motion_options, describe_pose, motion_session, pose_json
 from armctl.errors import UsageError
 from armctl.motion.teleop import HELP, Status, Teleop
 
@@ -56,7 +55,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def run_teleop(args: argparse.Namespace) -> int:
     arm = arm_from(args)
-    speed = check_speed(args)
+    speed = args.speed
     if not sys.stdin.isatty():
         raise UsageError("stdin is not a terminal (teleop reads keys from the keyboard)")
     where = "the twin" if args.backend == "sim" else f"servos on {args.port or arm.bus.port}"
@@ -190,14 +189,10 @@ class _Screen:
 
 @contextlib.contextmanager
 def _raw_terminal(stdin: TextIO, stdout: TextIO) -> Iterator[_Screen]:
-    """cbreak mode, no Ctrl-Z, the alternate screen, a hidden cursor, SIGTERM as Ctrl-C; all restored on exit."""
+    """cbreak mode, no Ctrl-Z, the alternate screen, a hidden cursor; all restored on exit (SIGTERM and SIGHUP
+    arrive as Ctrl-C does: :mod:`armctl.cli.stop_signals`)."""
     fd = stdin.fileno()
     saved = termios.tcgetattr(fd)
-
-    def terminate(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, terminate)
     try:
         tty.setcbreak(fd, termios.TCSANOW)
         mode = termios.tcgetattr(fd)
@@ -212,4 +207,3 @@ def _raw_terminal(stdin: TextIO, stdout: TextIO) -> Iterator[_Screen]:
             stdout.flush()
         with contextlib.suppress(termios.error):
             termios.tcsetattr(fd, termios.TCSADRAIN, saved)
-        signal.signal(signal.SIGTERM, previous)

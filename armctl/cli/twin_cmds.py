@@ -6,8 +6,11 @@ import argparse
 import math
 import os
 
-from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg
+from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg, output_path
+from armctl.cli.numbers import JOINT_ANGLE, Integer
 from armctl.errors import UsageError
+
+PIXELS = Integer(16, 8192, "pixels")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -20,10 +23,23 @@ def register(commands: argparse._SubParsersAction) -> None:
 
     p = commands.add_parser("render", help="an offscreen picture (PNG) of the arm in a pose")
     add_config_argument(p)
-    p.add_argument("--q", nargs="+", type=float, metavar="DEG", help="joint angles in degrees (default: home)")
-    p.add_argument("--gripper", type=float, metavar="DEG", help="gripper servo angle in degrees (default: open)")
+    p.add_argument(
+        "--q",
+        nargs="+",
+        type=JOINT_ANGLE,
+        metavar="DEG",
+        help=f"joint angles, {JOINT_ANGLE.describe()} (default: home)",
+    )
+    p.add_argument("--gripper", type=JOINT_ANGLE, metavar="DEG", help="gripper servo angle in degrees (default: open)")
     p.add_argument("-o", "--out", default="pose.png", metavar="FILE", help="PNG to write (default pose.png)")
-    p.add_argument("--size", nargs=2, type=int, default=(640, 480), metavar=("W", "H"), help="pixels")
+    p.add_argument(
+        "--size",
+        nargs=2,
+        type=PIXELS,
+        default=(640, 480),
+        metavar=("W", "H"),
+        help=f"{PIXELS.describe()} (default 640 480)",
+    )
     p.set_defaults(run=run_render)
 
 
@@ -43,8 +59,7 @@ def run_render(args: argparse.Namespace) -> int:
     if not arm.within_limits(q):
         raise UsageError("--q is outside the joint limits (see armctl info)")
     width, height = args.size
-    if not (16 <= width <= 8192 and 16 <= height <= 8192):
-        raise UsageError(f"--size must be 16..8192 pixels, got {width} {height}")
+    output_path(args.out, "-o")
     from armctl.errors import BackendError
     from armctl.twin.render import render
 

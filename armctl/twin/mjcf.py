@@ -334,6 +334,7 @@ def load_model(arm: Arm, *, scene: bool = True, gravcomp: bool = False) -> mujoc
     :func:`model_xml` (MuJoCo applies gravity compensation only if some body had it at compile time)."""
     import mujoco
 
+    mujoco.set_mju_user_warning(lambda message: None)  # not MUJOCO_LOG.TXT in the cwd: MjData.warning counts them
     arm_xml = model_xml(arm, gravcomp=gravcomp)
     assets = {f"{arm.name}.xml": arm_xml.encode("utf-8")}
     return mujoco.MjModel.from_xml_string(scene_xml(arm) if scene else arm_xml, assets)

@@ -123,6 +123,16 @@ def test_reboot_refuses_a_servo_holding_the_arm_without_force(omx_bus):
     assert_clean_error(run("reboot", "--port", omx_bus.port, "--id", "7"), 1, "servo 7 does not answer")
 
 
+def test_reboot_refusing_every_servo_prints_one_line(omx_bus):
+    ids = (11, 12, 13, 14, 15)
+    for servo_id in ids:
+        omx_bus.servo(servo_id).write("Torque Enable", 1)
+    result = run("reboot", OMX, "--port", omx_bus.port)
+    assert_clean_error(result, 1, "not rebooted", "torque on", "--force", *(f"servo {i} " for i in ids))
+    assert result.stdout == ""
+    assert all(omx_bus.servo(i).read("Torque Enable") == 1 for i in ids)  # nothing was rebooted
+
+
 def test_calibrate_records_zero_ticks_next_to_the_config(tmp_path, omx_bus):
     config = tmp_path / "omx.toml"
     shutil.copy(OMX, config)

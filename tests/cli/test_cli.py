@@ -99,4 +99,4 @@ def test_bench_prints_one_json_object_and_refuses_bad_sizes() -> None:
     assert list(data) == ["kinematics"]  # only the section asked for (kinematics is the default)
     (row,) = data["kinematics"]["arms"]
     assert row["name"] == "planar_2link" and row["n_joints"] == 2 and data["kinematics"]["peer"]["available"] is False
-    assert_clean_error(armctl("bench", planar, "--targets", "0"), 2, "--targets must be at least 1")
+    assert_clean_error(armctl("bench", planar, "--targets", "0"), 2, "--targets", "integer 1 to 1000000")
