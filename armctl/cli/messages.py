@@ -17,7 +17,7 @@ from armctl.errors import ArmctlError, Interrupted
 
 __all__ = ["HintRule", "HINT_RULES", "MAX_MESSAGE", "render_hint", "error_message", "error_line", "failure_object"]
 
-MAX_MESSAGE = 500  # characters of an error message printed: a message quoting a huge input stays one short line
+MAX_MESSAGE = 2000  # characters of an error message printed: a message quoting a huge input stays a bounded line
 
 
 @dataclass(frozen=True)
