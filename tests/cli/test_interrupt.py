@@ -1,6 +1,6 @@
 """Ctrl-C (SIGINT) in the middle of each long job: exit 130, exactly one stderr line ``armctl CMD: interrupted``,
 no traceback, and the job's own promise kept (the arm at rest, every recorded sample in a valid file, no partial
-output file).
+output file). SIGTERM and SIGHUP alike, with 143 ``terminated`` and 129 ``hung up``.
 
 Each job is signalled only once it is known to be running — its recording has rows, its first stdout line is out,
 the teleop readout is on the screen — and every wait polls with a generous timeout (never a fixed sleep), so a
@@ -45,13 +45,21 @@ def start() -> Iterator[Callable[..., subprocess.Popen[str]]]:
             process.communicate()
 
 
-def interrupt(process: subprocess.Popen[str], command: str) -> str:
-    """Send SIGINT; check exit 130, one stderr line ``armctl COMMAND: interrupted`` and no traceback; the stdout."""
-    process.send_signal(signal.SIGINT)
+# Ctrl-C, and what `systemctl stop` / `docker stop` (SIGTERM) and a closed terminal (SIGHUP) send: each stops a
+# job the same way; only the exit code (128 + the signal) and the last word differ.
+STOPS = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated"), signal.SIGHUP: (129, "hung up")}
+each_stop = pytest.mark.parametrize("sig", list(STOPS), ids=[s.name for s in STOPS])
+
+
+def interrupt(process: subprocess.Popen[str], command: str, sig: signal.Signals = signal.SIGINT) -> str:
+    """Send ``sig``; check its exit code, one stderr line ``armctl COMMAND: interrupted`` (``terminated``,
+    ``hung up``) and no traceback; the stdout."""
+    code, word = STOPS[sig]
+    process.send_signal(sig)
     stdout, stderr = process.communicate(timeout=TIMEOUT)
     assert "Traceback" not in stderr, stderr
-    assert process.returncode == 130, (process.returncode, stderr)
-    assert [line for line in stderr.splitlines() if line.strip()] == [f"armctl {command}: interrupted"], stderr
+    assert process.returncode == code, (process.returncode, stderr)
+    assert [line for line in stderr.splitlines() if line.strip()] == [f"armctl {command}: {word}"], stderr
     return stdout
 
 
@@ -77,7 +85,8 @@ def assert_at_rest(recording: Path) -> None:
     assert np.all(speed < 0.02 * arm.max_velocity), np.degrees(speed)
 
 
-def test_ctrl_c_during_jog_stops_the_arm_and_exits_130(start, tmp_path: Path) -> None:
+@each_stop
+def test_ctrl_c_during_jog_stops_the_arm_and_exits_130(start, tmp_path: Path, sig: signal.Signals) -> None:
     rec = tmp_path / "jog.csv"
     goal = load("wx250s").fk(np.radians([40.0, -20.0, 20.0, 0.0, 30.0, 0.0]))[:3, 3]
     process = start(
@@ -85,36 +94,44 @@ def test_ctrl_c_during_jog_stops_the_arm_and_exits_130(start, tmp_path: Path) ->
         *("--duration", "60", "--realtime", "--record", str(rec)),
     )
     wait_until(lambda: data_rows(rec) >= 20, "the jog to be moving", TIMEOUT)
-    interrupt(process, "jog")
+    interrupt(process, "jog", sig)
     assert_at_rest(rec)
     measured = read_trajectory(rec, load("wx250s"))
     assert measured.t[-1] < 30.0  # it stopped early: the 60 s move did not run to its end
 
 
-def test_ctrl_c_during_replay_reports_on_stdout_and_exits_130(start, tmp_path: Path) -> None:
+@each_stop
+def test_ctrl_c_during_replay_reports_on_stdout_and_exits_130(start, tmp_path: Path, sig: signal.Signals) -> None:
     src, rec = tmp_path / "long.csv", tmp_path / "replayed.csv"
     long_trajectory(src, 6000)  # 60 s
     process = start("replay", config("wx250s"), str(src), "--realtime", "--record", str(rec))
     wait_until(lambda: data_rows(rec) >= 50, "the replay to be moving", TIMEOUT)
-    stdout = interrupt(process, "replay")
+    stdout = interrupt(process, "replay", sig)
     assert "interrupted after" in stdout and "holding position" in stdout, stdout
     assert "tool xyz [mm]:" in stdout  # where the arm stopped
     assert_at_rest(rec)
 
 
-@pytest.mark.parametrize("duration", [None, "600"], ids=["until-ctrl-c", "cut-short"])
-def test_ctrl_c_ends_a_recording_keeping_every_sample(start, tmp_path: Path, duration: str | None) -> None:
+@pytest.mark.parametrize(
+    ("duration", "sig"),
+    [(None, signal.SIGINT), ("600", signal.SIGINT), (None, signal.SIGTERM), (None, signal.SIGHUP)],
+    ids=["until-ctrl-c", "cut-short", "SIGTERM", "SIGHUP"],
+)
+def test_ctrl_c_ends_a_recording_keeping_every_sample(
+    start, tmp_path: Path, duration: str | None, sig: signal.Signals
+) -> None:
     out = tmp_path / "rec.csv"
     limit = [] if duration is None else ["--duration", duration]
     process = start("record", config("wx250s"), "--out", str(out), "--torque", "on", "--realtime", *limit)
     wait_until(lambda: data_rows(out) >= 60, "the recording to be under way", TIMEOUT)
-    stdout = interrupt(process, "record")
+    stdout = interrupt(process, "record", sig)
     samples = read_trajectory(out, load("wx250s"))  # a valid file: every row complete
     assert len(samples) >= 60
     assert f"recorded {len(samples)} samples" in stdout and "(interrupted)" in stdout, stdout
 
 
-def test_ctrl_c_during_warp_writes_nothing_and_exits_130(start, tmp_path: Path) -> None:
+@each_stop
+def test_ctrl_c_during_warp_writes_nothing_and_exits_130(start, tmp_path: Path, sig: signal.Signals) -> None:
     src, out = tmp_path / "long.csv", tmp_path / "warped.csv"
     long_trajectory(src, 100_000)  # seconds of re-solving and gate dry run after the first line
     process = start(
@@ -124,7 +141,7 @@ def test_ctrl_c_during_warp_writes_nothing_and_exits_130(start, tmp_path: Path) 
     assert process.stdout is not None
     first = readline(process.stdout, TIMEOUT)  # said once the file is read and checked, before the re-solve
     assert first.startswith("warping sample 3000"), first
-    interrupt(process, "warp")
+    interrupt(process, "warp", sig)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]  # no output, no temporary file left
 
 
