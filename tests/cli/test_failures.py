@@ -195,7 +195,12 @@ def test_mujoco_keeps_its_log_out_of_the_cwd(monkeypatch: pytest.MonkeyPatch, tm
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_missing_output_folder_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli.main(["render", config("wx250s"), "-o", str(tmp_path / "no" / "pose.png")]) == 2
+@pytest.mark.parametrize("command", [["render"], ["plot", "TRAJ"]], ids=["render", "plot"])
+def test_a_missing_output_folder_is_a_usage_error(
+    command: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "traj.csv").write_text("not read: the output is checked first\n")
+    words = [word.replace("TRAJ", str(tmp_path / "traj.csv")) for word in command]
+    assert cli.main([words[0], config("wx250s"), *words[1:], "-o", str(tmp_path / "no" / "x.png")]) == 2
     (line,) = stderr_lines(capsys.readouterr().err)
-    assert "does not exist" in line, line
+    assert "-o" in line and "does not exist" in line, line

@@ -10,6 +10,7 @@ on the wall clock; a 100 000-sample warp), not by racing a fast command.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 from collections.abc import Callable, Iterator
@@ -159,3 +160,26 @@ def test_ctrl_c_in_teleop_restores_the_terminal_and_exits_130(terminal: Callable
     stderr = errors.read_text()
     assert "Traceback" not in stderr
     assert [line for line in stderr.splitlines() if line.strip()] == ["armctl teleop: interrupted"], stderr
+
+
+def _armctl_pid(tmux: Tmux) -> int:
+    """The pid of the armctl process the tmux session's shell runs (its only child)."""
+    shell = int(tmux("list-panes", "-t", "t", "-F", "#{pane_pid}").split()[0])
+    children = Path(f"/proc/{shell}/task/{shell}/children").read_text().split()
+    assert len(children) == 1, children
+    return int(children[0])
+
+
+def test_sigterm_in_teleop_restores_the_terminal_and_exits_143(terminal: Callable[..., Tmux], tmp_path: Path) -> None:
+    errors = tmp_path / "stderr.txt"
+    tmux = terminal("terminate", stderr_to=errors)
+    tmux.wait_for(lambda s: readout_idle_at(s) is not None, "the first readout", TIMEOUT)
+    tmux.keys("+", "+", "s")
+    tmux.wait_for(lambda s: "moving: -x 50 mm" in s, "the step to start", TIMEOUT)
+    os.kill(_armctl_pid(tmux), signal.SIGTERM)
+    screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit", TIMEOUT)
+    assert "teleop-exit=143" in screen, screen
+    assert "icanon" in screen.split() and "echo" in screen.split(), screen  # the terminal was restored
+    stderr = errors.read_text()
+    assert "Traceback" not in stderr
+    assert [line for line in stderr.splitlines() if line.strip()] == ["armctl teleop: terminated"], stderr
