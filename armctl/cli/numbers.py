@@ -200,7 +200,7 @@ class BaudRate:
 # The checks the commands share. A new numeric flag picks one of these (or states its own range).
 RATE = Real(1.0, 1000.0, "Hz")  # the gate's step guarantees assume the servos interpolate between ticks
 SPEED = Real(0.01, 1.0)
-PLAYBACK_SPEED = Real(0.01, 10.0, "× as recorded")
+PLAYBACK_SPEED = Real(0.01, 10.0)
 MARGIN = Real(0.0, 90.0, "deg")  # also checked against each joint's range by the gate's own rule
 ANGLE = Real(-360.0, 360.0, "deg")  # an orientation or a relative turn
 JOINT_ANGLE = Real(-3600.0, 3600.0, "deg")  # ten turns: beyond any joint's range, short of absurd
