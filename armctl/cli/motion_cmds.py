@@ -206,6 +206,7 @@ def run_jog(args: argparse.Namespace) -> int:
                 "pos_err_m": pos_err,
                 "rot_err_deg": math.degrees(rot_err),
                 "success": success,
+                "ok": success,
                 "duration_s": plan.duration,
             }
         )
@@ -240,7 +241,7 @@ def run_record(args: argparse.Namespace) -> int:
     # without --duration only Ctrl-C ends a recording; with one, a recording that stopped short was interrupted
     interrupted = args.duration is None or count * dt < args.duration - 1e-9
     if args.json:
-        print_json({"file": str(out), "samples": count, "interrupted": interrupted})
+        print_json({"file": str(out), "samples": count, "interrupted": interrupted, "ok": not interrupted})
     else:
         print(f"recorded {count} samples at {args.rate:g} Hz to {out}" + (" (interrupted)" if interrupted else ""))
     if interrupted:
@@ -266,7 +267,13 @@ def run_replay(args: argparse.Namespace) -> int:
             ticks = len(stop.report.t) if stop.report is not None else 0
             if args.json:
                 print_json(
-                    {**pose_json(arm, controller.q), "samples": len(trajectory), "ticks": ticks, "success": False}
+                    {
+                        **pose_json(arm, controller.q),
+                        "samples": len(trajectory),
+                        "ticks": ticks,
+                        "success": False,
+                        "ok": False,
+                    }
                 )
             else:
                 print(f"interrupted after {ticks} ticks of {args.file}; the arm is holding position")
@@ -283,6 +290,7 @@ def run_replay(args: argparse.Namespace) -> int:
                 "samples": len(trajectory),
                 "ticks": len(report.t),
                 "success": success,
+                "ok": success,
                 "end_error_deg": math.degrees(float(miss.max())),
             }
         )

@@ -10,6 +10,7 @@ on the wall clock; a 100 000-sample warp), not by racing a fast command.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -183,3 +184,14 @@ def test_sigterm_in_teleop_restores_the_terminal_and_exits_143(terminal: Callabl
     stderr = errors.read_text()
     assert "Traceback" not in stderr
     assert [line for line in stderr.splitlines() if line.strip()] == ["armctl teleop: terminated"], stderr
+
+
+def test_a_terminated_replay_prints_one_json_object(start, tmp_path: Path) -> None:
+    src, rec = tmp_path / "long.csv", tmp_path / "replayed.csv"
+    long_trajectory(src, 6000)
+    process = start("replay", config("wx250s"), str(src), "--realtime", "--record", str(rec), "--json")
+    wait_until(lambda: data_rows(rec) >= 50, "the replay to be moving", TIMEOUT)
+    stdout = interrupt(process, "replay", signal.SIGTERM)
+    (line,) = [line for line in stdout.splitlines() if line.strip()]  # its own report, no second object
+    report = json.loads(line)
+    assert report["ok"] is False and report["success"] is False and 0 <= report["ticks"] < 6000, report
