@@ -31,8 +31,8 @@ _GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin
 
 
 class BadArguments(SystemExit):
-    """argparse refused the command line (exit 2); its one line is already on stderr. ``command``: the parser's
-    prog (``armctl jog``), ``message``: argparse's reason."""
+    """argparse refused the command line (exit 2); its one line is already on stderr. ``prog``: the parser's
+    (``armctl jog``), ``message``: argparse's reason (``argument --rate: must be 1 to 1000 Hz, got '0'``)."""
 
     def __init__(self, prog: str, message: str) -> None:
         super().__init__(EXIT_USAGE)

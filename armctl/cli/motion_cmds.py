@@ -109,7 +109,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--retime", action="store_true", help="slow a file that is too fast for the limits instead of refusing it"
     )
-    add_motion_options(p, speed=PLAYBACK_SPEED)
+    add_motion_options(p, speed=PLAYBACK_SPEED, speed_help="play K times as fast as recorded")
     p.set_defaults(run=run_replay)
 
     p = commands.add_parser("gripper", help="open or close the gripper, or set its servo angle")

@@ -40,9 +40,15 @@ __all__ = [
 ]
 
 
-def add_motion_options(p: argparse.ArgumentParser, *, record: bool = True, speed: Real = SPEED) -> None:
-    """The flags of a motion command. ``record``: offer ``--record FILE``; ``speed``: the range of ``--speed``
-    (a fraction of the limits; replay's is a playback factor)."""
+def add_motion_options(
+    p: argparse.ArgumentParser,
+    *,
+    record: bool = True,
+    speed: Real = SPEED,
+    speed_help: str = "fraction of the speed limits to use",
+) -> None:
+    """The flags of a motion command. ``record``: offer ``--record FILE``; ``speed``, ``speed_help``: the range
+    and meaning of ``--speed`` (a fraction of the limits; replay's is a playback factor)."""
     p.add_argument(
         "--backend",
         choices=("sim", "dynamixel"),
@@ -66,9 +72,8 @@ def add_motion_options(p: argparse.ArgumentParser, *, record: bool = True, speed
         metavar="DEG",
         help=f"keep every command this far inside the joint limits, {MARGIN.describe()} (default 0)",
     )
-    default_help = "fraction of the speed limits to use" if speed is SPEED else "play K times as fast as recorded"
     p.add_argument(
-        "--speed", type=speed, default=1.0, metavar="K", help=f"{default_help}, {speed.describe()} (default 1)"
+        "--speed", type=speed, default=1.0, metavar="K", help=f"{speed_help}, {speed.describe()} (default 1)"
     )
     if record:
         p.add_argument("--record", metavar="FILE", help="also record the measured joints to this trajectory file")
