@@ -75,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(words)
     except BadArguments as refused:
-        if "--json" in words:
+        if any(word.startswith("--j") and "--json".startswith(word) for word in words):  # argparse takes "--js"
             print_json(failure_object(refused.message, EXIT_USAGE))
         return EXIT_USAGE
     command = str(args.command)

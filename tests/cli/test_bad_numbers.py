@@ -50,11 +50,12 @@ BASE: dict[str, list[str]] = {
     "reboot": [config("open_manipulator_x"), "--port", NO_PORT],
     "calibrate": [config("open_manipulator_x"), "--port", NO_PORT, "--yes"],
     "bench": [config("planar_2link"), "--no-peer", "--targets", "1"],
+    "serve": [config("wx250s")],  # (a server: parsed only)
 }
 CONFLICTS = {("warp", "--at"): "--sample"}
 # Commands that are quick and safe to run in full when a hostile value is legitimately valid; the others (a
 # server, a picture needing OpenGL) are only parsed.
-RUNNABLE = frozenset(BASE) - {"sim-bus", "render", "twin export"}
+RUNNABLE = frozenset(BASE) - {"sim-bus", "serve", "render", "twin export"}
 
 
 def _commands(parser: argparse.ArgumentParser, prefix: str = "") -> Iterator[tuple[str, argparse.ArgumentParser]]:

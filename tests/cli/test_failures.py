@@ -40,6 +40,7 @@ def _failing(tmp: Path) -> dict[str, list[str]]:
         "deform": [config("wx250s"), csv, "--taper", "2", "-o", out],
         "scan": ["--port", NO_PORT],
         "bench": [missing],
+        "serve": [missing],
     }
 
 
@@ -58,10 +59,10 @@ def _one_object(stdout: str) -> dict[str, object]:
 
 
 def test_every_json_command_has_a_failing_case(tmp_path: Path) -> None:
-    assert _json_commands() == set(_failing(tmp_path))
+    assert _json_commands() - set(_failing(tmp_path)) == set(), "give each new --json command a failing case"
 
 
-@pytest.mark.parametrize("command", sorted(_failing(Path("."))))
+@pytest.mark.parametrize("command", sorted(_json_commands()))
 def test_json_prints_an_object_on_failure(command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = cli.main([command, *_failing(tmp_path)[command], "--json"])
     captured = capsys.readouterr()
