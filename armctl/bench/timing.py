@@ -1,0 +1,355 @@
+"""Timing benchmark (``armctl bench --timing``): armctl's planned and re-timed motions against time-optimal timing.
+
+:func:`benchmark_timing` measures, per arm, under the arm's own speed and acceleration limits:
+
+* ``joint_move``: :func:`armctl.motion.planning.joint_move`'s duration ÷ the time-optimal duration of the same
+  straight joint line (:func:`~armctl.motion.timing.joint_line_duration`, exact), over ``n_moves`` random pairs
+  of joint configurations within the limits;
+* ``line_move``: :func:`armctl.motion.planning.line_move`'s duration ÷ the time-optimal duration of the same
+  path — the plan's own joint samples, timed by :func:`~armctl.motion.timing.time_optimal` — over ``n_moves``
+  random reachable goals (the FK of random joints) whose straight line the planner accepts. Every time-optimal
+  plan is checked: the safety gate passes it unchanged (a dry run at the control period), its
+  :func:`~armctl.motion.timing.tick_usage` is ≤ 1, and its tool stays on the line (``max_line_error_mm``);
+* ``edits``: a recording of line jogs (``recording="sim-bus"``: the twin behind emulated servos on a virtual bus
+  in another process, as ``armctl sim-bus`` runs it; ``"twin"``: the twin alone), then that recording warped by
+  20 mm and by 0.1 µm at its middle sample and deformed by a grid (the README's example), each re-timed two
+  ways: ``uniform`` (today's ``--retime``: :func:`armctl.edit.path_edit.edit_trajectory` with ``retime=True``) and
+  ``local`` (:func:`~armctl.motion.timing.retime_local` on the same edited path, smoothed within one encoder
+  tick): the duration factors, the local one's summary, and whether the gate passes the local result.
+
+Ratios above 1 mean armctl's motion is slower than the limits require. Durations are whole control ticks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.text import table
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+    from armctl.motion.backend import Backend
+    from armctl.motion.trajectory import Trajectory
+
+__all__ = ["benchmark_timing", "format_timing", "GRID_EXAMPLE"]
+
+# The README's example grid (tests/data/grid_example.toml): 2 × 2 cells over the path's plane with a 2 cm
+# margin, the far corners pulled 1 cm out, the centre vertex lifted 5 mm.
+GRID_EXAMPLE: dict[str, Any] = {
+    "grid": {
+        "divisions": [2, 2],
+        "margin": 0.02,
+        "corners_by": [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.01, 0.01, 0.0], [0.0, 0.01, 0.0]],
+        "move": [{"index": [1, 1], "by": [0.0, 0.0, 0.005]}],
+    }
+}
+_JOGS = 2  # line jogs in the recording
+_WARP_NEIGHBOURS = 10  # as armctl warp's default
+
+
+def benchmark_timing(
+    arm: Arm, n_moves: int = 60, seed: int = 0, *, recording: str = "sim-bus", dt: float = 0.01
+) -> dict[str, Any]:
+    """Measure ``arm``'s planned and re-timed motions against time-optimal timing (see the module docstring);
+    ``recording`` is "sim-bus", "twin" or "none" (no edits). Returns a JSON-serialisable dict."""
+    if recording not in ("sim-bus", "twin", "none"):
+        raise ValueError(f"recording must be 'sim-bus', 'twin' or 'none', got {recording!r}")
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    report: dict[str, Any] = {"arm": arm.name, "moves": n_moves, "dt": dt}
+    report["joint_move"] = _joint_moves(arm, rng, n_moves, dt)
+    report["line_move"] = _line_moves(arm, rng, n_moves, dt)
+    if recording != "none":
+        rec, notes = _record(arm, recording, dt, rng)
+        report["recording"] = {"source": recording, "samples": len(rec), "duration_s": rec.duration, **notes}
+        report["edits"] = _edits(arm, rec, dt)
+    report["seconds"] = time.perf_counter() - start
+    return report
+
+
+def format_timing(reports: list[dict[str, Any]]) -> str:
+    """The reports of :func:`benchmark_timing` as two tables (moves; edited recordings)."""
+    moves = table(
+        ["arm", "move", "moves", "median ratio", "worst ratio", "planner median [s]", "optimal median [s]"],
+        [
+            [
+                r["arm"],
+                kind,
+                m["moves"],
+                m["ratio_median"],
+                m["ratio_worst"],
+                m["planner_median_s"],
+                m["optimal_median_s"],
+            ]
+            for r in reports
+            for kind, m in (("joint", r["joint_move"]), ("line", r["line_move"]))
+        ],
+    )
+    text = "planned moves: armctl's duration ÷ the time-optimal duration of the same path, same limits\n" + moves
+    rows = [
+        [r["arm"], e["edit"], e.get("uniform_factor", "-"), e.get("local_factor", "-"), e.get("local", e.get("error"))]
+        for r in reports
+        for e in r.get("edits", [])
+    ]
+    if rows:
+        text += "\n\nedited recordings: slowdown to respect the limits, uniform (today) vs local\n" + table(
+            ["arm", "edit", "uniform ×", "local ×", "local re-timing"], rows
+        )
+    return text
+
+
+# ------------------------------------------------------------------------------------------- moves
+
+
+def _summary(planner: list[float], optimal: list[float], extra: dict[str, Any]) -> dict[str, Any]:
+    p, o = np.array(planner), np.array(optimal)
+    ratio = p / o if len(p) else np.array([np.nan])
+    return {
+        "moves": len(p),
+        "ratio_median": float(np.median(ratio)),
+        "ratio_p90": float(np.percentile(ratio, 90)) if len(p) else math.nan,
+        "ratio_worst": float(np.max(ratio)),
+        "planner_median_s": float(np.median(p)) if len(p) else math.nan,
+        "optimal_median_s": float(np.median(o)) if len(o) else math.nan,
+        **extra,
+    }
+
+
+def _random_joints(arm: Arm, rng: np.random.Generator, fraction: float = 0.9) -> NDArray[np.float64]:
+    centre, half = (arm.upper + arm.lower) / 2.0, (arm.upper - arm.lower) / 2.0
+    return centre + fraction * half * rng.uniform(-1.0, 1.0, arm.n)
+
+
+def _joint_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[str, Any]:
+    from armctl.motion.planning import joint_move
+    from armctl.motion.timing import arm_limits, joint_line_duration
+
+    v, a = arm_limits(arm)
+    planner: list[float] = []
+    optimal: list[float] = []
+    for _ in range(n):
+        q0, q1 = _random_joints(arm, rng), _random_joints(arm, rng)
+        planner.append(joint_move(arm, q0, q1, dt=dt).duration)
+        optimal.append(joint_line_duration(q1 - q0, v, a))
+    return _summary(planner, optimal, {})
+
+
+def _line_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[str, Any]:
+    from armctl.edit.path_edit import gate_dry_run
+    from armctl.errors import PlanningError
+    from armctl.motion.planning import line_move
+    from armctl.motion.timing import arm_limits, tick_usage, time_optimal
+
+    v, a = arm_limits(arm)
+    planner: list[float] = []
+    optimal: list[float] = []
+    usage: list[float] = []
+    line_error: list[float] = []
+    solve_ms: list[float] = []
+    refused = gate_limited = 0
+    for _ in range(50 * n):
+        if len(planner) == n:
+            break
+        q0 = _random_joints(arm, rng)
+        goal = arm.fk(_random_joints(arm, rng))
+        try:
+            plan = line_move(arm, q0, goal, dt=dt)
+        except PlanningError:
+            refused += 1
+            continue
+        t0 = time.perf_counter()
+        best = time_optimal(plan.q, v, a, dt=dt, bounds=(arm.lower, arm.upper))
+        solve_ms.append((time.perf_counter() - t0) * 1e3)
+        planner.append(plan.duration)
+        optimal.append(best.duration)
+        usage.append(tick_usage(best.q, dt, v, a))
+        line_error.append(_off_line(arm, best.q, arm.fk(q0)[:3, 3], goal[:3, 3]))
+        try:
+            gate_dry_run(arm, best, dt=dt)
+        except PlanningError:
+            gate_limited += 1
+    return _summary(
+        planner,
+        optimal,
+        {
+            "refused_by_planner": refused,
+            "optimal_gate_limited": gate_limited,
+            "optimal_tick_usage_max": float(max(usage, default=0.0)),
+            "max_line_error_mm": float(max(line_error, default=0.0)) * 1000.0,
+            "optimal_solve_ms_median": float(np.median(solve_ms)) if solve_ms else math.nan,
+        },
+    )
+
+
+def _off_line(arm: Arm, q: NDArray[np.float64], p0: NDArray[np.float64], p1: NDArray[np.float64]) -> float:
+    """The largest distance (m) of the tool at joints ``q`` (K, n) from the segment ``p0``–``p1``."""
+    p = arm.fk(q)[:, :3, 3]
+    d = p1 - p0
+    length2 = float(d @ d)
+    u = np.clip((p - p0) @ d / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(p))
+    return float(np.max(np.linalg.norm(p - (p0 + u[:, None] * d), axis=1)))
+
+
+# ------------------------------------------------------------------------------------------- recordings
+
+
+_SERVE_TWIN_BUS = """
+import pickle, sys
+from armctl.dynamixel.virtual_bus import VirtualBus
+from armctl.twin.bus_physics import TwinPhysics
+arm = pickle.load(sys.stdin.buffer)
+physics = TwinPhysics(arm)
+bus = VirtualBus.from_arm(arm, physics=physics, baudrate=arm.bus.baudrate)
+bus.start()
+print(bus.port, flush=True)
+try:
+    sys.stdin.buffer.read()  # until the parent closes the pipe
+finally:
+    bus.stop()
+    physics.close()
+"""
+
+
+@contextlib.contextmanager
+def _backend(arm: Arm, source: str) -> Iterator[Backend]:
+    """A connected backend: the twin, or servos emulated with the twin behind them (``armctl sim-bus``)."""
+    if source == "twin":
+        from armctl.twin.backend import MujocoBackend
+
+        with MujocoBackend(arm) as twin:
+            yield twin
+        return
+    from armctl.dynamixel.backend import DynamixelBackend
+
+    child = subprocess.Popen([sys.executable, "-c", _SERVE_TWIN_BUS], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert child.stdin is not None and child.stdout is not None
+        child.stdin.write(pickle.dumps(arm))
+        child.stdin.flush()
+        port = child.stdout.readline().decode().strip()
+        if not port:
+            raise RuntimeError("the emulated servos did not start")
+        with DynamixelBackend(arm, port=port, baudrate=arm.bus.baudrate, calibration_file=False) as backend:
+            yield backend
+    finally:
+        if child.stdin:
+            child.stdin.close()
+        try:
+            child.wait(timeout=10)
+        except subprocess.TimeoutExpired:  # pragma: no cover
+            child.kill()
+
+
+def _record(arm: Arm, source: str, dt: float, rng: np.random.Generator) -> tuple[Trajectory, dict[str, Any]]:
+    """A recording of :data:`_JOGS` straight-line jogs to random reachable goals, as ``jog --record`` writes
+    it; and notes on how it was read back."""
+    from armctl.errors import PlanningError, TrajectoryError
+    from armctl.motion.controller import Controller
+    from armctl.motion.trajectory import TrajectoryWriter, read_trajectory
+
+    notes: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "recording.csv"
+        with _backend(arm, source) as backend:
+            with TrajectoryWriter(path, arm, rate_hz=1.0 / dt, with_gripper=arm.gripper is not None) as writer:
+                controller = Controller(backend, rate_hz=1.0 / dt, recorder=writer)
+                jogs = 0
+                for _ in range(200):
+                    if jogs == _JOGS:
+                        break
+                    try:
+                        plan = controller.plan_move(arm.fk(_random_joints(arm, rng, 0.6)), path="line")
+                    except PlanningError:
+                        continue
+                    controller.follow(plan)
+                    jogs += 1
+        try:
+            rec = read_trajectory(path, arm)
+        except TrajectoryError as exc:  # armctl refuses some of its own recordings (issue 11): read them raw
+            notes["read_refused"] = str(exc)
+            rec = _read_raw(path, arm)
+    return rec, notes
+
+
+def _read_raw(path: Path, arm: Arm) -> Trajectory:
+    """A trajectory file's samples without validation, clamped into the limits."""
+    from armctl.motion.trajectory import Trajectory
+
+    lines = [line for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")]
+    data = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    q = np.clip(data[:, 1 : 1 + arm.n], arm.lower, arm.upper)
+    gripper = None
+    if data.shape[1] > 1 + arm.n and arm.gripper is not None:
+        gripper = np.clip(data[:, 1 + arm.n], arm.gripper.lower, arm.gripper.upper)
+    return Trajectory(data[:, 0], q, gripper)
+
+
+def _edits(arm: Arm, rec: Trajectory, dt: float) -> list[dict[str, Any]]:
+    """The recording and its edits, each re-timed uniformly (today) and locally."""
+    from armctl.edit.deformation_file import parse_deformation
+    from armctl.edit.path_edit import edit_trajectory, warp_edit
+    from armctl.errors import ArmctlError
+    from armctl.motion.trajectory import Trajectory, retime
+
+    mid = len(rec) // 2
+    edits: list[tuple[str, Any, str]] = [
+        ("warp 20 mm", warp_edit(mid, (0.0, 0.0, 0.02), _WARP_NEIGHBOURS), "keep"),
+        ("warp 0.1 um", warp_edit(mid, (0.0, 0.0, 1e-7), _WARP_NEIGHBOURS), "keep"),
+        ("grid deform", parse_deformation(GRID_EXAMPLE, "grid_example"), "rotate"),
+    ]
+    rows = []
+    try:
+        uniform = retime(arm, rec).duration / rec.duration
+        rows.append({"edit": "none (the recording)", "uniform_factor": uniform, **_local(arm, rec, dt)})
+    except ArmctlError as exc:
+        rows.append({"edit": "none (the recording)", "error": str(exc)})
+    for name, edit, orientation in edits:
+        try:
+            result = edit_trajectory(arm, rec, edit, orientation=orientation, retime=True, dt=dt)
+        except ArmctlError as exc:
+            rows.append({"edit": name, "error": f"uniform re-timing failed: {exc}"})
+            continue
+        edited = Trajectory(rec.t, result.trajectory.q, rec.gripper)  # the edited path at the original timing
+        rows.append({"edit": name, "uniform_factor": result.retime_factor, **_local(arm, edited, dt)})
+    return rows
+
+
+def _local(arm: Arm, trajectory: Trajectory, dt: float) -> dict[str, Any]:
+    from armctl.edit.path_edit import gate_dry_run
+    from armctl.errors import ArmctlError
+    from armctl.motion.timing import arm_limits, measurement_tolerance, retime_local, tick_usage
+
+    v, a = arm_limits(arm)
+    try:
+        t0 = time.perf_counter()
+        local = retime_local(
+            trajectory, v, a, tolerance=measurement_tolerance(arm), bounds=(arm.lower, arm.upper), dt=dt
+        )
+        solve_ms = (time.perf_counter() - t0) * 1e3
+    except ArmctlError as exc:
+        return {"error": f"local re-timing failed: {exc}"}
+    try:
+        gate_dry_run(arm, local.trajectory, dt=dt)
+        gate = True
+    except ArmctlError:
+        gate = False
+    return {
+        "local_factor": local.factor,
+        "local": local.summary(),
+        "local_gate_passes": gate,
+        "local_tick_usage": tick_usage(local.trajectory.q, dt, v, a) if local.changed else None,
+        "local_max_deviation_deg": math.degrees(local.max_deviation),
+        "local_solve_ms": solve_ms,
+    }

@@ -1,0 +1,540 @@
+"""Time-optimal timing of joint paths under per-joint speed and acceleration limits (TOPP-RA).
+
+A *path* is geometry only: joints ``q(s)`` (n,) rad along a parameter ``s``. Timing it chooses ``s(t)``: the
+joint speeds are ``q'(s)·ṡ`` and the accelerations ``q'(s)·s̈ + q''(s)·ṡ²``. The fastest ``s(t)`` within
+``|q̇| ≤ v_max`` and ``|q̈| ≤ a_max`` is found by TOPP-RA (Pham & Pham, "A new approach to time-optimal path
+parameterization based on reachability analysis", IEEE T-RO 2018; the ``toppra`` package): it keeps the path
+and slows only where the path needs it, unlike a uniform re-timing, which slows the whole path by its worst
+sample. Every timing here starts and ends at rest.
+
+* :func:`joint_line` — a straight joint-space move, timed exactly (the synchronised trapezoid or triangle);
+* :func:`time_optimal` — any path given as samples (IK samples of a Cartesian line, an edited path);
+* :func:`retime_local` — an already timed path (a recording, an edited file) slowed only where it is too fast,
+  never faster than it was anywhere, with a report of what was slowed (:class:`Retiming`).
+
+Paths given as samples are fitted with a cubic spline (:class:`~armctl.motion.joint_path.JointPath`), exact
+through the samples or, for measured samples, smoothed within a stated tolerance: derivatives of measured
+samples are judged on that smoothed path (see :func:`measurement_tolerance`).
+
+Results are sampled at a control period ``dt`` and checked as the safety gate sees a stream (:func:`tick_usage`:
+the speed over every tick and its change between ticks, from rest to rest) to be within the limits, so the gate
+passes them unchanged when they are streamed at that period; the checks of a trajectory file (speeds between
+samples, accelerations over :data:`~armctl.motion.trajectory.ACCEL_WINDOW`) are averages of those, so they pass
+too. SI units: rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armctl.errors import PlanningError, TrajectoryError
+from armctl.motion.joint_path import JointPath, check_samples
+from armctl.motion.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = [
+    "PathTiming",
+    "Retiming",
+    "SlowedInterval",
+    "arm_limits",
+    "joint_line",
+    "joint_line_duration",
+    "limit_usage",
+    "measurement_tolerance",
+    "parameterize",
+    "retime_local",
+    "sample_timing",
+    "tick_usage",
+    "time_optimal",
+    "PLAN_FRACTION",
+]
+
+# TOPP-RA plans against this fraction of the limits: it holds them at its gridpoints only, and the samples between
+# gridpoints (and their differences over a tick) may use a little more; the result is then checked against the
+# full limits (tick_usage ≤ 1), with the grid refined where it is not.
+PLAN_FRACTION = 0.995
+# Measured joint positions are judged after smoothing within this many encoder ticks (see measurement_tolerance).
+MEASUREMENT_TICKS = 1.0
+_DEFAULT_TICKS_PER_REV = 4096  # a joint without a servo model: the X-series resolution
+# TOPP-RA gridpoints: at least this many along a path, and at most this many (a long recording is subsampled);
+# refined (doubled) at most this many times where the samples between gridpoints exceed the limits.
+_MIN_GRIDPOINTS, _MAX_GRIDPOINTS, _REFINEMENTS = 200, 8000, 4
+# The safety gate passes a stream unchanged up to 1e-9 rad per tick, i.e. ~1e-6 of the acceleration limit at 100 Hz.
+_GATE_EXACT = 1.0 + 1e-6
+# A stretch of a re-timed path counts as slowed where its timing stretched by more than this fraction.
+_SLOWED = 1e-3
+
+
+def arm_limits(arm: Arm, speed: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The joint speed (n,) rad/s and acceleration (n,) rad/s² limits of ``arm`` at ``speed`` (0 < speed):
+    ``max_velocity·speed`` and ``max_acceleration·speed²``, so a path timed within them, played ``speed`` times
+    slower than it could be, is within the arm's own (as :mod:`armctl.motion.planning` scales its moves)."""
+    if not speed > 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    return arm.max_velocity * speed, arm.max_acceleration * speed * speed
+
+
+def measurement_tolerance(arm: Arm, ticks: float = MEASUREMENT_TICKS) -> NDArray[np.float64]:
+    """How far (n,) rad a smoothed measured path may lie from the measured samples: ``ticks`` encoder ticks of
+    each joint's servo (0.088° on a 4096-tick X-series servo).
+
+    Why one tick: a reading is the true angle rounded to a tick, so the truth lies within ±½ tick of every
+    sample, and a path that may use that band has the true motion among its candidates; the other ½ tick allows
+    for the servo's own one-tick dither at rest and the few microseconds between a sample's stamp and the
+    servo's reading. Measured on tick-quantised plans (tests/motion/test_timing.py): judged through this
+    smoothing, a plan's limit usage is recovered within a few per cent; judged on raw samples, tick noise
+    alone reads as 10–20 % of the acceleration limit at 100 Hz.
+    """
+    per_rev = np.array(
+        [j.servo.model.ticks_per_rev if j.servo is not None else _DEFAULT_TICKS_PER_REV for j in arm.joints],
+        dtype=float,
+    )
+    return ticks * 2.0 * np.pi / per_rev
+
+
+def limit_usage(
+    trajectory: Trajectory, v_max: ArrayLike, a_max: ArrayLike
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """How much of its limits ``trajectory`` uses, judged as armctl judges a trajectory (speeds between samples,
+    accelerations over :data:`~armctl.motion.trajectory.ACCEL_WINDOW`): the time scale at which it would just
+    touch a limit (max of |v|/v_max and √(|a|/a_max); above 1: too fast), and the per-sample usages
+    |v|/v_max (N − 1, n) and |a|/a_max (M, n)."""
+    v = np.abs(trajectory.velocities()) / np.asarray(v_max, dtype=float)
+    a = np.abs(trajectory.accelerations()) / np.asarray(a_max, dtype=float)
+    usage = max(float(v.max()) if v.size else 0.0, math.sqrt(float(a.max())) if a.size else 0.0)
+    return usage, v, a
+
+
+# ------------------------------------------------------------------------------------------- straight lines
+
+
+def joint_line_duration(delta: ArrayLike, v_max: ArrayLike, a_max: ArrayLike) -> float:
+    """The shortest rest-to-rest time (s) of a synchronised straight joint move by ``delta`` (n,) rad.
+
+    Along the line ``q0 + s·delta`` every joint's limit bounds the path speed and acceleration alike:
+    ``ṡ ≤ min v_j/|δ_j|``, ``s̈ ≤ min a_j/|δ_j|``. The fastest profile is bang-coast-bang in s: a triangle
+    (``2·√(1/A)``) when the path is too short to reach the speed bound V, else a trapezoid (``1/V + V/A``).
+    """
+    d = np.abs(np.asarray(delta, dtype=float))
+    moving = d > 0
+    if not np.any(moving):
+        return 0.0
+    V = float(np.min(np.asarray(v_max, dtype=float)[moving] / d[moving]))
+    A = float(np.min(np.asarray(a_max, dtype=float)[moving] / d[moving]))
+    return 2.0 * math.sqrt(1.0 / A) if V * V >= A else 1.0 / V + V / A
+
+
+def joint_line(
+    q_start: ArrayLike,
+    q_goal: ArrayLike,
+    v_max: ArrayLike,
+    a_max: ArrayLike,
+    *,
+    dt: float,
+    duration: float | None = None,
+    min_duration: float = 0.0,
+) -> Trajectory:
+    """The time-optimal straight joint move from ``q_start`` to ``q_goal`` (n,) rad, sampled every ``dt`` s.
+
+    Every joint follows the same bang-coast-bang profile in the path parameter, so they start and stop together
+    and the path is the straight joint-space line (:func:`joint_line_duration`). A ``duration`` (s), or a
+    ``min_duration`` longer than the shortest, stretches the profile uniformly (speeds ÷ k, accelerations ÷ k²);
+    a ``duration`` shorter than the shortest raises :class:`PlanningError`. The last sample is the goal, held
+    from the first tick at or after the end of the motion.
+    """
+    q0, q1 = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
+    delta = q1 - q0
+    v, a = _limits(v_max, a_max, len(q0))
+    shortest = joint_line_duration(delta, v, a)
+    if duration is not None and duration < shortest - 1e-9:
+        raise PlanningError(
+            f"joint move: {duration:.3f} s is too fast for the joint limits (shortest {shortest:.3f} s)"
+        )
+    T = max(shortest, min_duration) if duration is None else duration
+    steps = max(1, math.ceil(T / dt - 1e-9))
+    t = np.arange(steps + 1, dtype=float) * dt
+    moving = np.abs(delta) > 0
+    if not np.any(moving):
+        return Trajectory(t, np.broadcast_to(q1, (len(t), len(q1))).copy())
+    V = float(np.min(v[moving] / np.abs(delta[moving])))
+    A = float(np.min(a[moving] / np.abs(delta[moving])))
+    k = T / shortest  # uniform stretch of the fastest profile
+    V, A = V / k, A / (k * k)
+    ramp = min(V / A, T / 2.0)  # time to reach the cruise speed (a triangle when it is half the move)
+    peak = A * ramp
+    tau = np.minimum(t, T)
+    s = np.where(
+        tau < ramp,
+        0.5 * A * tau**2,
+        np.where(tau <= T - ramp, 0.5 * A * ramp**2 + peak * (tau - ramp), 1.0 - 0.5 * A * (T - tau) ** 2),
+    )
+    s = np.clip(s, 0.0, 1.0)
+    s[-1] = 1.0
+    return Trajectory(t, np.asarray(q0 + s[:, None] * delta, dtype=float))
+
+
+# ------------------------------------------------------------------------------------------- TOPP-RA
+
+
+@dataclass(frozen=True)
+class PathTiming:
+    """A timing ``s(t)`` of a path: path speed ``sd`` = ds/dt (M,) at the gridpoints ``s`` (M,), reached at times
+    ``t`` (M,) s from the start (``t[0] = 0``); between gridpoints the path acceleration is constant."""
+
+    s: NDArray[np.float64]
+    sd: NDArray[np.float64]
+    t: NDArray[np.float64]
+
+    @classmethod
+    def from_speeds(cls, s: NDArray[np.float64], sd: NDArray[np.float64]) -> PathTiming:
+        """The timing whose path speed is ``sd`` (M,) at gridpoints ``s`` (M,), constant acceleration between."""
+        mean = 0.5 * (sd[:-1] + sd[1:])
+        if np.any(mean <= 0):
+            i = int(np.flatnonzero(mean <= 0)[0])
+            raise PlanningError(f"the path cannot be timed: it comes to a stop at s = {s[i]:.4g} and cannot go on")
+        return cls(s, sd, np.concatenate([[0.0], np.cumsum(np.diff(s) / mean)]))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def at(self, times: ArrayLike) -> NDArray[np.float64]:
+        """The path parameter at ``times`` (K,) s (held at the ends)."""
+        tq = np.clip(np.asarray(times, dtype=float), 0.0, self.t[-1])
+        i = np.clip(np.searchsorted(self.t, tq, side="right") - 1, 0, len(self.t) - 2)
+        ds = self.s[i + 1] - self.s[i]
+        sdd = (self.sd[i + 1] ** 2 - self.sd[i] ** 2) / (2.0 * ds)
+        tau = tq - self.t[i]
+        return np.clip(self.s[i] + self.sd[i] * tau + 0.5 * sdd * tau * tau, self.s[i], self.s[i + 1])
+
+
+def parameterize(
+    path: JointPath,
+    v_max: ArrayLike,
+    a_max: ArrayLike,
+    *,
+    gridpoints: ArrayLike | None = None,
+    max_path_speed: float | None = None,
+    start_speed: float = 0.0,
+    end_speed: float = 0.0,
+) -> PathTiming:
+    """The time-optimal timing of ``path`` within joint speeds ``v_max`` (n,) rad/s and accelerations ``a_max``
+    (n,) rad/s² (TOPP-RA), from path speed ds/dt = ``start_speed`` to ``end_speed`` (0: from rest to rest);
+    ``max_path_speed`` bounds ds/dt too.
+
+    ``gridpoints`` (M,) on the path's interval (default: evenly spaced, as many as the path has samples, within
+    200–8000). Raises
+    :class:`PlanningError` when no timing exists (the limits cannot stop the path in time) or the solver fails.
+    """
+    import logging
+
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)  # it logs numerical retries as warnings on stderr
+    v, a = _limits(v_max, a_max, path.n)
+    grid = _gridpoints(path) if gridpoints is None else np.asarray(gridpoints, dtype=float)
+    constraints = [toppra.constraint.JointVelocityConstraint(v), toppra.constraint.JointAccelerationConstraint(a)]
+    if max_path_speed is not None:
+        constraints.append(_path_speed_limit(path.n, max_path_speed))
+    adapter = _toppra_path(path)
+    try:
+        solver = toppra.algorithm.TOPPRA(constraints, adapter, gridpoints=grid, solver_wrapper="seidel")
+        _, sd, _ = solver.compute_parameterization(start_speed, end_speed)
+    except (ValueError, ArithmeticError) as exc:
+        raise PlanningError(f"the path cannot be timed within the limits ({exc})") from None
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise PlanningError("the path cannot be timed within the limits: no speed profile can stop it in time")
+    return PathTiming.from_speeds(grid, np.maximum(np.asarray(sd, dtype=float), 0.0))
+
+
+def sample_timing(
+    path: JointPath, timing: PathTiming, dt: float, *, t0: float = 0.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``path`` played with ``timing``, sampled every ``dt`` s from ``t0``: times (K,) s, path parameters (K,)
+    and joints (K, n) rad; the last sample is the path's end, at the first tick at or after the timing's end."""
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt}")
+    steps = max(1, math.ceil(timing.duration / dt - 1e-9))
+    tau = np.arange(steps + 1) * dt
+    s = timing.at(tau)
+    s[-1] = path.interval[1]
+    return np.asarray(t0 + tau, dtype=float), s, path(s)
+
+
+def time_optimal(
+    path_q: ArrayLike,
+    v_max: ArrayLike,
+    a_max: ArrayLike,
+    *,
+    dt: float,
+    s: ArrayLike | None = None,
+    tolerance: float | ArrayLike = 0.0,
+    bounds: tuple[ArrayLike, ArrayLike] | None = None,
+    t0: float = 0.0,
+) -> Trajectory:
+    """The fastest rest-to-rest timing of the path through ``path_q`` (N, n) rad within ``v_max``, ``a_max``
+    (n,), sampled every ``dt`` s from ``t0``.
+
+    ``s`` (N,), strictly increasing: the samples' path parameter (e.g. the fraction of a Cartesian line each IK
+    sample solves), default the joint-space arc length. ``tolerance`` (rad, or (n,)): how far the fitted path
+    may pass from the samples (0: through them; measured samples: :func:`measurement_tolerance`). ``bounds``
+    (lower (n,), upper (n,)) rad: the joint limits; the spline between samples is kept within them. Raises
+    :class:`PlanningError` for a path that cannot be timed (a non-finite sample, a jump between samples).
+    """
+    path = JointPath.from_samples(path_q, s, tolerance=tolerance, error=PlanningError)
+    v, a = _limits(v_max, a_max, path.n)
+    _, t, _, q = _timed(path, v, a, dt, t0, bounds)
+    return Trajectory(t, q)
+
+
+# ------------------------------------------------------------------------------------------- local re-timing
+
+
+@dataclass(frozen=True)
+class SlowedInterval:
+    """A stretch ``start``–``end`` s of the original timing played ``factor`` times slower, ``added`` s longer."""
+
+    start: float
+    end: float
+    factor: float
+    added: float
+
+
+@dataclass(frozen=True)
+class Retiming:
+    """What :func:`retime_local` did: the re-timed ``trajectory``; the durations (s) before and after; the
+    stretches slowed (original times); ``max_deviation`` (rad): how far the smoothed path passes from the
+    original samples (0 when the trajectory was returned unchanged)."""
+
+    trajectory: Trajectory
+    original_duration: float
+    duration: float
+    slowed: tuple[SlowedInterval, ...]
+    max_deviation: float = 0.0
+
+    @property
+    def factor(self) -> float:
+        """Duration after ÷ before (≥ 1)."""
+        return self.duration / self.original_duration if self.original_duration > 0 else 1.0
+
+    @property
+    def changed(self) -> bool:
+        return self.max_deviation > 0.0 or bool(self.slowed)
+
+    def summary(self, listed: int = 3) -> str:
+        """One line: ``"2.0 % slower (3.06 s → 3.12 s): 1.30× at 1.20–1.40 s"`` (original times), the
+        ``listed`` largest stretches first."""
+        if not self.slowed:
+            if self.max_deviation > 0.0:
+                return f"timing unchanged (smoothed within {math.degrees(self.max_deviation):.3f} deg)"
+            return "timing unchanged"
+        head = f"{(self.factor - 1.0) * 100:.1f} % slower ({self.original_duration:.2f} s → {self.duration:.2f} s)"
+        top = sorted(self.slowed, key=lambda r: r.added, reverse=True)[:listed]
+        parts = [f"{r.factor:.2f}× at {r.start:.2f}–{r.end:.2f} s" for r in sorted(top, key=lambda r: r.start)]
+        more = len(self.slowed) - len(top)
+        return f"{head}: {', '.join(parts)}" + (f" and {more} shorter stretches" if more > 0 else "")
+
+
+def retime_local(
+    trajectory: Trajectory,
+    v_max: ArrayLike,
+    a_max: ArrayLike,
+    *,
+    tolerance: float | ArrayLike = 0.0,
+    bounds: tuple[ArrayLike, ArrayLike] | None = None,
+    dt: float | None = None,
+    source: str = "trajectory",
+) -> Retiming:
+    """``trajectory`` slowed only where it is too fast for ``v_max``, ``a_max`` (n,), never faster anywhere.
+
+    A trajectory within the limits (as :func:`limit_usage` judges it) comes back unchanged. Otherwise its path
+    is fitted through (or, with ``tolerance`` rad > 0, within that of) its samples, and TOPP-RA times it with
+    its own timing as a speed limit: with the original time as the path parameter, ``ds/dt ≤ 1``, so every
+    stretch within the limits keeps its timing and only the rest slows, ramping down just before and back up
+    just after. The result starts and ends at rest and is sampled every ``dt`` s (default: the median sample
+    spacing), kept within ``bounds`` (lower (n,), upper (n,)) rad if given; the gripper, if any, follows the
+    path parameter.
+
+    Raises :class:`TrajectoryError` (naming ``source``) for a path that cannot be timed (a non-finite sample,
+    a jump between samples).
+    """
+    v, a = _limits(v_max, a_max, trajectory.q.shape[1])
+    t_orig = trajectory.t
+    period = float(np.median(np.diff(t_orig))) if dt is None and len(t_orig) > 1 else float(dt or 0.01)
+    check_samples(trajectory.q, source, TrajectoryError)
+    usage, _, _ = limit_usage(trajectory, v, a)
+    if usage <= 1.0 or len(trajectory) < 3:
+        return Retiming(trajectory, trajectory.duration, trajectory.duration, ())
+    tol = np.broadcast_to(np.asarray(tolerance, dtype=float), (len(v),))
+    samples = trajectory.q
+    if bounds is not None and np.any(tol > 0):
+        # samples at (or a hair from) a limit: the smoothed path may pass up to tol beyond them, so fit to them
+        # moved tol inside the limits (within the measurement's own tolerance), never beyond a limit
+        lower, upper = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
+        room = np.minimum(tol, (upper - lower) / 4.0)
+        samples = np.clip(samples, lower + room, upper - room)
+    path = JointPath.from_samples(samples, t_orig, tolerance=tol, error=TrajectoryError, source=source)
+    # a path at rest at an end (as a recording starts and ends) keeps its own timing there
+    ends = [1.0 if _at_rest(path, a, period, end) else 0.0 for end in path.interval]
+    try:
+        try:
+            timing, t, s, q = _timed(path, v, a, period, float(t_orig[0]), bounds, 1.0, *ends)
+        except PlanningError:
+            if not any(ends):
+                raise
+            timing, t, s, q = _timed(path, v, a, period, float(t_orig[0]), bounds, 1.0, 0.0, 0.0)
+    except PlanningError as exc:
+        raise TrajectoryError(f"{source}: {exc}") from None
+    gripper = None if trajectory.gripper is None else np.interp(s, t_orig, trajectory.gripper)
+    result = Trajectory(t, q, gripper)
+    deviation = float(np.max(np.abs(path(t_orig) - trajectory.q)))
+    return Retiming(result, trajectory.duration, result.duration, _slowed_intervals(timing, period), deviation)
+
+
+# ------------------------------------------------------------------------------------------- helpers
+
+
+def _limits(v_max: ArrayLike, a_max: ArrayLike, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    v = np.broadcast_to(np.asarray(v_max, dtype=float), (n,)).copy()
+    a = np.broadcast_to(np.asarray(a_max, dtype=float), (n,)).copy()
+    if not (np.all(np.isfinite(v)) and np.all(v > 0) and np.all(np.isfinite(a)) and np.all(a > 0)):
+        raise ValueError(f"speed and acceleration limits must be positive and finite, got {v} and {a}")
+    return v, a
+
+
+def _clipped(q: NDArray[np.float64], bounds: tuple[ArrayLike, ArrayLike] | None) -> NDArray[np.float64]:
+    return q if bounds is None else np.clip(q, np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float))
+
+
+def _gridpoints(path: JointPath, count: int | None = None) -> NDArray[np.float64]:
+    """``count`` gridpoints evenly over the path (default: as many as it has samples, within the bounds)."""
+    n = len(path.samples_s) if count is None else count
+    return np.linspace(*path.interval, int(np.clip(n, _MIN_GRIDPOINTS, _MAX_GRIDPOINTS)))
+
+
+def tick_usage(q: ArrayLike, dt: float, v_max: ArrayLike, a_max: ArrayLike) -> float:
+    """How much of its limits the stream ``q`` (K, n) rad, one sample per tick of ``dt`` s, uses as the safety
+    gate sees it: the largest of |Δq/dt| / v_max and |Δv/dt| / a_max, from rest at ``q[0]`` to rest holding
+    ``q[-1]`` (the gate passes a stream unchanged only at ≤ 1)."""
+    Q = np.asarray(q, dtype=float)
+    if len(Q) < 2:
+        return 0.0
+    v = np.diff(Q, axis=0) / dt
+    zero = np.zeros((1, Q.shape[1]))
+    dv = np.diff(np.vstack([zero, v, zero]), axis=0) / dt
+    return max(float(np.max(np.abs(v) / v_max)), float(np.max(np.abs(dv) / a_max)))
+
+
+def _timed(
+    path: JointPath,
+    v: NDArray[np.float64],
+    a: NDArray[np.float64],
+    dt: float,
+    t0: float,
+    bounds: tuple[ArrayLike, ArrayLike] | None,
+    max_path_speed: float | None = None,
+    start_speed: float = 0.0,
+    end_speed: float = 0.0,
+) -> tuple[PathTiming, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The time-optimal timing of ``path`` planned at :data:`PLAN_FRACTION` of the limits and sampled every
+    ``dt`` s and kept within ``bounds``: (timing, times, path parameters, joints). TOPP-RA holds the limits at
+    its gridpoints; where the samples between them would use more than the limits (a path that bends quickly),
+    the grid is refined."""
+    count = len(path.samples_s)
+    for _ in range(_REFINEMENTS):
+        timing = parameterize(
+            path,
+            v * PLAN_FRACTION,
+            a * PLAN_FRACTION,
+            gridpoints=_gridpoints(path, count),
+            max_path_speed=max_path_speed,
+            start_speed=start_speed,
+            end_speed=end_speed,
+        )
+        t, s, q = sample_timing(path, timing, dt, t0=t0)
+        q = _clipped(q, bounds)
+        usage = tick_usage(q, dt, v, a)
+        if usage <= _GATE_EXACT or count >= _MAX_GRIDPOINTS:
+            break
+        count = 2 * max(count, _MIN_GRIDPOINTS)
+    if usage > _GATE_EXACT:
+        raise PlanningError(
+            f"the path bends too sharply to be timed within the limits at this control period ({usage:.3f}× the "
+            f"limits between {len(timing.s)} gridpoints)"
+        )
+    return timing, t, s, q
+
+
+def _at_rest(path: JointPath, a_max: NDArray[np.float64], dt: float, s: float) -> bool:
+    """Whether the path, played at its own timing (ds/dt = 1), moves at ``s`` (an end) slower than a joint
+    starting from (or stopping to) rest changes speed in half a tick at ``a_max``: then it may start (end)
+    at that timing, within the safety gate's acceleration limit."""
+    return bool(np.all(np.abs(path(np.array([s]), 1)[0]) <= 0.5 * a_max * dt))
+
+
+def _slowed_intervals(timing: PathTiming, dt: float) -> tuple[SlowedInterval, ...]:
+    """The stretches of the original time (the path parameter) where ``timing`` runs slower than 1 s per s,
+    each at least half a control period ``dt`` longer than it was."""
+    ds, dtn = np.diff(timing.s), np.diff(timing.t)
+    slow = dtn > ds * (1.0 + _SLOWED)
+    out: list[SlowedInterval] = []
+    i, m = 0, len(ds)
+    while i < m:
+        if not slow[i]:
+            i += 1
+            continue
+        j = i
+        while j < m and slow[j]:
+            j += 1
+        old, new = float(timing.s[j] - timing.s[i]), float(timing.t[j] - timing.t[i])
+        if new - old >= 0.5 * dt:
+            out.append(SlowedInterval(float(timing.s[i]), float(timing.s[j]), new / old, new - old))
+        i = j
+    return tuple(out)
+
+
+def _path_speed_limit(dof: int, max_speed: float) -> object:
+    """A TOPP-RA constraint ds/dt ≤ ``max_speed``."""
+    from toppra.constraint import LinearConstraint
+
+    class PathSpeedLimit(LinearConstraint):
+        def __init__(self) -> None:
+            super().__init__()
+            self.dof = dof
+
+        def compute_constraint_params(self, path: object, gridpoints: NDArray[np.float64]) -> tuple[object, ...]:
+            xbound = np.zeros((len(gridpoints), 2))
+            xbound[:, 1] = max_speed * max_speed
+            return None, None, None, None, None, None, xbound
+
+    return PathSpeedLimit()
+
+
+def _toppra_path(path: JointPath) -> object:
+    """``path`` as a ``toppra`` geometric path."""
+    from toppra.interpolator import AbstractGeometricPath
+
+    class Adapter(AbstractGeometricPath):
+        def __call__(self, ss: ArrayLike, order: int = 0) -> NDArray[np.float64]:
+            x = np.asarray(ss, dtype=float)
+            out = path(np.atleast_1d(x), order)
+            return out[0] if x.ndim == 0 else out
+
+        @property
+        def dof(self) -> int:
+            return path.n
+
+        @property
+        def path_interval(self) -> NDArray[np.float64]:
+            return np.array(path.interval)
+
+    return Adapter()
