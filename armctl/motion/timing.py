@@ -51,6 +51,7 @@ __all__ = [
     "parameterize",
     "retime_local",
     "sample_timing",
+    "streamed",
     "tick_usage",
     "time_optimal",
     "PLAN_FRACTION",
@@ -63,9 +64,10 @@ PLAN_FRACTION = 0.995
 # Measured joint positions are judged after smoothing within this many encoder ticks (see measurement_tolerance).
 MEASUREMENT_TICKS = 1.0
 _DEFAULT_TICKS_PER_REV = 4096  # a joint without a servo model: the X-series resolution
-# TOPP-RA gridpoints: at least this many along a path, and at most this many (a long recording is subsampled);
-# refined (doubled) at most this many times where the samples between gridpoints exceed the limits.
-_MIN_GRIDPOINTS, _MAX_GRIDPOINTS, _REFINEMENTS = 200, 8000, 4
+# TOPP-RA gridpoints: at least this many along a path, at most this many (a long recording is subsampled);
+# refined at most this many times: to this many per control tick of the result, doubled where the samples
+# between gridpoints exceed the limits.
+_MIN_GRIDPOINTS, _MAX_GRIDPOINTS, _REFINEMENTS, _GRIDPOINTS_PER_TICK = 400, 8000, 5, 4
 # The safety gate passes a stream unchanged up to 1e-9 rad per tick, i.e. ~1e-6 of the acceleration limit at 100 Hz.
 _GATE_EXACT = 1.0 + 1e-6
 # A stretch of a re-timed path counts as slowed where its timing stretched by more than this fraction.
@@ -230,7 +232,7 @@ def parameterize(
     ``max_path_speed`` bounds ds/dt too.
 
     ``gridpoints`` (M,) on the path's interval (default: evenly spaced, as many as the path has samples, within
-    200–8000). Raises
+    400–8000). Raises
     :class:`PlanningError` when no timing exists (the limits cannot stop the path in time) or the solver fails.
     """
     import logging
@@ -242,18 +244,22 @@ def parameterize(
     logging.getLogger("toppra").setLevel(logging.ERROR)  # it logs numerical retries as warnings on stderr
     v, a = _limits(v_max, a_max, path.n)
     grid = _gridpoints(path) if gridpoints is None else np.asarray(gridpoints, dtype=float)
+    # TOPP-RA runs on u = (s − s0) / (s1 − s0) ∈ [0, 1]: its LP steps lose accuracy on long parameter ranges
+    s0, s1 = path.interval
+    span = s1 - s0
     constraints = [toppra.constraint.JointVelocityConstraint(v), toppra.constraint.JointAccelerationConstraint(a)]
     if max_path_speed is not None:
-        constraints.append(_path_speed_limit(path.n, max_path_speed))
-    adapter = _toppra_path(path)
+        constraints.append(_path_speed_limit(path.n, max_path_speed / span))
+    u = np.clip((grid - s0) / span, 0.0, 1.0)
+    u[0], u[-1] = 0.0, 1.0
     try:
-        solver = toppra.algorithm.TOPPRA(constraints, adapter, gridpoints=grid, solver_wrapper="seidel")
-        _, sd, _ = solver.compute_parameterization(start_speed, end_speed)
+        solver = toppra.algorithm.TOPPRA(constraints, _toppra_path(path), gridpoints=u, solver_wrapper="seidel")
+        _, ud, _ = solver.compute_parameterization(start_speed / span, end_speed / span)
     except (ValueError, ArithmeticError) as exc:
         raise PlanningError(f"the path cannot be timed within the limits ({exc})") from None
-    if sd is None or not np.all(np.isfinite(sd)):
+    if ud is None or not np.all(np.isfinite(ud)):
         raise PlanningError("the path cannot be timed within the limits: no speed profile can stop it in time")
-    return PathTiming.from_speeds(grid, np.maximum(np.asarray(sd, dtype=float), 0.0))
+    return PathTiming.from_speeds(s0 + span * u, span * np.maximum(np.asarray(ud, dtype=float), 0.0))
 
 
 def sample_timing(
@@ -313,13 +319,15 @@ class SlowedInterval:
 class Retiming:
     """What :func:`retime_local` did: the re-timed ``trajectory``; the durations (s) before and after; the
     stretches slowed (original times); ``max_deviation`` (rad): how far the smoothed path passes from the
-    original samples (0 when the trajectory was returned unchanged)."""
+    original samples (0 when the trajectory was returned unchanged); ``timing``: the new timing (path parameter:
+    the original time of the trajectory; times from its first sample), None when unchanged."""
 
     trajectory: Trajectory
     original_duration: float
     duration: float
     slowed: tuple[SlowedInterval, ...]
     max_deviation: float = 0.0
+    timing: PathTiming | None = None
 
     @property
     def factor(self) -> float:
@@ -356,7 +364,9 @@ def retime_local(
 ) -> Retiming:
     """``trajectory`` slowed only where it is too fast for ``v_max``, ``a_max`` (n,), never faster anywhere.
 
-    A trajectory within the limits (as :func:`limit_usage` judges it) comes back unchanged. Otherwise its path
+    A trajectory within the limits as the safety gate will see it, streamed every ``dt`` from rest to rest
+    (:func:`tick_usage` of :func:`streamed`), comes back unchanged. Otherwise — too fast somewhere, or starting
+    or ending in motion, or (measured samples) with encoder-tick noise that the gate would smooth — its path
     is fitted through (or, with ``tolerance`` rad > 0, within that of) its samples, and TOPP-RA times it with
     its own timing as a speed limit: with the original time as the path parameter, ``ds/dt ≤ 1``, so every
     stretch within the limits keeps its timing and only the rest slows, ramping down just before and back up
@@ -371,8 +381,7 @@ def retime_local(
     t_orig = trajectory.t
     period = float(np.median(np.diff(t_orig))) if dt is None and len(t_orig) > 1 else float(dt or 0.01)
     check_samples(trajectory.q, source, TrajectoryError)
-    usage, _, _ = limit_usage(trajectory, v, a)
-    if usage <= 1.0 or len(trajectory) < 3:
+    if len(trajectory) < 3 or tick_usage(streamed(trajectory, period), period, v, a) <= _GATE_EXACT:
         return Retiming(trajectory, trajectory.duration, trajectory.duration, ())
     tol = np.broadcast_to(np.asarray(tolerance, dtype=float), (len(v),))
     samples = trajectory.q
@@ -397,7 +406,8 @@ def retime_local(
     gripper = None if trajectory.gripper is None else np.interp(s, t_orig, trajectory.gripper)
     result = Trajectory(t, q, gripper)
     deviation = float(np.max(np.abs(path(t_orig) - trajectory.q)))
-    return Retiming(result, trajectory.duration, result.duration, _slowed_intervals(timing, period), deviation)
+    slowed = _slowed_intervals(timing, period)
+    return Retiming(result, trajectory.duration, result.duration, slowed, deviation, timing)
 
 
 # ------------------------------------------------------------------------------------------- helpers
@@ -415,10 +425,30 @@ def _clipped(q: NDArray[np.float64], bounds: tuple[ArrayLike, ArrayLike] | None)
     return q if bounds is None else np.clip(q, np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float))
 
 
-def _gridpoints(path: JointPath, count: int | None = None) -> NDArray[np.float64]:
-    """``count`` gridpoints evenly over the path (default: as many as it has samples, within the bounds)."""
-    n = len(path.samples_s) if count is None else count
-    return np.linspace(*path.interval, int(np.clip(n, _MIN_GRIDPOINTS, _MAX_GRIDPOINTS)))
+def _gridpoints(path: JointPath, count: int | None = None, timing: PathTiming | None = None) -> NDArray[np.float64]:
+    """``count`` gridpoints evenly over the path (default: as many as it has samples, within the bounds) and,
+    given a first ``timing`` of it, as many again evenly in that timing's time, so that stretches the path
+    takes long over (where it slows to a stop) are resolved finely too: TOPP-RA's discretisation error
+    shrinks as the gridpoints per unit of time grow."""
+    n = int(np.clip(len(path.samples_s) if count is None else count, _MIN_GRIDPOINTS, _MAX_GRIDPOINTS // 2))
+    grid = np.linspace(*path.interval, n)
+    if timing is None:
+        return grid
+    grid = np.unique(np.concatenate([grid, timing.at(np.linspace(0.0, timing.duration, n))]))
+    keep = np.concatenate([[True], np.diff(grid) > 1e-9 * (path.interval[1] - path.interval[0])])
+    keep[-1] = True
+    grid = grid[keep]
+    if len(grid) > 2 and grid[-1] - grid[-2] <= 1e-9 * (path.interval[1] - path.interval[0]):
+        grid = np.delete(grid, -2)
+    return grid
+
+
+def streamed(trajectory: Trajectory, dt: float) -> NDArray[np.float64]:
+    """The joints (K, n) rad a controller streams for ``trajectory``: one sample every ``dt`` s from its first
+    (linearly interpolated, as :meth:`~armctl.motion.trajectory.Trajectory.sample` does) to its last."""
+    steps = max(1, math.ceil(trajectory.duration / dt - 1e-9))
+    times = trajectory.t[0] + np.minimum(np.arange(steps + 1) * dt, trajectory.duration)
+    return np.column_stack([np.interp(times, trajectory.t, trajectory.q[:, j]) for j in range(trajectory.q.shape[1])])
 
 
 def tick_usage(q: ArrayLike, dt: float, v_max: ArrayLike, a_max: ArrayLike) -> float:
@@ -449,13 +479,15 @@ def _timed(
     ``dt`` s and kept within ``bounds``: (timing, times, path parameters, joints). TOPP-RA holds the limits at
     its gridpoints; where the samples between them would use more than the limits (a path that bends quickly),
     the grid is refined."""
-    count = len(path.samples_s)
-    for _ in range(_REFINEMENTS):
+    count = max(len(path.samples_s), _MIN_GRIDPOINTS)
+    previous: PathTiming | None = None
+    for attempt in range(_REFINEMENTS):
+        grid = _gridpoints(path, count, previous)
         timing = parameterize(
             path,
             v * PLAN_FRACTION,
             a * PLAN_FRACTION,
-            gridpoints=_gridpoints(path, count),
+            gridpoints=grid,
             max_path_speed=max_path_speed,
             start_speed=start_speed,
             end_speed=end_speed,
@@ -463,9 +495,11 @@ def _timed(
         t, s, q = sample_timing(path, timing, dt, t0=t0)
         q = _clipped(q, bounds)
         usage = tick_usage(q, dt, v, a)
-        if usage <= _GATE_EXACT or count >= _MAX_GRIDPOINTS:
+        enough = len(grid) >= min(_MAX_GRIDPOINTS, _GRIDPOINTS_PER_TICK * len(t))
+        if (attempt > 0 and usage <= _GATE_EXACT and enough) or len(grid) >= _MAX_GRIDPOINTS:
             break
-        count = 2 * max(count, _MIN_GRIDPOINTS)
+        previous = timing
+        count = max(count * (2 if usage > _GATE_EXACT else 1), _GRIDPOINTS_PER_TICK * len(t) // 2)
     if usage > _GATE_EXACT:
         raise PlanningError(
             f"the path bends too sharply to be timed within the limits at this control period ({usage:.3f}× the "
@@ -520,13 +554,16 @@ def _path_speed_limit(dof: int, max_speed: float) -> object:
 
 
 def _toppra_path(path: JointPath) -> object:
-    """``path`` as a ``toppra`` geometric path."""
+    """``path`` as a ``toppra`` geometric path over u ∈ [0, 1] (s = s0 + u·(s1 − s0))."""
     from toppra.interpolator import AbstractGeometricPath
 
+    s0, s1 = path.interval
+    span = s1 - s0
+
     class Adapter(AbstractGeometricPath):
-        def __call__(self, ss: ArrayLike, order: int = 0) -> NDArray[np.float64]:
-            x = np.asarray(ss, dtype=float)
-            out = path(np.atleast_1d(x), order)
+        def __call__(self, uu: ArrayLike, order: int = 0) -> NDArray[np.float64]:
+            x = np.asarray(uu, dtype=float)
+            out = path(s0 + span * np.atleast_1d(x), order) * span**order
             return out[0] if x.ndim == 0 else out
 
         @property
@@ -535,6 +572,6 @@ def _toppra_path(path: JointPath) -> object:
 
         @property
         def path_interval(self) -> NDArray[np.float64]:
-            return np.array(path.interval)
+            return np.array([0.0, 1.0])
 
     return Adapter()

@@ -1,0 +1,32 @@
+"""The timing benchmark runs and reports sane keys (tiny sizes; speed and ratios live in ``armctl bench``)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from armctl.bench.timing import benchmark_timing, format_timing
+from tests.conftest import load
+
+
+def test_timing_benchmark_runs_and_reports_every_section() -> None:
+    report = benchmark_timing(load("open_manipulator_x"), n_moves=2, seed=1, recording="twin")
+    json.dumps(report)  # JSON-serialisable, as `armctl bench --json` prints it
+    assert report["arm"] == "open_manipulator_x" and report["moves"] == 2
+    for kind in ("joint_move", "line_move"):
+        moves = report[kind]
+        assert moves["moves"] == 2
+        assert 1.0 <= moves["ratio_median"] <= moves["ratio_worst"] < 10.0  # today's planner is never faster
+        assert moves["optimal_median_s"] > 0
+    lines = report["line_move"]
+    assert lines["optimal_gate_limited"] == 0 and lines["optimal_tick_usage_max"] <= 1.0 + 1e-6
+    assert lines["max_line_error_mm"] < 0.01
+    assert report["recording"]["source"] == "twin" and report["recording"]["samples"] > 10
+    edits = {e["edit"]: e for e in report["edits"]}
+    assert set(edits) == {"none (the recording)", "warp 20 mm", "warp 0.1 um", "grid deform"}
+    for edit in edits.values():
+        if "error" not in edit:
+            assert 1.0 <= edit["local_factor"] <= edit["uniform_factor"] * 1.01 + 1e-9
+            assert edit["local_gate_passes"] and math.isfinite(edit["local_max_deviation_deg"])
+    text = format_timing([report])
+    assert "open_manipulator_x" in text and "warp 20 mm" in text

@@ -1,0 +1,323 @@
+"""Time-optimal timing (TOPP-RA) and local re-timing, checked against references armctl does not compute: the
+analytic bang-bang minimum time of rest-to-rest moves, the invariance of the optimum under re-parameterising
+the same geometry, scipy's own smoothing spline, bounds every feasible timing must respect, and armctl's
+independent checks of a result (the trajectory limits and a dry run of the safety gate)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from armctl.edit.path_edit import gate_dry_run
+from armctl.errors import PlanningError, TrajectoryError
+from armctl.motion.joint_path import JointPath, _Smoother
+from armctl.motion.planning import joint_move
+from armctl.motion.timing import (
+    arm_limits,
+    joint_line,
+    joint_line_duration,
+    measurement_tolerance,
+    parameterize,
+    retime_local,
+    tick_usage,
+    time_optimal,
+)
+from armctl.motion.trajectory import Trajectory, limit_usage, retime
+from tests.conftest import load
+
+ARM = load("wx250s")
+OMX = load("open_manipulator_x")
+DT = 0.01
+V, A = arm_limits(ARM)
+TICK = 2.0 * math.pi / 4096
+
+
+def bang_bang(distance: float, v: float, a: float) -> float:
+    """The textbook minimum rest-to-rest time of one joint: a triangle below v²/a, else a trapezoid."""
+    d = abs(distance)
+    return 2.0 * math.sqrt(d / a) if d <= v * v / a else d / v + v / a
+
+
+def assert_feasible(arm, trajectory: Trajectory, dt: float = DT) -> None:
+    """Within the limits at every sample as the gate sees a stream, as armctl's file check sees it, and
+    passed unchanged by a dry run of the safety gate."""
+    v, a = arm_limits(arm)
+    assert tick_usage(trajectory.q, dt, v, a) <= 1.0 + 1e-6
+    assert limit_usage(arm, trajectory) <= 1.0 + 1e-6
+    assert np.all(trajectory.q >= arm.lower - 1e-12) and np.all(trajectory.q <= arm.upper + 1e-12)
+    gate_dry_run(arm, trajectory, dt=dt)
+
+
+def line_samples(q0, q1, count: int = 60, warp=lambda u: u) -> tuple[np.ndarray, np.ndarray]:
+    u = warp(np.linspace(0.0, 1.0, count))
+    return np.asarray(q0) + u[:, None] * (np.asarray(q1) - np.asarray(q0)), u
+
+
+# ------------------------------------------------------------------------------------ analytic minimum times
+
+
+@pytest.mark.parametrize("distance", [0.05, 0.3, 0.9, 2.0, 4.0])  # triangles (short) and trapezoids (long)
+def test_single_joint_move_takes_the_bang_bang_minimum_time(distance: float) -> None:
+    q0, q1 = ARM.home.copy(), ARM.home.copy()
+    q1[0] += distance
+    reference = bang_bang(distance, V[0], A[0])
+    assert joint_line_duration(q1 - q0, V, A) == pytest.approx(reference, rel=1e-12)
+    assert parameterize(JointPath.line(q0, q1), V, A).duration == pytest.approx(reference, rel=1e-3)
+    plan = joint_line(q0, q1, V, A, dt=DT)
+    assert reference <= plan.duration < reference + DT + 1e-9  # whole ticks
+    # sampled at a tick finer than any rounding: the peak speed and acceleration are the limits themselves
+    fine = joint_line(q0, q1, V, A, dt=1e-4)
+    speed = np.abs(np.diff(fine.q[:, 0])) / 1e-4
+    assert speed.max() == pytest.approx(min(V[0], math.sqrt(A[0] * distance)), rel=1e-3)
+
+
+def test_multi_joint_line_takes_the_slowest_joints_bang_bang_time() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q0 = rng.uniform(ARM.lower * 0.8, ARM.upper * 0.8)
+        q1 = rng.uniform(ARM.lower * 0.8, ARM.upper * 0.8)
+        per_joint = [bang_bang(d, v, a) for d, v, a in zip(q1 - q0, V, A)]
+        # equal limits: the joint that moves farthest binds both speed and acceleration
+        assert joint_line_duration(q1 - q0, V, A) == pytest.approx(max(per_joint), rel=1e-12)
+        samples, u = line_samples(q0, q1)
+        assert parameterize(JointPath.from_samples(samples, u), V, A).duration == pytest.approx(
+            max(per_joint), rel=2e-3
+        )
+        assert_feasible(ARM, joint_line(q0, q1, V, A, dt=DT))
+
+
+def test_a_line_whose_joints_bind_different_limits_is_no_faster_than_any_joint_and_matches_toppra() -> None:
+    v, a = np.array([1.0, 4.0]), np.array([20.0, 2.0])  # joint 1 speed-bound, joint 2 acceleration-bound
+    q0, q1 = np.zeros(2), np.array([1.5, 0.6])
+    best = joint_line_duration(q1 - q0, v, a)
+    assert best >= max(bang_bang(d, vj, aj) for d, vj, aj in zip(q1 - q0, v, a)) - 1e-12
+    assert parameterize(JointPath.line(q0, q1), v, a).duration == pytest.approx(best, rel=1e-3)
+
+
+def test_the_optimum_does_not_depend_on_how_the_same_line_is_parameterised() -> None:
+    q0, q1 = ARM.home, ARM.home + np.array([0.8, -0.4, 0.3, 0.0, 0.5, -0.2])
+    reference = joint_line_duration(q1 - q0, V, A)
+    for warp in (
+        lambda u: u**2,
+        lambda u: 0.5 - 0.5 * np.cos(np.pi * u),
+        lambda u: u + 0.3 * np.sin(2 * np.pi * u) / 6,
+    ):
+        samples, u = line_samples(q0, q1, 80, warp)
+        s = np.linspace(0.0, 1.0, len(u))  # the same points, their own (non-uniform) parameter
+        path = JointPath.from_samples(samples, s)
+        # TOPP-RA's discretisation error shrinks as 1/gridpoints
+        coarse = parameterize(path, V, A, gridpoints=np.linspace(0.0, 1.0, 200)).duration
+        fine = parameterize(path, V, A, gridpoints=np.linspace(0.0, 1.0, 3200)).duration
+        assert reference <= fine <= coarse < reference * 1.025 and fine == pytest.approx(reference, rel=2e-3)
+        plan = time_optimal(samples, V, A, dt=DT, s=s)  # refined to a few gridpoints per tick
+        assert reference <= plan.duration < reference * 1.015 + DT
+
+
+def test_a_path_that_turns_back_stops_at_the_turn() -> None:
+    q0, q1 = ARM.home, ARM.home + np.array([0.6, 0.0, 0.0, 0.0, 0.0, 0.0])
+    there, _ = line_samples(q0, q1, 61)
+    path = np.vstack([there, there[-2::-1]])
+    reference = 2.0 * joint_line_duration(q1 - q0, V, A)
+    plan = time_optimal(path, V, A, dt=DT, s=np.arange(len(path), dtype=float))
+    assert plan.duration == pytest.approx(reference, rel=0.02)
+    assert_feasible(ARM, plan)
+
+
+def test_joint_line_given_a_duration_stretches_and_refuses_one_too_short() -> None:
+    q0, q1 = ARM.home, ARM.home + 0.5
+    best = joint_line_duration(q1 - q0, V, A)
+    plan = joint_line(q0, q1, V, A, dt=DT, duration=2.0 * best)
+    assert plan.duration == pytest.approx(2.0 * best, abs=DT)
+    assert limit_usage(ARM, plan) == pytest.approx(0.5, abs=0.01)  # speeds ÷ 2, accelerations ÷ 4
+    with pytest.raises(PlanningError, match="too fast"):
+        joint_line(q0, q1, V, A, dt=DT, duration=0.9 * best)
+    still = joint_line(q0, q0, V, A, dt=DT, min_duration=0.1)
+    assert still.duration == pytest.approx(0.1) and np.all(still.q == q0)
+
+
+def test_todays_quintic_is_slower_than_the_optimum_by_its_textbook_factor() -> None:
+    # a synchronised quintic peaks at 1.875·D/T in speed and 5.77·D/T² in acceleration: acceleration-bound
+    # (a short move) it takes √5.77/2 = 1.20× the triangle's time
+    q0 = ARM.home.copy()
+    q1 = q0.copy()
+    q1[1] += 0.2
+    ratio = joint_move(ARM, q0, q1, dt=1e-4).duration / joint_line_duration(q1 - q0, V, A)
+    assert ratio == pytest.approx(math.sqrt(10.0 / math.sqrt(3.0)) / 2.0, rel=2e-3)
+
+
+# ------------------------------------------------------------------------------------ paths given as samples
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1))
+def test_random_paths_are_timed_within_the_limits_no_slower_than_a_uniform_retime(seed: int) -> None:
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(seed)
+    waypoints = ARM.home + rng.uniform(-0.6, 0.6, (4, ARM.n))
+    u = np.linspace(0.0, 1.0, 120)
+    samples = np.clip(CubicSpline(np.linspace(0, 1, 4), waypoints)(u), ARM.lower, ARM.upper)
+    plan = time_optimal(samples, V, A, dt=DT, s=u, bounds=(ARM.lower, ARM.upper))
+    assert_feasible(ARM, plan)
+    assert np.allclose(plan.q[0], samples[0]) and np.allclose(plan.q[-1], samples[-1])
+    # every joint travels at least its net displacement from rest to rest: bang-bang is a lower bound ...
+    floor = max(bang_bang(d, v, a) for d, v, a in zip(samples[-1] - samples[0], V, A))
+    assert plan.duration >= floor - 1e-9
+    # ... and any feasible timing of the same path is an upper bound: armctl's uniform re-timing of it
+    uniform = retime(ARM, Trajectory(u * 0.1, samples))
+    assert plan.duration <= uniform.duration + DT
+    # the result stays on the path: each sample is the path (scipy's spline through the samples) somewhere
+    dense = CubicSpline(u, samples)(np.linspace(0.0, 1.0, 20001))
+    spacing = np.linalg.norm(np.diff(dense, axis=0), axis=1).max()
+    gap = [np.min(np.linalg.norm(dense - q, axis=1)) for q in plan.q]
+    assert max(gap) <= spacing
+
+
+def test_a_cartesian_line_from_ik_samples_is_timed_within_the_limits_and_stays_on_the_line() -> None:
+    from armctl.motion.planning import line_move
+
+    q0 = np.array([0.1, -0.3, 0.4, 0.2, 0.5, 0.1])  # away from the wrist singularity at home
+    goal = ARM.fk(q0 + np.array([0.5, 0.3, -0.3, 0.2, 0.3, 0.4]))
+    plan = line_move(ARM, q0, goal, dt=DT)  # IK samples of the straight line
+    best = time_optimal(plan.q, V, A, dt=DT, bounds=(ARM.lower, ARM.upper))
+    assert_feasible(ARM, best)
+    assert best.duration < plan.duration
+    p0, p1 = ARM.fk(q0)[:3, 3], goal[:3, 3]
+    p = ARM.fk(best.q)[:, :3, 3]
+    along = np.clip((p - p0) @ (p1 - p0) / np.dot(p1 - p0, p1 - p0), 0.0, 1.0)
+    assert np.linalg.norm(p - (p0 + along[:, None] * (p1 - p0)), axis=1).max() < 1e-5
+
+
+def test_a_path_that_cannot_be_timed_is_refused_with_the_reason() -> None:
+    samples, u = line_samples(ARM.home, ARM.home + 0.5, 30)
+    bad = samples.copy()
+    bad[7, 2] = np.nan
+    with pytest.raises(PlanningError, match=r"sample 7: joint 3 is nan"):
+        time_optimal(bad, V, A, dt=DT)
+    jump = samples.copy()
+    jump[12:, 4] += math.radians(45.0)
+    with pytest.raises(PlanningError, match=r"sample 12: joint 5 jumps 46\.\d deg"):
+        time_optimal(jump, V, A, dt=DT)
+    with pytest.raises(TrajectoryError, match=r"rec\.csv: sample 12: joint 5 jumps"):
+        retime_local(Trajectory(np.arange(30) * DT, jump), V, A, source="rec.csv")
+
+
+# ------------------------------------------------------------------------------------ local re-timing
+
+
+def bumped(t: np.ndarray, amplitude: float) -> np.ndarray:
+    """A slow wave within the limits, joint 3 with a short bump at t = 2 s of ``amplitude`` rad."""
+    wave = 0.3 * np.sin(np.pi * t / t[-1]) ** 2
+    q = ARM.home + wave[:, None] * np.linspace(0.5, 1.0, ARM.n)
+    q[:, 2] += amplitude * np.exp(-(((t - 2.0) / 0.06) ** 2))
+    return q
+
+
+def test_a_trajectory_within_the_limits_is_unchanged() -> None:
+    t = np.arange(0.0, 4.0 + 1e-9, DT)
+    original = Trajectory(t, bumped(t, 0.0))
+    assert limit_usage(ARM, original) < 1.0
+    result = retime_local(original, V, A, tolerance=measurement_tolerance(ARM))
+    assert result.trajectory is original and result.factor == 1.0 and not result.slowed
+    assert result.summary() == "timing unchanged"
+
+
+def test_one_too_fast_bump_is_slowed_only_around_it_and_nowhere_faster() -> None:
+    t = np.arange(0.0, 4.0 + 1e-9, DT)
+    original = Trajectory(t, bumped(t, 0.1))
+    uniform = retime(ARM, original).duration / original.duration
+    result = retime_local(original, V, A, bounds=(ARM.lower, ARM.upper))
+    assert_feasible(ARM, result.trajectory)
+    assert 1.0 < result.factor < 1.15 < uniform  # uniform: about 2.5×
+    (stretch,) = result.slowed
+    assert 1.7 < stretch.start < 2.0 < stretch.end < 2.3
+    assert "% slower" in result.summary() and f"{stretch.start:.2f}–{stretch.end:.2f} s" in result.summary()
+    # before the bump the original timing is kept sample for sample (TOPP-RA keeps path speeds a hair, 5e-5,
+    # under their bound); after it, delayed by what was added
+    before = t < stretch.start - 0.02
+    assert np.abs(result.trajectory.q[: before.sum()] - original.q[before]).max() < 1e-6
+    timing = result.timing
+    assert timing is not None
+    reached = float(np.interp(3.0, timing.s, timing.t))  # when the re-timed path is where the original was at 3 s
+    assert reached - 3.0 == pytest.approx(stretch.added, abs=1e-3)
+    assert np.abs(result.trajectory.sample(reached)[0] - original.sample(3.0)[0]).max() < 1e-4
+    # monotone: every point of the path is reached no earlier than it was
+    assert np.all(timing.t >= timing.s - timing.s[0] - 1e-9)
+
+
+def test_local_retime_carries_the_gripper_along_the_path() -> None:
+    t = np.arange(0.0, 4.0 + 1e-9, DT)
+    gripper = np.interp(t, [0.0, 1.9, 2.1, 4.0], [0.1, 0.1, 0.6, 0.6])
+    result = retime_local(Trajectory(t, bumped(t, 0.1), gripper), V, A)
+    g = result.trajectory.gripper
+    assert g is not None and g[0] == pytest.approx(0.1) and g[-1] == pytest.approx(0.6)
+    assert np.all(np.diff(g) >= -1e-12)  # the same monotone opening, only slower
+
+
+def test_a_trajectory_that_starts_moving_is_brought_up_from_rest() -> None:
+    t = np.arange(0.0, 2.0 + 1e-9, DT)
+    moving = Trajectory(t, ARM.home + (t[:, None] - 1.0) * np.eye(ARM.n)[0])  # 1 rad/s from the first sample
+    assert limit_usage(ARM, moving) < 1.0  # within the limits between its samples ...
+    with pytest.raises(PlanningError, match="safety gate would limit"):
+        gate_dry_run(ARM, moving)  # ... but not from rest to rest
+    result = retime_local(moving, V, A)
+    assert_feasible(ARM, result.trajectory)
+    assert result.slowed[0].start == pytest.approx(0.0) and result.slowed[-1].end == pytest.approx(2.0)
+
+
+# ------------------------------------------------------------------------------------ measured samples
+
+
+def test_the_smoother_is_scipys_smoothing_spline() -> None:
+    from scipy.interpolate import make_smoothing_spline
+
+    rng = np.random.default_rng(5)
+    u = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, 60)]))
+    y = np.sin(4 * u) + 0.01 * rng.normal(size=len(u))
+    for weight in (1e-9, 1e-6, 1e-3):
+        values, _ = _Smoother(u).fit(y, weight)
+        assert values == pytest.approx(make_smoothing_spline(u, y, lam=weight)(u), abs=1e-9)
+
+
+def test_measurement_tolerance_is_one_encoder_tick() -> None:
+    assert measurement_tolerance(ARM) == pytest.approx(np.full(ARM.n, TICK))
+
+
+@pytest.mark.parametrize("arm", [ARM, OMX], ids=["wx250s", "open_manipulator_x"])
+@pytest.mark.parametrize("fraction", [0.1, 0.4])
+def test_tick_quantised_plans_are_judged_after_smoothing_within_a_tick(arm, fraction: float) -> None:
+    # a plan near its limits, read back through 4096-tick encoders: tick noise alone reads, over one control
+    # tick, as 1.6-2.4x the acceleration limit; smoothed within one tick the plan's own usage shows again
+    v, a = arm_limits(arm)
+    plan = joint_move(arm, arm.home, arm.home + fraction * (arm.upper - arm.home), dt=DT)
+    quantised = Trajectory(plan.t, np.round(plan.q / TICK) * TICK)
+    path = JointPath.from_samples(quantised.q, quantised.t, tolerance=measurement_tolerance(arm))
+    smoothed = path(plan.t)
+    truth = tick_usage(plan.q, DT, v, a)
+    assert np.all(path.deviation <= TICK + 1e-12)
+    assert tick_usage(quantised.q, DT, v, a) > 1.5 * truth
+    assert tick_usage(smoothed, DT, v, a) == pytest.approx(truth, rel=0.04)
+    assert limit_usage(arm, Trajectory(plan.t, smoothed)) == pytest.approx(limit_usage(arm, plan), abs=0.015)
+    retimed = retime_local(quantised, v, a, tolerance=measurement_tolerance(arm), bounds=(arm.lower, arm.upper))
+    assert retimed.duration <= 1.02 * plan.duration + DT and retimed.max_deviation <= TICK + 1e-12
+    assert_feasible(arm, retimed.trajectory)
+
+
+def test_samples_at_a_limit_are_smoothed_without_crossing_it() -> None:
+    t = np.arange(0.0, 2.0 + 1e-9, DT)
+    q = np.tile(ARM.home, (len(t), 1))
+    q[:, 1] = np.clip(ARM.upper[1] - 0.3 + 0.6 * np.sin(np.pi * t / 2.0) ** 2, None, ARM.upper[1])  # rests on it
+    q[:, 1] = np.round(q[:, 1] / TICK) * TICK
+    result = retime_local(
+        Trajectory(t, np.minimum(q, ARM.upper)),
+        V * 0.5,
+        A * 0.5,
+        tolerance=measurement_tolerance(ARM),
+        bounds=(ARM.lower, ARM.upper),
+    )
+    assert np.all(result.trajectory.q <= ARM.upper + 1e-12)
+    assert result.max_deviation <= 2 * TICK + 1e-12
