@@ -14,8 +14,9 @@
   in another process, as ``armctl sim-bus`` runs it; ``"twin"``: the twin alone), then that recording warped by
   20 mm and by 0.1 µm at its middle sample and deformed by a grid (the README's example), each re-timed two
   ways: ``uniform`` (today's ``--retime``: :func:`armctl.edit.path_edit.edit_trajectory` with ``retime=True``) and
-  ``local`` (:func:`~armctl.motion.timing.retime_local` on the same edited path, smoothed within one encoder
-  tick): the duration factors, the local one's summary, and whether the gate passes the local result.
+  ``local`` (:func:`~armctl.motion.retiming.retime_measured` on the same edited path: smoothed as measured
+  samples are, slowed only where needed): the duration factors, the local one's summary, and whether the gate
+  passes the local result.
 
 Ratios above 1 mean armctl's motion is slower than the limits require. Durations are whole control ticks.
 """
@@ -329,14 +330,13 @@ def _edits(arm: Arm, rec: Trajectory, dt: float) -> list[dict[str, Any]]:
 def _local(arm: Arm, trajectory: Trajectory, dt: float) -> dict[str, Any]:
     from armctl.edit.path_edit import gate_dry_run
     from armctl.errors import ArmctlError
-    from armctl.motion.timing import arm_limits, measurement_tolerance, retime_local, tick_usage
+    from armctl.motion.retiming import retime_measured
+    from armctl.motion.timing import arm_limits, tick_usage
 
     v, a = arm_limits(arm)
     try:
         t0 = time.perf_counter()
-        local = retime_local(
-            trajectory, v, a, tolerance=measurement_tolerance(arm), bounds=(arm.lower, arm.upper), dt=dt
-        )
+        local = retime_measured(arm, trajectory, dt=dt)
         solve_ms = (time.perf_counter() - t0) * 1e3
     except ArmctlError as exc:
         return {"error": f"local re-timing failed: {exc}"}

@@ -95,16 +95,19 @@ class JointPath:
         """The path through samples ``q`` (N, n) rad at parameters ``s`` (N,), strictly increasing (default: the
         joint-space arc length, samples that repeat the previous one dropped).
 
-        ``tolerance`` (rad, or (n,) per joint) > 0: the smoothest cubic spline within it of every sample, for
-        measured samples; 0: the interpolating cubic spline (not-a-knot). Bad samples raise ``error``
+        ``tolerance`` (rad: one for all, (n,) per joint or (N, n) per sample) > 0: the smoothest cubic spline
+        within it of every sample, for measured samples; 0: the interpolating cubic spline (not-a-knot). Bad samples raise ``error``
         (:func:`check_samples`).
         """
         from scipy.interpolate import CubicSpline
 
         Q = check_samples(q, source, error, joint_names)
+        tol = np.broadcast_to(np.asarray(tolerance, dtype=float), Q.shape)  # scalar, (n,) or (N, n)
+        if np.any(tol < 0) or not np.all(np.isfinite(tol)):
+            raise ValueError(f"tolerance must be finite and ≥ 0, got {tolerance!r}")
         if s is None:
             keep = np.concatenate([[True], np.any(np.diff(Q, axis=0) != 0.0, axis=1)])
-            Q = Q[keep]
+            Q, tol = Q[keep], tol[keep]
             if len(Q) < 2:
                 raise error(f"{source}: every sample is the same: there is no path to time")
             S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
@@ -112,9 +115,6 @@ class JointPath:
             S = np.asarray(s, dtype=float)
             if S.shape != (len(Q),) or not np.all(np.isfinite(S)) or np.any(np.diff(S) <= 0):
                 raise ValueError(f"s must be ({len(Q)},) finite and strictly increasing")
-        tol = np.broadcast_to(np.asarray(tolerance, dtype=float), (Q.shape[1],))
-        if np.any(tol < 0) or not np.all(np.isfinite(tol)):
-            raise ValueError(f"tolerance must be finite and ≥ 0, got {tolerance!r}")
         s0, s1 = float(S[0]), float(S[-1])
         u = (S - s0) / (s1 - s0)
         if np.all(tol == 0.0) or len(Q) < 5:
@@ -134,13 +134,13 @@ def _smoothest_within(
     u: NDArray[np.float64], Q: NDArray[np.float64], tol: NDArray[np.float64]
 ) -> tuple[object, NDArray[np.float64]]:
     """Per joint, the natural cubic smoothing spline of ``Q[:, j]`` over ``u`` with the largest weight whose
-    residuals all stay within ``tol[j]`` (interpolating where ``tol[j]`` is 0), as one piecewise polynomial."""
+    residuals all stay within ``tol[:, j]`` (N,) (interpolating where that is all 0), as one piecewise polynomial."""
     from scipy.interpolate import PPoly
 
     smoother = _Smoother(u)
     values, second = np.empty_like(Q), np.zeros_like(Q)
     for j in range(Q.shape[1]):
-        values[:, j], second[1:-1, j] = smoother.smoothest_within(Q[:, j], float(tol[j]))
+        values[:, j], second[1:-1, j] = smoother.smoothest_within(Q[:, j], tol[:, j])
     deviation = np.max(np.abs(values - Q), axis=0)
     h = np.diff(u)[:, None]
     coefficients = np.stack(
@@ -179,11 +179,13 @@ class _Smoother:
         out[2:] += self.c * gamma
         return out
 
-    def smoothest_within(self, y: NDArray[np.float64], tol: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def smoothest_within(
+        self, y: NDArray[np.float64], tol: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The fit (values, interior second derivatives) with the largest weight (within a factor
-        ``_BRACKET ** 2 ** -_BISECTIONS``) whose residuals all stay within ``tol``; interpolating for 0."""
+        ``_BRACKET ** 2 ** -_BISECTIONS``) whose residuals all stay within ``tol`` (N,); interpolating for 0."""
         best = self.fit(y, 0.0)
-        if tol <= 0.0:
+        if np.all(tol <= 0.0):
             return best
 
         def within(weight: float) -> bool:
@@ -192,7 +194,7 @@ class _Smoother:
                 fit = self.fit(y, weight)
             except np.linalg.LinAlgError:  # a weight this large is past what float64 resolves: too smooth
                 return False
-            ok = float(np.max(np.abs(fit[0] - y))) <= tol
+            ok = bool(np.all(np.abs(fit[0] - y) <= tol))
             if ok and weight > largest_ok:
                 best = fit
             return ok

@@ -9,12 +9,11 @@ sample. Every timing here starts and ends at rest.
 
 * :func:`joint_line` — a straight joint-space move, timed exactly (the synchronised trapezoid or triangle);
 * :func:`time_optimal` — any path given as samples (IK samples of a Cartesian line, an edited path);
-* :func:`retime_local` — an already timed path (a recording, an edited file) slowed only where it is too fast,
-  never faster than it was anywhere, with a report of what was slowed (:class:`Retiming`).
+* :mod:`armctl.motion.retiming` — an already timed path (a recording, an edited file) slowed only where it is
+  too fast, built on :func:`timed_samples`.
 
 Paths given as samples are fitted with a cubic spline (:class:`~armctl.motion.joint_path.JointPath`), exact
-through the samples or, for measured samples, smoothed within a stated tolerance: derivatives of measured
-samples are judged on that smoothed path (see :func:`measurement_tolerance`).
+through the samples or, for measured samples, smoothed within a stated tolerance.
 
 Results are sampled at a control period ``dt`` and checked as the safety gate sees a stream (:func:`tick_usage`:
 the speed over every tick and its change between ticks, from rest to rest) to be within the limits, so the gate
@@ -32,8 +31,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.errors import PlanningError, TrajectoryError
-from armctl.motion.joint_path import JointPath, check_samples
+from armctl.errors import PlanningError
+from armctl.motion.joint_path import JointPath
 from armctl.motion.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -41,19 +40,17 @@ if TYPE_CHECKING:
 
 __all__ = [
     "PathTiming",
-    "Retiming",
-    "SlowedInterval",
     "arm_limits",
+    "as_limits",
     "joint_line",
     "joint_line_duration",
-    "limit_usage",
-    "measurement_tolerance",
     "parameterize",
-    "retime_local",
     "sample_timing",
     "streamed",
     "tick_usage",
     "time_optimal",
+    "timed_samples",
+    "GATE_EXACT",
     "PLAN_FRACTION",
 ]
 
@@ -61,17 +58,12 @@ __all__ = [
 # gridpoints (and their differences over a tick) may use a little more; the result is then checked against the
 # full limits (tick_usage ≤ 1), with the grid refined where it is not.
 PLAN_FRACTION = 0.995
-# Measured joint positions are judged after smoothing within this many encoder ticks (see measurement_tolerance).
-MEASUREMENT_TICKS = 1.0
-_DEFAULT_TICKS_PER_REV = 4096  # a joint without a servo model: the X-series resolution
 # TOPP-RA gridpoints: at least this many along a path, at most this many (a long recording is subsampled);
 # refined at most this many times: to this many per control tick of the result, doubled where the samples
 # between gridpoints exceed the limits.
 _MIN_GRIDPOINTS, _MAX_GRIDPOINTS, _REFINEMENTS, _GRIDPOINTS_PER_TICK = 400, 8000, 5, 4
 # The safety gate passes a stream unchanged up to 1e-9 rad per tick, i.e. ~1e-6 of the acceleration limit at 100 Hz.
-_GATE_EXACT = 1.0 + 1e-6
-# A stretch of a re-timed path counts as slowed where its timing stretched by more than this fraction.
-_SLOWED = 1e-3
+GATE_EXACT = 1.0 + 1e-6
 
 
 def arm_limits(arm: Arm, speed: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -81,37 +73,6 @@ def arm_limits(arm: Arm, speed: float = 1.0) -> tuple[NDArray[np.float64], NDArr
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")
     return arm.max_velocity * speed, arm.max_acceleration * speed * speed
-
-
-def measurement_tolerance(arm: Arm, ticks: float = MEASUREMENT_TICKS) -> NDArray[np.float64]:
-    """How far (n,) rad a smoothed measured path may lie from the measured samples: ``ticks`` encoder ticks of
-    each joint's servo (0.088° on a 4096-tick X-series servo).
-
-    Why one tick: a reading is the true angle rounded to a tick, so the truth lies within ±½ tick of every
-    sample, and a path that may use that band has the true motion among its candidates; the other ½ tick allows
-    for the servo's own one-tick dither at rest and the few microseconds between a sample's stamp and the
-    servo's reading. Measured on tick-quantised plans (tests/motion/test_timing.py): judged through this
-    smoothing, a plan's limit usage is recovered within a few per cent; judged on raw samples, tick noise
-    alone reads as 10–20 % of the acceleration limit at 100 Hz.
-    """
-    per_rev = np.array(
-        [j.servo.model.ticks_per_rev if j.servo is not None else _DEFAULT_TICKS_PER_REV for j in arm.joints],
-        dtype=float,
-    )
-    return ticks * 2.0 * np.pi / per_rev
-
-
-def limit_usage(
-    trajectory: Trajectory, v_max: ArrayLike, a_max: ArrayLike
-) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
-    """How much of its limits ``trajectory`` uses, judged as armctl judges a trajectory (speeds between samples,
-    accelerations over :data:`~armctl.motion.trajectory.ACCEL_WINDOW`): the time scale at which it would just
-    touch a limit (max of |v|/v_max and √(|a|/a_max); above 1: too fast), and the per-sample usages
-    |v|/v_max (N − 1, n) and |a|/a_max (M, n)."""
-    v = np.abs(trajectory.velocities()) / np.asarray(v_max, dtype=float)
-    a = np.abs(trajectory.accelerations()) / np.asarray(a_max, dtype=float)
-    usage = max(float(v.max()) if v.size else 0.0, math.sqrt(float(a.max())) if a.size else 0.0)
-    return usage, v, a
 
 
 # ------------------------------------------------------------------------------------------- straight lines
@@ -153,7 +114,7 @@ def joint_line(
     """
     q0, q1 = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
     delta = q1 - q0
-    v, a = _limits(v_max, a_max, len(q0))
+    v, a = as_limits(v_max, a_max, len(q0))
     shortest = joint_line_duration(delta, v, a)
     if duration is not None and duration < shortest - 1e-9:
         raise PlanningError(
@@ -242,7 +203,7 @@ def parameterize(
     import toppra.constraint
 
     logging.getLogger("toppra").setLevel(logging.ERROR)  # it logs numerical retries as warnings on stderr
-    v, a = _limits(v_max, a_max, path.n)
+    v, a = as_limits(v_max, a_max, path.n)
     grid = _gridpoints(path) if gridpoints is None else np.asarray(gridpoints, dtype=float)
     # TOPP-RA runs on u = (s − s0) / (s1 − s0) ∈ [0, 1]: its LP steps lose accuracy on long parameter ranges
     s0, s1 = path.interval
@@ -297,123 +258,16 @@ def time_optimal(
     :class:`PlanningError` for a path that cannot be timed (a non-finite sample, a jump between samples).
     """
     path = JointPath.from_samples(path_q, s, tolerance=tolerance, error=PlanningError)
-    v, a = _limits(v_max, a_max, path.n)
-    _, t, _, q = _timed(path, v, a, dt, t0, bounds)
+    v, a = as_limits(v_max, a_max, path.n)
+    _, t, _, q = timed_samples(path, v, a, dt, t0, bounds)
     return Trajectory(t, q)
-
-
-# ------------------------------------------------------------------------------------------- local re-timing
-
-
-@dataclass(frozen=True)
-class SlowedInterval:
-    """A stretch ``start``–``end`` s of the original timing played ``factor`` times slower, ``added`` s longer."""
-
-    start: float
-    end: float
-    factor: float
-    added: float
-
-
-@dataclass(frozen=True)
-class Retiming:
-    """What :func:`retime_local` did: the re-timed ``trajectory``; the durations (s) before and after; the
-    stretches slowed (original times); ``max_deviation`` (rad): how far the smoothed path passes from the
-    original samples (0 when the trajectory was returned unchanged); ``timing``: the new timing (path parameter:
-    the original time of the trajectory; times from its first sample), None when unchanged."""
-
-    trajectory: Trajectory
-    original_duration: float
-    duration: float
-    slowed: tuple[SlowedInterval, ...]
-    max_deviation: float = 0.0
-    timing: PathTiming | None = None
-
-    @property
-    def factor(self) -> float:
-        """Duration after ÷ before (≥ 1)."""
-        return self.duration / self.original_duration if self.original_duration > 0 else 1.0
-
-    @property
-    def changed(self) -> bool:
-        return self.max_deviation > 0.0 or bool(self.slowed)
-
-    def summary(self, listed: int = 3) -> str:
-        """One line: ``"2.0 % slower (3.06 s → 3.12 s): 1.30× at 1.20–1.40 s"`` (original times), the
-        ``listed`` largest stretches first."""
-        if not self.slowed:
-            if self.max_deviation > 0.0:
-                return f"timing unchanged (smoothed within {math.degrees(self.max_deviation):.3f} deg)"
-            return "timing unchanged"
-        head = f"{(self.factor - 1.0) * 100:.1f} % slower ({self.original_duration:.2f} s → {self.duration:.2f} s)"
-        top = sorted(self.slowed, key=lambda r: r.added, reverse=True)[:listed]
-        parts = [f"{r.factor:.2f}× at {r.start:.2f}–{r.end:.2f} s" for r in sorted(top, key=lambda r: r.start)]
-        more = len(self.slowed) - len(top)
-        return f"{head}: {', '.join(parts)}" + (f" and {more} shorter stretches" if more > 0 else "")
-
-
-def retime_local(
-    trajectory: Trajectory,
-    v_max: ArrayLike,
-    a_max: ArrayLike,
-    *,
-    tolerance: float | ArrayLike = 0.0,
-    bounds: tuple[ArrayLike, ArrayLike] | None = None,
-    dt: float | None = None,
-    source: str = "trajectory",
-) -> Retiming:
-    """``trajectory`` slowed only where it is too fast for ``v_max``, ``a_max`` (n,), never faster anywhere.
-
-    A trajectory within the limits as the safety gate will see it, streamed every ``dt`` from rest to rest
-    (:func:`tick_usage` of :func:`streamed`), comes back unchanged. Otherwise — too fast somewhere, or starting
-    or ending in motion, or (measured samples) with encoder-tick noise that the gate would smooth — its path
-    is fitted through (or, with ``tolerance`` rad > 0, within that of) its samples, and TOPP-RA times it with
-    its own timing as a speed limit: with the original time as the path parameter, ``ds/dt ≤ 1``, so every
-    stretch within the limits keeps its timing and only the rest slows, ramping down just before and back up
-    just after. The result starts and ends at rest and is sampled every ``dt`` s (default: the median sample
-    spacing), kept within ``bounds`` (lower (n,), upper (n,)) rad if given; the gripper, if any, follows the
-    path parameter.
-
-    Raises :class:`TrajectoryError` (naming ``source``) for a path that cannot be timed (a non-finite sample,
-    a jump between samples).
-    """
-    v, a = _limits(v_max, a_max, trajectory.q.shape[1])
-    t_orig = trajectory.t
-    period = float(np.median(np.diff(t_orig))) if dt is None and len(t_orig) > 1 else float(dt or 0.01)
-    check_samples(trajectory.q, source, TrajectoryError)
-    if len(trajectory) < 3 or tick_usage(streamed(trajectory, period), period, v, a) <= _GATE_EXACT:
-        return Retiming(trajectory, trajectory.duration, trajectory.duration, ())
-    tol = np.broadcast_to(np.asarray(tolerance, dtype=float), (len(v),))
-    samples = trajectory.q
-    if bounds is not None and np.any(tol > 0):
-        # samples at (or a hair from) a limit: the smoothed path may pass up to tol beyond them, so fit to them
-        # moved tol inside the limits (within the measurement's own tolerance), never beyond a limit
-        lower, upper = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
-        room = np.minimum(tol, (upper - lower) / 4.0)
-        samples = np.clip(samples, lower + room, upper - room)
-    path = JointPath.from_samples(samples, t_orig, tolerance=tol, error=TrajectoryError, source=source)
-    # a path at rest at an end (as a recording starts and ends) keeps its own timing there
-    ends = [1.0 if _at_rest(path, a, period, end) else 0.0 for end in path.interval]
-    try:
-        try:
-            timing, t, s, q = _timed(path, v, a, period, float(t_orig[0]), bounds, 1.0, *ends)
-        except PlanningError:
-            if not any(ends):
-                raise
-            timing, t, s, q = _timed(path, v, a, period, float(t_orig[0]), bounds, 1.0, 0.0, 0.0)
-    except PlanningError as exc:
-        raise TrajectoryError(f"{source}: {exc}") from None
-    gripper = None if trajectory.gripper is None else np.interp(s, t_orig, trajectory.gripper)
-    result = Trajectory(t, q, gripper)
-    deviation = float(np.max(np.abs(path(t_orig) - trajectory.q)))
-    slowed = _slowed_intervals(timing, period)
-    return Retiming(result, trajectory.duration, result.duration, slowed, deviation, timing)
 
 
 # ------------------------------------------------------------------------------------------- helpers
 
 
-def _limits(v_max: ArrayLike, a_max: ArrayLike, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def as_limits(v_max: ArrayLike, a_max: ArrayLike, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Speed and acceleration limits as (n,) arrays (a scalar applies to every joint); ValueError if not > 0."""
     v = np.broadcast_to(np.asarray(v_max, dtype=float), (n,)).copy()
     a = np.broadcast_to(np.asarray(a_max, dtype=float), (n,)).copy()
     if not (np.all(np.isfinite(v)) and np.all(v > 0) and np.all(np.isfinite(a)) and np.all(a > 0)):
@@ -464,7 +318,7 @@ def tick_usage(q: ArrayLike, dt: float, v_max: ArrayLike, a_max: ArrayLike) -> f
     return max(float(np.max(np.abs(v) / v_max)), float(np.max(np.abs(dv) / a_max)))
 
 
-def _timed(
+def timed_samples(
     path: JointPath,
     v: NDArray[np.float64],
     a: NDArray[np.float64],
@@ -475,10 +329,13 @@ def _timed(
     start_speed: float = 0.0,
     end_speed: float = 0.0,
 ) -> tuple[PathTiming, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The time-optimal timing of ``path`` planned at :data:`PLAN_FRACTION` of the limits and sampled every
-    ``dt`` s and kept within ``bounds``: (timing, times, path parameters, joints). TOPP-RA holds the limits at
-    its gridpoints; where the samples between them would use more than the limits (a path that bends quickly),
-    the grid is refined."""
+    """The time-optimal timing of ``path`` planned at :data:`PLAN_FRACTION` of the limits ``v`` (n,) rad/s and
+    ``a`` (n,) rad/s², sampled every ``dt`` s from ``t0`` and kept within ``bounds``: (timing, times (K,),
+    path parameters (K,), joints (K, n)), within the full limits as the gate sees a stream (:func:`tick_usage`
+    ≤ :data:`GATE_EXACT`). TOPP-RA holds the limits at its gridpoints; where the samples between them would use
+    more (a path that bends quickly) the grid is refined, and it is refined to a few gridpoints per control
+    tick, where TOPP-RA's own error is well under 1 %. Options as :func:`parameterize`; PlanningError if it
+    cannot be timed."""
     count = max(len(path.samples_s), _MIN_GRIDPOINTS)
     previous: PathTiming | None = None
     for attempt in range(_REFINEMENTS):
@@ -496,44 +353,16 @@ def _timed(
         q = _clipped(q, bounds)
         usage = tick_usage(q, dt, v, a)
         enough = len(grid) >= min(_MAX_GRIDPOINTS, _GRIDPOINTS_PER_TICK * len(t))
-        if (attempt > 0 and usage <= _GATE_EXACT and enough) or len(grid) >= _MAX_GRIDPOINTS:
+        if (attempt > 0 and usage <= GATE_EXACT and enough) or len(grid) >= _MAX_GRIDPOINTS:
             break
         previous = timing
-        count = max(count * (2 if usage > _GATE_EXACT else 1), _GRIDPOINTS_PER_TICK * len(t) // 2)
-    if usage > _GATE_EXACT:
+        count = max(count * (2 if usage > GATE_EXACT else 1), _GRIDPOINTS_PER_TICK * len(t) // 2)
+    if usage > GATE_EXACT:
         raise PlanningError(
             f"the path bends too sharply to be timed within the limits at this control period ({usage:.3f}× the "
             f"limits between {len(timing.s)} gridpoints)"
         )
     return timing, t, s, q
-
-
-def _at_rest(path: JointPath, a_max: NDArray[np.float64], dt: float, s: float) -> bool:
-    """Whether the path, played at its own timing (ds/dt = 1), moves at ``s`` (an end) slower than a joint
-    starting from (or stopping to) rest changes speed in half a tick at ``a_max``: then it may start (end)
-    at that timing, within the safety gate's acceleration limit."""
-    return bool(np.all(np.abs(path(np.array([s]), 1)[0]) <= 0.5 * a_max * dt))
-
-
-def _slowed_intervals(timing: PathTiming, dt: float) -> tuple[SlowedInterval, ...]:
-    """The stretches of the original time (the path parameter) where ``timing`` runs slower than 1 s per s,
-    each at least half a control period ``dt`` longer than it was."""
-    ds, dtn = np.diff(timing.s), np.diff(timing.t)
-    slow = dtn > ds * (1.0 + _SLOWED)
-    out: list[SlowedInterval] = []
-    i, m = 0, len(ds)
-    while i < m:
-        if not slow[i]:
-            i += 1
-            continue
-        j = i
-        while j < m and slow[j]:
-            j += 1
-        old, new = float(timing.s[j] - timing.s[i]), float(timing.t[j] - timing.t[i])
-        if new - old >= 0.5 * dt:
-            out.append(SlowedInterval(float(timing.s[i]), float(timing.s[j]), new / old, new - old))
-        i = j
-    return tuple(out)
 
 
 def _path_speed_limit(dof: int, max_speed: float) -> object:

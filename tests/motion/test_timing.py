@@ -1,7 +1,7 @@
-"""Time-optimal timing (TOPP-RA) and local re-timing, checked against references armctl does not compute: the
-analytic bang-bang minimum time of rest-to-rest moves, the invariance of the optimum under re-parameterising
-the same geometry, scipy's own smoothing spline, bounds every feasible timing must respect, and armctl's
-independent checks of a result (the trajectory limits and a dry run of the safety gate)."""
+"""Time-optimal timing (TOPP-RA), checked against references armctl does not compute: the analytic bang-bang
+minimum time of rest-to-rest moves, the invariance of the optimum under re-parameterising the same geometry,
+bounds every feasible timing must respect, and armctl's independent checks of a result (the trajectory limits
+and a dry run of the safety gate)."""
 
 from __future__ import annotations
 
@@ -13,16 +13,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from armctl.edit.path_edit import gate_dry_run
-from armctl.errors import PlanningError, TrajectoryError
-from armctl.motion.joint_path import JointPath, _Smoother
+from armctl.errors import PlanningError
+from armctl.motion.joint_path import JointPath
 from armctl.motion.planning import joint_move
 from armctl.motion.timing import (
     arm_limits,
     joint_line,
     joint_line_duration,
-    measurement_tolerance,
     parameterize,
-    retime_local,
     tick_usage,
     time_optimal,
 )
@@ -202,122 +200,3 @@ def test_a_path_that_cannot_be_timed_is_refused_with_the_reason() -> None:
     jump[12:, 4] += math.radians(45.0)
     with pytest.raises(PlanningError, match=r"sample 12: joint 5 jumps 46\.\d deg"):
         time_optimal(jump, V, A, dt=DT)
-    with pytest.raises(TrajectoryError, match=r"rec\.csv: sample 12: joint 5 jumps"):
-        retime_local(Trajectory(np.arange(30) * DT, jump), V, A, source="rec.csv")
-
-
-# ------------------------------------------------------------------------------------ local re-timing
-
-
-def bumped(t: np.ndarray, amplitude: float) -> np.ndarray:
-    """A slow wave within the limits, joint 3 with a short bump at t = 2 s of ``amplitude`` rad."""
-    wave = 0.3 * np.sin(np.pi * t / t[-1]) ** 2
-    q = ARM.home + wave[:, None] * np.linspace(0.5, 1.0, ARM.n)
-    q[:, 2] += amplitude * np.exp(-(((t - 2.0) / 0.06) ** 2))
-    return q
-
-
-def test_a_trajectory_within_the_limits_is_unchanged() -> None:
-    t = np.arange(0.0, 4.0 + 1e-9, DT)
-    original = Trajectory(t, bumped(t, 0.0))
-    assert limit_usage(ARM, original) < 1.0
-    result = retime_local(original, V, A, tolerance=measurement_tolerance(ARM))
-    assert result.trajectory is original and result.factor == 1.0 and not result.slowed
-    assert result.summary() == "timing unchanged"
-
-
-def test_one_too_fast_bump_is_slowed_only_around_it_and_nowhere_faster() -> None:
-    t = np.arange(0.0, 4.0 + 1e-9, DT)
-    original = Trajectory(t, bumped(t, 0.1))
-    uniform = retime(ARM, original).duration / original.duration
-    result = retime_local(original, V, A, bounds=(ARM.lower, ARM.upper))
-    assert_feasible(ARM, result.trajectory)
-    assert 1.0 < result.factor < 1.15 < uniform  # uniform: about 2.5×
-    (stretch,) = result.slowed
-    assert 1.7 < stretch.start < 2.0 < stretch.end < 2.3
-    assert "% slower" in result.summary() and f"{stretch.start:.2f}–{stretch.end:.2f} s" in result.summary()
-    # before the bump the original timing is kept sample for sample (TOPP-RA keeps path speeds a hair, 5e-5,
-    # under their bound); after it, delayed by what was added
-    before = t < stretch.start - 0.02
-    assert np.abs(result.trajectory.q[: before.sum()] - original.q[before]).max() < 1e-6
-    timing = result.timing
-    assert timing is not None
-    reached = float(np.interp(3.0, timing.s, timing.t))  # when the re-timed path is where the original was at 3 s
-    assert reached - 3.0 == pytest.approx(stretch.added, abs=1e-3)
-    assert np.abs(result.trajectory.sample(reached)[0] - original.sample(3.0)[0]).max() < 1e-4
-    # monotone: every point of the path is reached no earlier than it was
-    assert np.all(timing.t >= timing.s - timing.s[0] - 1e-9)
-
-
-def test_local_retime_carries_the_gripper_along_the_path() -> None:
-    t = np.arange(0.0, 4.0 + 1e-9, DT)
-    gripper = np.interp(t, [0.0, 1.9, 2.1, 4.0], [0.1, 0.1, 0.6, 0.6])
-    result = retime_local(Trajectory(t, bumped(t, 0.1), gripper), V, A)
-    g = result.trajectory.gripper
-    assert g is not None and g[0] == pytest.approx(0.1) and g[-1] == pytest.approx(0.6)
-    assert np.all(np.diff(g) >= -1e-12)  # the same monotone opening, only slower
-
-
-def test_a_trajectory_that_starts_moving_is_brought_up_from_rest() -> None:
-    t = np.arange(0.0, 2.0 + 1e-9, DT)
-    moving = Trajectory(t, ARM.home + (t[:, None] - 1.0) * np.eye(ARM.n)[0])  # 1 rad/s from the first sample
-    assert limit_usage(ARM, moving) < 1.0  # within the limits between its samples ...
-    with pytest.raises(PlanningError, match="safety gate would limit"):
-        gate_dry_run(ARM, moving)  # ... but not from rest to rest
-    result = retime_local(moving, V, A)
-    assert_feasible(ARM, result.trajectory)
-    assert result.slowed[0].start == pytest.approx(0.0) and result.slowed[-1].end == pytest.approx(2.0)
-
-
-# ------------------------------------------------------------------------------------ measured samples
-
-
-def test_the_smoother_is_scipys_smoothing_spline() -> None:
-    from scipy.interpolate import make_smoothing_spline
-
-    rng = np.random.default_rng(5)
-    u = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, 60)]))
-    y = np.sin(4 * u) + 0.01 * rng.normal(size=len(u))
-    for weight in (1e-9, 1e-6, 1e-3):
-        values, _ = _Smoother(u).fit(y, weight)
-        assert values == pytest.approx(make_smoothing_spline(u, y, lam=weight)(u), abs=1e-9)
-
-
-def test_measurement_tolerance_is_one_encoder_tick() -> None:
-    assert measurement_tolerance(ARM) == pytest.approx(np.full(ARM.n, TICK))
-
-
-@pytest.mark.parametrize("arm", [ARM, OMX], ids=["wx250s", "open_manipulator_x"])
-@pytest.mark.parametrize("fraction", [0.1, 0.4])
-def test_tick_quantised_plans_are_judged_after_smoothing_within_a_tick(arm, fraction: float) -> None:
-    # a plan near its limits, read back through 4096-tick encoders: tick noise alone reads, over one control
-    # tick, as 1.6-2.4x the acceleration limit; smoothed within one tick the plan's own usage shows again
-    v, a = arm_limits(arm)
-    plan = joint_move(arm, arm.home, arm.home + fraction * (arm.upper - arm.home), dt=DT)
-    quantised = Trajectory(plan.t, np.round(plan.q / TICK) * TICK)
-    path = JointPath.from_samples(quantised.q, quantised.t, tolerance=measurement_tolerance(arm))
-    smoothed = path(plan.t)
-    truth = tick_usage(plan.q, DT, v, a)
-    assert np.all(path.deviation <= TICK + 1e-12)
-    assert tick_usage(quantised.q, DT, v, a) > 1.5 * truth
-    assert tick_usage(smoothed, DT, v, a) == pytest.approx(truth, rel=0.04)
-    assert limit_usage(arm, Trajectory(plan.t, smoothed)) == pytest.approx(limit_usage(arm, plan), abs=0.015)
-    retimed = retime_local(quantised, v, a, tolerance=measurement_tolerance(arm), bounds=(arm.lower, arm.upper))
-    assert retimed.duration <= 1.02 * plan.duration + DT and retimed.max_deviation <= TICK + 1e-12
-    assert_feasible(arm, retimed.trajectory)
-
-
-def test_samples_at_a_limit_are_smoothed_without_crossing_it() -> None:
-    t = np.arange(0.0, 2.0 + 1e-9, DT)
-    q = np.tile(ARM.home, (len(t), 1))
-    q[:, 1] = np.clip(ARM.upper[1] - 0.3 + 0.6 * np.sin(np.pi * t / 2.0) ** 2, None, ARM.upper[1])  # rests on it
-    q[:, 1] = np.round(q[:, 1] / TICK) * TICK
-    result = retime_local(
-        Trajectory(t, np.minimum(q, ARM.upper)),
-        V * 0.5,
-        A * 0.5,
-        tolerance=measurement_tolerance(ARM),
-        bounds=(ARM.lower, ARM.upper),
-    )
-    assert np.all(result.trajectory.q <= ARM.upper + 1e-12)
-    assert result.max_deviation <= 2 * TICK + 1e-12
