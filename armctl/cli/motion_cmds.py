@@ -11,7 +11,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -155,6 +158,38 @@ def run_jog(args: argparse.Namespace) -> int:
 # -------------------------------------------------------------------------------------- record, replay
 
 
+class RecordingStatus:
+    """While a recording without a duration runs: a line on stderr (a terminal only), refreshed every
+    ``period`` s from a background thread, with the time elapsed and the samples written so far."""
+
+    def __init__(self, count: Callable[[], int], dt: float, period: float = 0.25, stream: TextIO | None = None) -> None:
+        self.count, self.dt, self.period = count, dt, period
+        self.stream = stream if stream is not None else sys.stderr
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="record-status", daemon=True)
+        self._drawn = False
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            n = self.count()
+            self.stream.write(f"\rrecording: {n * self.dt:7.1f} s, {n} samples (Ctrl-C ends it)")
+            self.stream.flush()
+            self._drawn = True
+
+    def __enter__(self) -> RecordingStatus:
+        if self.stream.isatty():
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
 def run_record(args: argparse.Namespace) -> int:
     from armctl.motion.trajectory_file import count_samples
 
@@ -164,35 +199,47 @@ def run_record(args: argparse.Namespace) -> int:
     out = Path(args.out)
     with motion_session(args, arm, record_to=str(out)) as controller:
         controller.backend.set_torque(args.torque == "on")
-        with ProgressBar("record") as bar:
-            controller.record(args.duration, progress=bar)  # returns on Ctrl-C, every sample written
+        recorder = controller.recorder
+        assert recorder is not None
+        start = recorder.count
+        if args.duration is None:  # until Ctrl-C, its normal end: show what is being recorded meanwhile
+            with RecordingStatus(lambda: recorder.count - start, controller.dt):
+                controller.record(None)  # returns on Ctrl-C, every sample written
+        else:
+            with ProgressBar("record") as bar:
+                controller.record(args.duration, progress=bar)  # returns on Ctrl-C, every sample written
         dt = controller.dt
     # count what the file holds: a Ctrl-C can land between a row reaching the file and any counter
-
     count = count_samples(out)
-    # without --duration only Ctrl-C ends a recording; with one, a recording that stopped short was interrupted
-    interrupted = args.duration is None or count * dt < args.duration - 1e-9
+    stopped_early = args.duration is not None and count * dt < args.duration - 1e-9
     if args.json:
-        print_json({"file": str(out), "samples": count, "interrupted": interrupted})
+        print_json({"file": str(out), "samples": count, "duration_s": count * dt, "interrupted": stopped_early})
     else:
-        print(f"recorded {count} samples at {args.rate:g} Hz to {out}" + (" (interrupted)" if interrupted else ""))
-    if interrupted:
-        raise Interrupted()
-    return 0
+        early = f", stopped before {args.duration:g} s" if stopped_early else ""
+        print(f"recorded {count} samples ({count * dt:.2f} s) to {out}{early}")
+    return 0  # Ctrl-C ends a recording: the file is complete either way
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from armctl.motion.trajectory import check_limits, retime
+    from armctl.motion.conditioning import condition
+    from armctl.motion.controller import APPROACH_SPEED
     from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
     speed = check_speed(args)
-    trajectory = read_trajectory(args.file, arm)  # the whole file is validated before anything connects
-    if args.retime:
-        trajectory = retime(arm, trajectory.scaled(1.0 / speed)).scaled(speed)
-    check_limits(arm, trajectory, source=args.file, speed=speed)
+    raw = read_trajectory(args.file, arm)  # the whole file is validated before anything connects
+    dt = 1.0 / args.rate if args.rate > 0 else None  # (a bad --rate is refused by motion_session)
+    conditioned = condition(arm, raw, speed=speed, retime=args.retime, dt=dt, source=args.file)
+    trajectory = conditioned.trajectory
+    if conditioned.changed and not args.json:
+        print(f"{args.file}: {conditioned.summary()}")
     with motion_session(args, arm, record_to=args.record) as controller:
         try:
+            g0 = None if trajectory.gripper is None else float(trajectory.gripper[0])
+            with ProgressBar("approach") as bar:  # slowly to the first sample, from wherever the arm is
+                controller.move_joints(
+                    trajectory.q[0], speed=APPROACH_SPEED * controller.speed, gripper=g0, progress=bar
+                )
             with ProgressBar("replay") as bar:
                 report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
         except Interrupted as stop:  # the partial report on stdout; the one-line "interrupted" is main()'s
@@ -217,6 +264,7 @@ def run_replay(args: argparse.Namespace) -> int:
                 "ticks": len(report.t),
                 "success": success,
                 "end_error_deg": math.degrees(float(miss.max())),
+                "conditioned": conditioned.summary(),
             }
         )
     else:

@@ -8,9 +8,15 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from armctl.cli.common import add_config_argument, arm_from
 from armctl.errors import MissingDependencyError
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+    from armctl.motion.plot import ReplayMarks
+    from armctl.motion.trajectory import Trajectory
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -34,11 +40,13 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def run_plot(args: argparse.Namespace) -> int:
+    import math
+
     from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
-    trajectory = read_trajectory(args.file, arm)
-    compare = read_trajectory(args.compare, arm) if args.compare else None
+    trajectory = read_trajectory(args.file, arm, limit_tolerance=math.inf)  # any readable file is drawn
+    compare = read_trajectory(args.compare, arm, limit_tolerance=math.inf) if args.compare else None
     nets = []
     if args.lattice:
         from armctl.edit.deformation_file import load_deformation
@@ -52,7 +60,39 @@ def run_plot(args: argparse.Namespace) -> int:
         raise MissingDependencyError("plotting needs matplotlib: pip install 'armctl[plot]'") from None
     from armctl.motion.plot import plot_trajectory
 
+    marks = _replay_marks(arm, trajectory, args.file)
     title = f"{arm.name}: {args.file}" + (f" vs {args.compare}" if compare is not None else "")
     labels = (Path(args.file).name, Path(args.compare).name if args.compare else "compared")
-    print(plot_trajectory(arm, trajectory, args.out, title=title, compare=compare, labels=labels, nets=nets))
+    written = plot_trajectory(
+        arm, trajectory, args.out, title=title, compare=compare, labels=labels, nets=nets, marks=marks
+    )
+    print(written)
+    if marks.note:
+        print(f"{args.file}: " + ("replay would refuse it: " if marks.refusal else "replay: ") + marks.note)
     return 0
+
+
+def _replay_marks(arm: Arm, trajectory: Trajectory, source: str) -> ReplayMarks:
+    """What replay (default flags) would change in ``trajectory`` or why it would refuse it, to mark on the plot."""
+    import numpy as np
+
+    from armctl.errors import TrajectoryError
+    from armctl.motion.conditioning import condition
+    from armctl.motion.plot import ReplayMarks
+    from armctl.motion.trajectory_file import LIMIT_TOLERANCE
+
+    outside = [(int(i), int(j)) for i, j in np.argwhere((trajectory.q < arm.lower) | (trajectory.q > arm.upper))]
+    beyond = (trajectory.q < arm.lower - LIMIT_TOLERANCE) | (trajectory.q > arm.upper + LIMIT_TOLERANCE)
+    if np.any(beyond):
+        i, j = map(int, np.argwhere(beyond)[0])
+        note = (
+            f"{arm.joint_names[j]} = {np.degrees(trajectory.q[i, j]):.2f} deg at t = {trajectory.t[i]:.2f} s is "
+            f"beyond its limits [{np.degrees(arm.lower[j]):.2f}, {np.degrees(arm.upper[j]):.2f}] deg"
+        )
+        return ReplayMarks(outside, (), note, refusal=True)
+    try:
+        conditioned = condition(arm, trajectory, source=source)
+    except TrajectoryError as exc:
+        return ReplayMarks(outside, (), str(exc).removeprefix(f"{source}: "), refusal=True)
+    slowed = () if conditioned.retiming is None else tuple((r.start, r.end) for r in conditioned.retiming.slowed)
+    return ReplayMarks(outside, slowed, conditioned.summary())

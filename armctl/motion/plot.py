@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,7 +14,20 @@ if TYPE_CHECKING:
     from armctl.model.arm import Arm
     from armctl.motion.trajectory import Trajectory
 
-__all__ = ["plot_trajectory"]
+__all__ = ["ReplayMarks", "plot_trajectory"]
+
+
+@dataclass(frozen=True)
+class ReplayMarks:
+    """What replay would do to the plotted file, to be marked on it: ``outside`` — (sample index, joint index)
+    pairs beyond a limit (replay clamps them, or refuses the file when ``refusal`` says so); ``slowed`` — the
+    stretches (start, end) s replay re-times; ``note``: one line saying it all (the conditioning summary, or why
+    replay refuses the file)."""
+
+    outside: Sequence[tuple[int, int]] = ()
+    slowed: Sequence[tuple[float, float]] = ()
+    note: str = ""
+    refusal: bool = False
 
 
 def plot_trajectory(
@@ -25,12 +39,15 @@ def plot_trajectory(
     compare: Trajectory | None = None,
     labels: tuple[str, str] = ("path", "compared"),
     nets: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]] = (),
+    marks: ReplayMarks | None = None,
 ) -> Path:
     """Write a PNG with the joint angles (deg) against time (s) and the tool path (mm) in 3-D; returns its path.
 
     ``compare``: a second trajectory of the same arm (e.g. an edited copy), drawn with it: its joints dashed,
     its tool path in a second colour; ``labels`` name the two. ``nets``: control nets ``(rest, moved)``, each
     (a, b, c, 3) m (a lattice's or grid's control points), drawn in the 3-D panel: rest dotted, moved solid.
+    ``marks``: what replay would change or refuse (:class:`ReplayMarks`): samples beyond a limit as red crosses,
+    re-timed stretches shaded, the note under the title (red for a refusal).
     """
     import matplotlib
 
@@ -48,6 +65,8 @@ def plot_trajectory(
             ax.plot(compare.t, np.degrees(compare.q[:, j]), "--", color=line.get_color())
     if trajectory.gripper is not None and arm.gripper is not None:
         ax.plot(trajectory.t, np.degrees(trajectory.gripper), ":", label=arm.gripper.name)
+    if marks is not None:
+        _draw_marks(ax, trajectory, marks)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("joint angle [deg]" + (f" (dashed: {labels[1]})" if compare is not None else ""))
     ax.grid(True, alpha=0.3)
@@ -79,11 +98,34 @@ def plot_trajectory(
     centre = (every.max(axis=0) + every.min(axis=0)) / 2
     for setter, c in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), centre):
         setter(c - span, c + span)  # equal scale on every axis: a straight line looks straight
-    fig.suptitle(title or f"{arm.name}: {len(trajectory)} samples, {trajectory.duration:.2f} s")
+    heading = title or f"{arm.name}: {len(trajectory)} samples, {trajectory.duration:.2f} s"
+    if marks is not None and marks.note:
+        prefix = "replay would refuse it: " if marks.refusal else "replay: "
+        fig.text(
+            0.5,
+            0.005,
+            prefix + marks.note,
+            ha="center",
+            va="bottom",
+            fontsize="small",
+            color="tab:red" if marks.refusal else "0.3",
+            wrap=True,
+        )
+    fig.suptitle(heading)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def _draw_marks(ax: object, trajectory: Trajectory, marks: ReplayMarks) -> None:
+    """Replay's changes on the joint panel: shaded re-timed stretches, red crosses on samples beyond a limit."""
+    for n, (start, end) in enumerate(marks.slowed):
+        ax.axvspan(start, end, color="tab:orange", alpha=0.15, label="re-timed" if n == 0 else None)  # type: ignore[attr-defined]
+    if marks.outside:
+        i, j = np.asarray(marks.outside, dtype=int).T
+        label = "beyond a limit" + (" (refused)" if marks.refusal else " (clamped)")
+        ax.plot(trajectory.t[i], np.degrees(trajectory.q[i, j]), "x", color="tab:red", markersize=5, label=label)  # type: ignore[attr-defined]
 
 
 def _draw_net(ax: object, P: NDArray[np.float64], style: str, color: str, label: str | None) -> None:

@@ -14,8 +14,9 @@ One row per sample under a comment header; loads in any spreadsheet or ``pandas.
     0.000000,0.0,...
 
 Reading validates the whole file before anything can move: a problem raises :class:`TrajectoryError` naming
-the file, line and column. Speeds are not judged here but by :func:`armctl.motion.trajectory.check_limits`, so
-that a caller can offer to re-time instead.
+the file, line and column. Samples a little beyond a limit (:data:`LIMIT_TOLERANCE`) are returned as read and
+speeds are not judged here: :func:`armctl.motion.conditioning.condition` clamps, judges and re-times them, so
+that a caller can say what it changed.
 """
 
 from __future__ import annotations
@@ -46,9 +47,15 @@ __all__ = [
     "LIMIT_TOLERANCE",
 ]
 
-# A recorded sample this far (rad) beyond a limit — about 3 encoder ticks, a servo or the twin pressing on its
-# limit — is clamped to the limit; farther is refused.
-LIMIT_TOLERANCE = math.radians(0.25)
+# How far (rad) a sample may lie beyond a joint (or gripper) limit and still be read: 2.0 deg. Measured samples
+# legitimately pass a limit: a limp arm (record, torque off) falls onto the twin's soft joint stop and bounces
+# up to 1.09 deg past it (wx250s wrist_angle; 0.06 deg on the OpenMANIPULATOR-X), resting 0.47 deg past it under
+# its own weight; a position loop stopping at a limit overshoots it (the gripper closing: 0.26-0.29 deg, twin and
+# sim-bus); an encoder rounds to ±½ tick (0.044 deg at 4096 ticks/rev). The worst measured, 1.09 + 0.04 deg,
+# with a margin for the impact's step phase on another host or a heavier arm: 2.0 deg (23 ticks), still a small
+# fraction of any joint's travel. The reader returns such samples as they are; armctl.motion.conditioning clamps
+# them into the limits and says so. Farther is refused with the file's line and column.
+LIMIT_TOLERANCE = math.radians(2.0)
 _MAGIC = "armctl trajectory"
 
 
@@ -155,9 +162,10 @@ def write_trajectory_atomic(path: str | Path, arm: Arm, trajectory: Trajectory) 
 # ------------------------------------------------------------------------------------------------- reading
 
 
-def read_trajectory(path: str | Path, arm: Arm) -> Trajectory:
+def read_trajectory(path: str | Path, arm: Arm, *, limit_tolerance: float = LIMIT_TOLERANCE) -> Trajectory:
     """Read and validate a trajectory file for ``arm``: header, joint names, numbers, monotonic time, joint
-    limits. (Speeds are checked by :func:`~armctl.motion.trajectory.check_limits`, so a caller can offer to
+    limits (a sample more than ``limit_tolerance`` rad beyond one is refused; ``math.inf`` to read any, as a
+    plot does). (Speeds are checked by :func:`~armctl.motion.trajectory.check_limits`, so a caller can offer to
     re-time instead.)"""
     path = Path(path)
     text = read_text(path, lambda reason: TrajectoryError(f"{path}: {reason}"), refuse_nul=True)
@@ -172,8 +180,10 @@ def read_trajectory(path: str | Path, arm: Arm) -> Trajectory:
     data, line_numbers = _rows(path, lines, header_line, columns, complete=text.endswith("\n"))
     t = data[:, 0]
     _check_times(path, t, line_numbers)
-    q = _check_positions(path, arm, data[:, 1 : 1 + arm.n], line_numbers)
-    gripper = _check_gripper(path, arm, data[:, -1], line_numbers, len(columns)) if with_gripper else None
+    q = _check_positions(path, arm, data[:, 1 : 1 + arm.n], line_numbers, limit_tolerance)
+    gripper = (
+        _check_gripper(path, arm, data[:, -1], line_numbers, len(columns), limit_tolerance) if with_gripper else None
+    )
     return Trajectory(t, q, gripper)
 
 
@@ -268,10 +278,13 @@ def _check_times(path: Path, t: NDArray[np.float64], line_numbers: list[int]) ->
         raise _error(path, line_numbers[i], f"time {t[i]:g} s {kind} {t[i - 1]:g} s (line {line_numbers[i - 1]})", 1)
 
 
-def _check_positions(path: Path, arm: Arm, q: NDArray[np.float64], line_numbers: list[int]) -> NDArray[np.float64]:
-    """The joints (N, n) rad clamped into the limits; a joint beyond a limit by more than
-    :data:`LIMIT_TOLERANCE` is refused, naming its line and column."""
-    below, above = q < arm.lower - LIMIT_TOLERANCE, q > arm.upper + LIMIT_TOLERANCE
+def _check_positions(
+    path: Path, arm: Arm, q: NDArray[np.float64], line_numbers: list[int], tolerance: float = LIMIT_TOLERANCE
+) -> NDArray[np.float64]:
+    """The joints (N, n) rad as read, each within ``tolerance`` (:data:`LIMIT_TOLERANCE`) of its limits (not clamped:
+    :func:`armctl.motion.conditioning.condition` clamps and reports it); a joint beyond a limit by more is
+    refused, naming its line and column."""
+    below, above = q < arm.lower - tolerance, q > arm.upper + tolerance
     if np.any(below | above):
         i, j = map(int, np.argwhere(below | above)[0])
         limit = arm.lower[j] if below[i, j] else arm.upper[j]
@@ -282,17 +295,22 @@ def _check_positions(path: Path, arm: Arm, q: NDArray[np.float64], line_numbers:
             f"{'lower' if below[i, j] else 'upper'} limit {math.degrees(limit):.2f} deg",
             j + 2,
         )
-    return np.clip(q, arm.lower, arm.upper)
+    return q
 
 
 def _check_gripper(
-    path: Path, arm: Arm, gripper: NDArray[np.float64], line_numbers: list[int], column: int
+    path: Path,
+    arm: Arm,
+    gripper: NDArray[np.float64],
+    line_numbers: list[int],
+    column: int,
+    tolerance: float = LIMIT_TOLERANCE,
 ) -> NDArray[np.float64]:
-    """The gripper angles (N,) rad clamped into its range; one outside it by more than :data:`LIMIT_TOLERANCE`
-    is refused, naming its line and ``column``."""
+    """The gripper angles (N,) rad as read, within ``tolerance`` of its range (not clamped, like the
+    joints); one outside it by more is refused, naming its line and ``column``."""
     g = arm.gripper
     assert g is not None
-    bad = (gripper < g.lower - LIMIT_TOLERANCE) | (gripper > g.upper + LIMIT_TOLERANCE)
+    bad = (gripper < g.lower - tolerance) | (gripper > g.upper + tolerance)
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         raise _error(
@@ -302,4 +320,4 @@ def _check_gripper(
             f"[{math.degrees(g.lower):.2f}, {math.degrees(g.upper):.2f}] deg",
             column,
         )
-    return np.clip(gripper, g.lower, g.upper)
+    return gripper

@@ -1,6 +1,6 @@
 """Ctrl-C (SIGINT) in the middle of each long job: exit 130, exactly one stderr line ``armctl CMD: interrupted``,
 no traceback, and the job's own promise kept (the arm at rest, every recorded sample in a valid file, no partial
-output file).
+output file) — except ``record``, whose normal end is Ctrl-C: exit 0 and a summary.
 
 Each job is signalled only once it is known to be running — its recording has rows, its first stdout line is out,
 the teleop readout is on the screen — and every wait polls with a generous timeout (never a fixed sleep), so a
@@ -103,15 +103,21 @@ def test_ctrl_c_during_replay_reports_on_stdout_and_exits_130(start, tmp_path: P
 
 
 @pytest.mark.parametrize("duration", [None, "600"], ids=["until-ctrl-c", "cut-short"])
-def test_ctrl_c_ends_a_recording_keeping_every_sample(start, tmp_path: Path, duration: str | None) -> None:
+def test_ctrl_c_is_the_normal_end_of_a_recording(start, tmp_path: Path, duration: str | None) -> None:
+    """Ctrl-C ends ``record`` as it is meant to end (exit 0, nothing on stderr): every sample in a valid file and
+    a summary of what it holds."""
     out = tmp_path / "rec.csv"
     limit = [] if duration is None else ["--duration", duration]
     process = start("record", config("wx250s"), "--out", str(out), "--torque", "on", "--realtime", *limit)
     wait_until(lambda: data_rows(out) >= 60, "the recording to be under way", TIMEOUT)
-    stdout = interrupt(process, "record")
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=TIMEOUT)
+    assert process.returncode == 0 and not stderr.strip(), (process.returncode, stderr)
     samples = read_trajectory(out, load("wx250s"))  # a valid file: every row complete
     assert len(samples) >= 60
-    assert f"recorded {len(samples)} samples" in stdout and "(interrupted)" in stdout, stdout
+    seconds = f"{len(samples) * 0.01:.2f} s"
+    assert f"recorded {len(samples)} samples ({seconds}) to {out}" in stdout, stdout
+    assert ("stopped before 600 s" in stdout) == (duration is not None), stdout
 
 
 def test_ctrl_c_during_warp_writes_nothing_and_exits_130(start, tmp_path: Path) -> None:

@@ -126,7 +126,7 @@ def test_at_least_twelve_kinds_of_bad_file() -> None:
     assert len(_bad_cases()) >= 12
 
 
-def test_a_sample_a_hair_beyond_a_limit_is_clamped_and_one_farther_is_refused(tmp_path: Path) -> None:
+def test_a_sample_a_hair_beyond_a_limit_is_read_as_is_and_one_farther_is_refused(tmp_path: Path) -> None:
     rows = _good_rows(5)
     limit = float(ARM.upper[0])
 
@@ -134,7 +134,7 @@ def test_a_sample_a_hair_beyond_a_limit_is_clamped_and_one_farther_is_refused(tm
         return f"0.020000,{limit + by!r}" + ",0.0" * (ARM.n - 1)
 
     near = _file(tmp_path, rows[:2] + [beyond(0.5 * LIMIT_TOLERANCE)], name="near.csv")
-    assert read_trajectory(near, ARM).q[2, 0] == limit
+    assert read_trajectory(near, ARM).q[2, 0] == limit + 0.5 * LIMIT_TOLERANCE  # clamped by motion.conditioning
     far = _file(tmp_path, rows[:2] + [beyond(2.0 * LIMIT_TOLERANCE)], name="far.csv")
     with pytest.raises(TrajectoryError, match=r"far.csv:7:2: waist = .* deg is beyond its upper limit"):
         read_trajectory(far, ARM)

@@ -1,0 +1,160 @@
+"""Conditioning a trajectory read from a file before it is replayed or edited: what armctl itself wrote always
+comes back; what is truly unsafe is still refused.
+
+Measured samples differ from commands in ways that are not the user's fault, and the reader
+(:mod:`armctl.motion.trajectory_file`) lets them through within :data:`~armctl.motion.trajectory_file.
+LIMIT_TOLERANCE` of the joint limits. :func:`condition` then
+
+1. **clamps** every joint and the gripper into its limits (counting the samples it moved and how far);
+2. **judges speeds** as the replay check does (:func:`~armctl.motion.trajectory.check_limits`); a file within
+   the limits is left exactly as it is;
+3. otherwise **re-times it locally** (:func:`armctl.motion.retiming.retime_measured`): the samples are smoothed
+   within the measurement's own noise (one encoder tick plus 2 ms of the joint's speed) before accelerations are
+   judged, and only the stretches still too fast are slowed, time-optimally. When that lengthens it at most
+   :data:`AUTO_RETIME` times (what measured files need, below) the result is used
+   with default settings; beyond it the file is refused as too fast, and the error names the factor that asking
+   for re-timing (``retime=True``) then applies — the same computation, so the same factor.
+
+A jump between samples (more than :data:`~armctl.motion.joint_path.MAX_STEP`) is refused with the file's line
+and column. :meth:`Conditioned.summary` says in one line what was done. SI units: rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.errors import TrajectoryError
+from armctl.motion.joint_path import MAX_STEP
+from armctl.motion.retiming import Retiming, retime_measured
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, retime_factor
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
+
+__all__ = ["Conditioned", "condition", "sample_lines", "AUTO_RETIME"]
+
+# A file whose local re-timing makes it at most this much longer is re-timed without being asked. Measured
+# files exceed the limits where the arm was not driven by a plan: a position loop overshoots a plan at its
+# limits by 3-8 % in acceleration (issue 11: 847 deg/s² for 720); a limp arm (record, torque off) falls onto its
+# stops: wx250s 1.91× too fast for 0.13 s, 7 % longer for a 3 s recording, ~25 % for a 1.5 s one (measured on the
+# twin). A file that needs more than 1.5× was not played on this arm within its limits (another arm's limits, a
+# hand-made file): it is refused, naming the factor re-timing would apply.
+AUTO_RETIME = 1.5
+
+
+@dataclass(frozen=True)
+class Conditioned:
+    """A trajectory ready to replay (``trajectory``) and what was done to the file's samples: ``clamped``
+    samples moved into the limits, by at most ``clamped_max`` rad; ``retiming``: the local re-timing applied
+    (None: the timing is the file's own)."""
+
+    trajectory: Trajectory
+    clamped: int = 0
+    clamped_max: float = 0.0
+    retiming: Retiming | None = None
+
+    @property
+    def changed(self) -> bool:
+        return self.clamped > 0 or self.retiming is not None
+
+    def summary(self) -> str:
+        """One line: ``"3 samples clamped ≤ 0.47 deg into the limits; 2.0 % slower (...): 1.30× at 1.20–1.40 s"``
+        ("" when nothing was changed)."""
+        parts = []
+        if self.clamped:
+            parts.append(
+                f"{self.clamped} sample{'s' if self.clamped != 1 else ''} clamped "
+                f"≤ {math.degrees(self.clamped_max):.2f} deg into the limits"
+            )
+        if self.retiming is not None:
+            parts.append(self.retiming.summary())
+        return "; ".join(parts)
+
+
+def condition(
+    arm: Arm,
+    trajectory: Trajectory,
+    *,
+    speed: float = 1.0,
+    retime: bool = False,
+    dt: float | None = None,
+    source: str = "trajectory",
+) -> Conditioned:
+    """``trajectory`` (as read, within the reader's tolerance of the limits) made safe to play ``speed`` times as
+    fast on ``arm`` (see the module docstring); ``dt``: the control period (s) it will be streamed at (default
+    its median sample spacing). ``retime``: re-time a too-fast file by whatever factor it needs instead of
+    refusing it. ``source``: the file it came from (its line numbers are read from it for a jump).
+
+    Raises :class:`TrajectoryError`: a jump between samples (``file:line:column``); too fast by more than
+    :data:`AUTO_RETIME` without ``retime`` (naming the factor ``retime=True`` applies)."""
+    q, q_moved = _clamp(trajectory.q, arm.lower, arm.upper)
+    gripper, g_moved = trajectory.gripper, np.zeros(len(trajectory))
+    if gripper is not None and arm.gripper is not None:
+        gripper, g_moved = _clamp(gripper[:, None], np.array([arm.gripper.lower]), np.array([arm.gripper.upper]))
+        gripper = gripper[:, 0]
+    moved = np.maximum(q_moved, g_moved)
+    count, largest = int(np.count_nonzero(moved > 0)), float(moved.max(initial=0.0))
+    _check_jumps(arm, q, source)
+    result = Trajectory(trajectory.t, q, gripper)
+    if len(result) < 3 or retime_factor(arm, result.scaled(1.0 / speed)) <= 1.0:
+        return Conditioned(result, count, largest)
+    period = None if dt is None else dt * speed
+    retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)
+    if retiming.factor > AUTO_RETIME and not retime:
+        worst = max(retiming.slowed, key=lambda r: r.factor, default=None)
+        where = "" if worst is None else f" ({worst.factor:.2f}× at {worst.start:.2f}–{worst.end:.2f} s)"
+        raise TrajectoryError(
+            f"{source}: too fast for the joint limits: re-timing would slow it {retiming.factor:.2f}×{where}",
+            hint=RETIME_HINT,
+        )
+    return Conditioned(retiming.trajectory, count, largest, retiming)
+
+
+def sample_lines(path: str | Path) -> list[int]:
+    """The 1-based line number of every sample row of a trajectory file (after the column header)."""
+    lines: list[int] = []
+    header_seen = False
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for number, line in enumerate(f, 1):
+            stripped = line.strip()
+            if not stripped or stripped.startswith("#"):
+                continue
+            if header_seen:
+                lines.append(number)
+            header_seen = True
+    return lines
+
+
+def _clamp(
+    q: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``q`` (N, n) clamped into ``lower``/``upper`` (n,), and how far (N,) rad each sample moved (its largest
+    joint)."""
+    clamped = np.clip(q, lower, upper)
+    return clamped, np.abs(clamped - q).max(axis=1)
+
+
+def _check_jumps(arm: Arm, q: NDArray[np.float64], source: str) -> None:
+    """Refuse a step over MAX_STEP between consecutive samples, naming the file's line and column when
+    ``source`` is a readable file."""
+    step = np.abs(np.diff(q, axis=0))
+    if not np.any(step > MAX_STEP):
+        return
+    i, j = map(int, np.argwhere(step > MAX_STEP)[0])
+    message = (
+        f"{arm.joint_names[j]} jumps {math.degrees(step[i, j]):.1f} deg from the previous sample (more than "
+        f"{math.degrees(MAX_STEP):.0f} deg): not a continuous path"
+    )
+    try:
+        lines = sample_lines(source)
+    except OSError:
+        lines = []
+    if len(lines) == len(q):
+        raise TrajectoryError(f"{source}:{lines[i + 1]}:{j + 2}: {message}")
+    raise TrajectoryError(f"{source}: sample {i + 1}: {message}")
