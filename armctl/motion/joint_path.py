@@ -22,6 +22,8 @@ __all__ = ["JointPath", "check_samples", "MAX_STEP"]
 # Consecutive samples of a path differ by at most this much (rad) in every joint: a larger step is a jump (a
 # branch change, a glitch), not a path. The same threshold as the IK tracking's branch-jump check.
 MAX_STEP = math.radians(20.0)
+# A sample this close (rad) to a joint limit touches it.
+_TOUCH = 1e-9
 # The smoothing weight search: a factor of 10³ per bracketing step, then this many bisections of its logarithm.
 _BRACKET, _BISECTIONS = 1e3, 14
 # Weights over u ∈ [0, 1]; the spline's smoothing length is about weight^¼ of the path: from ≪ a sample
@@ -88,6 +90,7 @@ class JointPath:
         s: ArrayLike | None = None,
         *,
         tolerance: float | ArrayLike = 0.0,
+        bounds: tuple[ArrayLike, ArrayLike] | None = None,
         error: type[ArmctlError] = PlanningError,
         source: str = "path",
         joint_names: Sequence[str] | None = None,
@@ -96,10 +99,15 @@ class JointPath:
         joint-space arc length, samples that repeat the previous one dropped).
 
         ``tolerance`` (rad: one for all, (n,) per joint or (N, n) per sample) > 0: the smoothest cubic spline
-        within it of every sample, for measured samples; 0: the interpolating cubic spline (not-a-knot). Bad samples raise ``error``
-        (:func:`check_samples`).
+        within it of every sample, for measured samples; 0: the interpolating cubic spline (not-a-knot).
+        ``bounds`` (lower (n,), upper (n,)) rad, the joint limits, keep the path within them where its samples
+        touch them (IK holding a joint at its limit, an arm resting on a stop): a smoothed joint is fitted to its
+        samples moved inside the limits by its tolerance (at most a quarter of its range), an interpolated one
+        that touches a limit by the shape-preserving cubic (PCHIP, Fritsch & Carlson 1980: it never overshoots
+        its samples, at the price of a second derivative that jumps at the samples). Bad samples raise
+        ``error`` (:func:`check_samples`).
         """
-        from scipy.interpolate import CubicSpline
+        from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
 
         Q = check_samples(q, source, error, joint_names)
         tol = np.broadcast_to(np.asarray(tolerance, dtype=float), Q.shape)  # scalar, (n,) or (N, n)
@@ -117,10 +125,23 @@ class JointPath:
                 raise ValueError(f"s must be ({len(Q)},) finite and strictly increasing")
         s0, s1 = float(S[0]), float(S[-1])
         u = (S - s0) / (s1 - s0)
+        lower, upper = (None, None) if bounds is None else (np.asarray(b, dtype=float) for b in bounds)
         if np.all(tol == 0.0) or len(Q) < 5:
             spline = CubicSpline(u, Q, axis=0)
+            if lower is not None and upper is not None and len(Q) > 2:
+                touching = np.any((Q - lower <= _TOUCH) | (upper - Q <= _TOUCH), axis=0)
+                if np.any(touching):
+                    c = spline.c.copy()
+                    for j in np.flatnonzero(touching):
+                        c[:, :, j] = PchipInterpolator(u, Q[:, j]).c
+                    spline = PPoly(c, u)
             return cls(spline, (s0, s1), S, np.zeros(Q.shape[1]))
-        spline, deviation = _smoothest_within(u, Q, tol)
+        fitted = Q
+        if lower is not None and upper is not None:
+            room = np.minimum(tol, (upper - lower) / 4.0)
+            fitted = np.clip(Q, lower + room, upper - room)
+        spline, _ = _smoothest_within(u, fitted, tol)
+        deviation = np.max(np.abs(spline(u) - Q), axis=0)  # type: ignore[operator]
         return cls(spline, (s0, s1), S, deviation)
 
     def __call__(self, s: ArrayLike, order: int = 0) -> NDArray[np.float64]:

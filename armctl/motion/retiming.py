@@ -160,14 +160,9 @@ def retime_local(
         # a sample taken up to time_uncertainty s off its stamp is off by up to that times the joint's speed
         first = JointPath.from_samples(trajectory.q, t_orig, tolerance=tol, error=TrajectoryError, source=source)
         tol = tol + time_uncertainty * np.abs(first(t_orig, 1))
-    samples = trajectory.q
-    if bounds is not None and np.any(tol > 0):
-        # samples at (or a hair from) a limit: the smoothed path may pass up to tol beyond them, so fit to them
-        # moved tol inside the limits (within the measurement's own tolerance), never beyond a limit
-        lower, upper = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
-        room = np.minimum(tol, (upper - lower) / 4.0)
-        samples = np.clip(samples, lower + room, upper - room)
-    path = JointPath.from_samples(samples, t_orig, tolerance=tol, error=TrajectoryError, source=source)
+    path = JointPath.from_samples(
+        trajectory.q, t_orig, tolerance=tol, bounds=bounds, error=TrajectoryError, source=source
+    )
     # a path at rest at an end (as a recording starts and ends) keeps its own timing there
     ends = [1.0 if _at_rest(path, a, period, end) else 0.0 for end in path.interval]
     try:

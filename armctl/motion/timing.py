@@ -168,6 +168,10 @@ class PathTiming:
     def duration(self) -> float:
         return float(self.t[-1])
 
+    def stretched(self, factor: float) -> PathTiming:
+        """The same profile played ``factor`` (≥ 1) times slower: path speeds ÷ factor, accelerations ÷ factor²."""
+        return PathTiming(self.s, self.sd / factor, self.t * factor)
+
     def at(self, times: ArrayLike) -> NDArray[np.float64]:
         """The path parameter at ``times`` (K,) s (held at the ends)."""
         tq = np.clip(np.asarray(times, dtype=float), 0.0, self.t[-1])
@@ -246,20 +250,33 @@ def time_optimal(
     s: ArrayLike | None = None,
     tolerance: float | ArrayLike = 0.0,
     bounds: tuple[ArrayLike, ArrayLike] | None = None,
+    duration: float | None = None,
+    min_duration: float = 0.0,
     t0: float = 0.0,
 ) -> Trajectory:
     """The fastest rest-to-rest timing of the path through ``path_q`` (N, n) rad within ``v_max``, ``a_max``
-    (n,), sampled every ``dt`` s from ``t0``.
+    (n,), sampled every ``dt`` s from ``t0``; with a ``duration`` (s), or a ``min_duration`` longer than the
+    fastest, that timing stretched uniformly to it (a ``duration`` shorter than the fastest is a
+    :class:`PlanningError` saying how long it needs).
 
     ``s`` (N,), strictly increasing: the samples' path parameter (e.g. the fraction of a Cartesian line each IK
     sample solves), default the joint-space arc length. ``tolerance`` (rad, or (n,)): how far the fitted path
     may pass from the samples (0: through them; measured samples: :func:`measurement_tolerance`). ``bounds``
-    (lower (n,), upper (n,)) rad: the joint limits; the spline between samples is kept within them. Raises
+    (lower (n,), upper (n,)) rad: the joint limits; the path between samples is kept within them (see
+    :meth:`~armctl.motion.joint_path.JointPath.from_samples`). Raises
     :class:`PlanningError` for a path that cannot be timed (a non-finite sample, a jump between samples).
     """
-    path = JointPath.from_samples(path_q, s, tolerance=tolerance, error=PlanningError)
+    path = JointPath.from_samples(path_q, s, tolerance=tolerance, bounds=bounds, error=PlanningError)
     v, a = as_limits(v_max, a_max, path.n)
-    _, t, _, q = timed_samples(path, v, a, dt, t0, bounds)
+    timing, t, _, q = timed_samples(path, v, a, dt, t0, bounds)
+    if duration is not None and duration < timing.duration - 1e-9:
+        raise PlanningError(
+            f"{duration:.3f} s is too fast for the joint limits along this path (it needs {timing.duration:.3f} s)"
+        )
+    target = max(timing.duration, min_duration) if duration is None else duration
+    if target > timing.duration + 1e-12:
+        t, _, q = sample_timing(path, timing.stretched(target / timing.duration), dt, t0=t0)
+        q = _clipped(q, bounds)
     return Trajectory(t, q)
 
 

@@ -137,6 +137,17 @@ def test_joint_line_given_a_duration_stretches_and_refuses_one_too_short() -> No
     assert still.duration == pytest.approx(0.1) and np.all(still.q == q0)
 
 
+def test_a_sampled_path_given_a_duration_stretches_and_refuses_one_too_short() -> None:
+    samples, u = line_samples(ARM.home, ARM.home + 0.5, 40)
+    best = time_optimal(samples, V, A, dt=DT, s=u)
+    slow = time_optimal(samples, V, A, dt=DT, s=u, duration=3.0 * best.duration)
+    assert slow.duration == pytest.approx(3.0 * best.duration, abs=DT)
+    assert limit_usage(ARM, slow) == pytest.approx(limit_usage(ARM, best) / 3.0, rel=0.02)
+    assert time_optimal(samples, V, A, dt=DT, s=u, min_duration=0.1).duration == best.duration
+    with pytest.raises(PlanningError, match=r"too fast for the joint limits along this path \(it needs 0\.\d+ s\)"):
+        time_optimal(samples, V, A, dt=DT, s=u, duration=0.5 * best.duration)
+
+
 def test_todays_quintic_is_slower_than_the_optimum_by_its_textbook_factor() -> None:
     # a synchronised quintic peaks at 1.875·D/T in speed and 5.77·D/T² in acceleration: acceleration-bound
     # (a short move) it takes √5.77/2 = 1.20× the triangle's time
