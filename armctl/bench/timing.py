@@ -258,7 +258,7 @@ def _record(arm: Arm, source: str, dt: float, rng: np.random.Generator) -> tuple
     it; and notes on how it was read back."""
     from armctl.errors import PlanningError, TrajectoryError
     from armctl.motion.controller import Controller
-    from armctl.motion.trajectory import TrajectoryWriter, read_trajectory
+    from armctl.motion.trajectory_file import TrajectoryWriter, read_trajectory
 
     notes: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as folder:
