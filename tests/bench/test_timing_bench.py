@@ -6,7 +6,7 @@ import json
 import math
 
 from armctl.bench.timing import benchmark_timing, format_timing
-from tests.conftest import load
+from tests.helpers import load
 
 
 def test_timing_benchmark_runs_and_reports_every_section() -> None:

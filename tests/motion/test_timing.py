@@ -25,7 +25,7 @@ from armctl.motion.timing import (
     time_optimal,
 )
 from armctl.motion.trajectory import Trajectory, limit_usage, retime
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 OMX = load("open_manipulator_x")
