@@ -134,15 +134,14 @@ def _add_output_options(p: argparse.ArgumentParser, *, orientation: bool) -> Non
 
 
 def _load(args: argparse.Namespace) -> tuple[Arm, Trajectory]:
-    from armctl.motion.trajectory import check_limits
+    from armctl.motion.conditioning import clamp_into_limits
     from armctl.motion.trajectory_file import read_trajectory
 
     arm = arm_from(args)
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
         raise UsageError(f"--rate must be positive, got {args.rate}")
-    trajectory = read_trajectory(args.file, arm)
-    if not args.retime:
-        check_limits(arm, trajectory, source=args.file)  # the input itself: exit 2, like replay
+    # a measured file a hair beyond a limit is clamped into it; its speeds are judged on the edited result
+    trajectory = clamp_into_limits(arm, read_trajectory(args.file, arm), source=args.file).trajectory
     return arm, trajectory
 
 
@@ -264,7 +263,7 @@ def _finish(
     if result.max_rotation_residual_rad is not None:
         residual += f", {math.degrees(result.max_rotation_residual_rad):.4f} deg"
     print(residual + ("" if arm.n >= 6 else " (position only: this arm has fewer than 6 joints)"))
-    if result.retime_factor > 1.0 + 1e-9:
-        print(f"re-timed {result.retime_factor:.2f}× slower to keep within the joint limits")
+    if result.retime_summary:
+        print(f"re-timed to keep within the joint limits: {result.retime_summary}")
     print(f"wrote {len(new)} samples ({new.duration:.2f} s) to {out}")
     return 0

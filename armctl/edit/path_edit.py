@@ -10,11 +10,14 @@ The pipeline of :func:`edit_trajectory`:
    by the original's first, not checked against it); every sample that cannot be followed is collected, and any
    failure raises :class:`~armctl.errors.UnreachableError` (a :class:`~armctl.errors.PlanningError`) listing
    them — nothing is returned, so nothing gets written;
-4. the replay validation: :func:`~armctl.motion.trajectory.check_limits` (speeds and accelerations; with
-   ``retime=True`` the trajectory is slowed uniformly instead, by :func:`~armctl.motion.trajectory.retime`) and a
+4. the replay validation: :func:`~armctl.motion.trajectory.check_limits` (speeds and accelerations) and a
    dry run of the :class:`~armctl.motion.gate.SafetyGate` (:func:`gate_dry_run`): streamed as
    :meth:`armctl.motion.controller.Controller.follow` would stream it, the gate must pass every command unchanged,
-   or the replayed path would not be the edited one.
+   or the replayed path would not be the edited one. A result that fails either is re-timed locally
+   (:func:`armctl.motion.retiming.retime_measured`: smoothed within the measurement's noise, slowed only where
+   too fast) — without being asked when that makes it at most
+   :data:`~armctl.motion.conditioning.AUTO_RETIME` times longer, with ``retime=True`` by whatever it needs;
+   otherwise it is refused, the error naming the factor ``retime=True`` applies (the same computation).
 
 An *edit* is any callable ``edit(poses (N, 4, 4), times (N,) s, orientation) -> poses (N, 4, 4)``:
 
@@ -52,10 +55,11 @@ from armctl.deform import Taper, Twist, attenuated_warp_poses, deform_poses
 from armctl.deform.base import Deformation, TimeVaryingDeformation, as_float, as_int
 from armctl.errors import DeformError, PlanningError, TrajectoryError, UnreachableError
 from armctl.kinematics.ik import default_mask
+from armctl.motion.conditioning import AUTO_RETIME
 from armctl.motion.gate import SafetyGate
+from armctl.motion.retiming import retime_measured
 from armctl.motion.tracking import TrackFailure, track_poses
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits
-from armctl.motion.trajectory import retime as retime_trajectory
 from armctl.text import fmt_xyz_mm
 from armctl.transforms import rotvec_from_matrix
 
@@ -86,8 +90,9 @@ _POS_TOL, _ROT_TOL = 1e-8, 1e-8
 _RETRIES = 4
 # The gate may change a command by this much (rad) and still count as passing it unchanged (rounding).
 _GATE_TOLERANCE = 1e-9
-# With retime=True, a trajectory the gate would still limit is slowed by this factor, at most this many times.
-_GATE_SLOWDOWN, _GATE_PASSES = 1.25, 25
+# A locally re-timed trajectory the gate would still limit (it should not: the timing is checked as the gate sees
+# a stream) is slowed uniformly by this factor, at most this many times.
+_GATE_SLOWDOWN, _GATE_PASSES = 1.02, 25
 # Failing samples listed by name in an UnreachableError message.
 _LISTED = 5
 
@@ -96,7 +101,8 @@ _LISTED = 5
 class EditResult:
     """The outcome of :func:`edit_trajectory`.
 
-    ``trajectory``: the new joint trajectory (the original times, or re-timed ``retime_factor`` × slower).
+    ``trajectory``: the new joint trajectory (the original times, or re-timed: ``retime_factor`` × longer, where
+    ``retime_summary`` says, e.g. ``"2.0 % slower (3.06 s → 3.12 s): 1.30× at 1.20–1.40 s"``).
     ``original_poses``, ``target_poses``, ``achieved_poses`` (N, 4, 4): the tool before, as asked, and as the
     solution reaches it (FK). ``max_change_m``: the largest tool displacement, achieved vs original, at sample
     ``max_change_index``, time ``max_change_time`` s (of ``trajectory``). ``max_residual_m``: the largest
@@ -114,6 +120,7 @@ class EditResult:
     max_residual_m: float
     max_rotation_residual_rad: float | None
     retime_factor: float = 1.0
+    retime_summary: str = ""
 
     @property
     def changes_m(self) -> NDArray[np.float64]:
@@ -323,27 +330,15 @@ def edit_trajectory(
     if failures:
         raise _unreachable(arm, trajectory, failures)
     result = Trajectory(trajectory.t, Q, trajectory.gripper)
-    if retime:
-        result = _as_written(retime_trajectory(arm, result))
-        for _ in range(_GATE_PASSES):
-            try:
-                gate_dry_run(arm, result, dt=period, source=source)
-                break
-            except PlanningError:
-                result = _as_written(result.scaled(_GATE_SLOWDOWN))
-        else:
-            try:
-                gate_dry_run(arm, result, dt=period, source=source)
-            except PlanningError as exc:
-                raise PlanningError(
-                    f"{exc}, even slowed {_GATE_SLOWDOWN**_GATE_PASSES:.0f}× more than the limits need"
-                ) from None
-    else:
-        try:
-            check_limits(arm, result, source=source)
-        except TrajectoryError as exc:
-            raise PlanningError(str(exc), hint=exc.hint) from None
-        gate_dry_run(arm, result, dt=period, source=source)
+    summary, new_time = "", (lambda t: t)
+    if not _replays_unchanged(arm, result, period, source):
+        result, summary, new_time = _retimed(arm, result, period, source)
+        factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
+        if factor > AUTO_RETIME and not retime:
+            raise PlanningError(
+                f"{source}: too fast for the joint limits: re-timing would slow it {factor:.2f}× ({summary})",
+                hint=RETIME_HINT,
+            )
 
     achieved = arm.fk(Q)
     change = np.linalg.norm(achieved[:, :3, 3] - original[:, :3, 3], axis=1)
@@ -361,11 +356,56 @@ def edit_trajectory(
         achieved,
         float(change[i]),
         i,
-        float(result.t[i]),
+        float(new_time(trajectory.t[i])),
         float(residual.max()),
         rot_residual,
         float(factor),
+        summary,
     )
+
+
+def _replays_unchanged(arm: Arm, trajectory: Trajectory, dt: float, source: str) -> bool:
+    """Whether ``trajectory`` is within the speed and acceleration limits and the gate passes it unchanged."""
+    try:
+        check_limits(arm, trajectory, source=source)
+        gate_dry_run(arm, trajectory, dt=dt, source=source)
+    except (TrajectoryError, PlanningError):
+        return False
+    return True
+
+
+def _retimed(
+    arm: Arm, trajectory: Trajectory, dt: float, source: str
+) -> tuple[Trajectory, str, Callable[[float], float]]:
+    """``trajectory`` re-timed locally for replay at period ``dt`` s, a one-line summary of what changed, and
+    the map from an original time (s) to the re-timed one; deterministic, so that the factor a refusal names is
+    the factor re-timing on request applies."""
+    try:
+        retiming = retime_measured(arm, trajectory, dt=dt, source=source)
+    except TrajectoryError as exc:
+        raise PlanningError(str(exc)) from None
+    result = _as_written(retiming.trajectory)
+    for passes in range(_GATE_PASSES + 1):
+        try:
+            gate_dry_run(arm, result, dt=dt, source=source)
+            check_limits(arm, result, source=source)
+        except (TrajectoryError, PlanningError) as exc:
+            if passes == _GATE_PASSES:
+                raise PlanningError(
+                    f"{exc}, even re-timed {result.duration / trajectory.duration:.2f}× slower"
+                ) from None
+            result = _as_written(result.scaled(_GATE_SLOWDOWN))
+            continue
+        break
+    summary = retiming.summary()
+    if passes:
+        summary += f", then {_GATE_SLOWDOWN**passes:.3f}× uniformly for the safety gate"
+    t0, timing, k = float(trajectory.t[0]), retiming.timing, _GATE_SLOWDOWN**passes
+
+    def new_time(t: float) -> float:
+        return t0 + k * (float(np.interp(t, timing.s, timing.t)) if timing is not None else t - t0)
+
+    return result, summary, new_time
 
 
 # --------------------------------------------------------------------------------------------- writing

@@ -37,7 +37,7 @@ from armctl.motion.trajectory import RETIME_HINT, Trajectory, retime_factor
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Conditioned", "condition", "sample_lines", "AUTO_RETIME"]
+__all__ = ["Conditioned", "clamp_into_limits", "condition", "sample_lines", "AUTO_RETIME"]
 
 # A file whose local re-timing makes it at most this much longer is re-timed without being asked. Measured
 # files exceed the limits where the arm was not driven by a plan: a position loop overshoots a plan at its
@@ -93,15 +93,9 @@ def condition(
 
     Raises :class:`TrajectoryError`: a jump between samples (``file:line:column``); too fast by more than
     :data:`AUTO_RETIME` without ``retime`` (naming the factor ``retime=True`` applies)."""
-    q, q_moved = _clamp(trajectory.q, arm.lower, arm.upper)
-    gripper, g_moved = trajectory.gripper, np.zeros(len(trajectory))
-    if gripper is not None and arm.gripper is not None:
-        gripper, g_moved = _clamp(gripper[:, None], np.array([arm.gripper.lower]), np.array([arm.gripper.upper]))
-        gripper = gripper[:, 0]
-    moved = np.maximum(q_moved, g_moved)
-    count, largest = int(np.count_nonzero(moved > 0)), float(moved.max(initial=0.0))
-    _check_jumps(arm, q, source)
-    result = Trajectory(trajectory.t, q, gripper)
+    clamped = clamp_into_limits(arm, trajectory, source=source)
+    result = clamped.trajectory
+    count, largest = clamped.clamped, clamped.clamped_max
     if len(result) < 3 or retime_factor(arm, result.scaled(1.0 / speed)) <= 1.0:
         return Conditioned(result, count, largest)
     period = None if dt is None else dt * speed
@@ -114,6 +108,22 @@ def condition(
             hint=RETIME_HINT,
         )
     return Conditioned(retiming.trajectory, count, largest, retiming)
+
+
+def clamp_into_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajectory") -> Conditioned:
+    """Step 1 of :func:`condition` alone (e.g. for a file about to be edited, whose result is timed later):
+    every joint and the gripper clamped into its limits, and a jump between samples refused (``file:line:
+    column`` when ``source`` is the file)."""
+    q, q_moved = _clamp(trajectory.q, arm.lower, arm.upper)
+    gripper, g_moved = trajectory.gripper, np.zeros(len(trajectory))
+    if gripper is not None and arm.gripper is not None:
+        g, g_moved = _clamp(gripper[:, None], np.array([arm.gripper.lower]), np.array([arm.gripper.upper]))
+        gripper = g[:, 0]
+    moved = np.maximum(q_moved, g_moved)
+    _check_jumps(arm, q, source)
+    return Conditioned(
+        Trajectory(trajectory.t, q, gripper), int(np.count_nonzero(moved > 0)), float(moved.max(initial=0.0))
+    )
 
 
 def sample_lines(path: str | Path) -> list[int]:

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import PlanningError
 from armctl.kinematics.ik import IKResult, default_mask
+from armctl.motion.timing import arm_limits, joint_line, time_optimal
 from armctl.motion.tracking import track_poses
 from armctl.motion.trajectory import Trajectory, retime_factor
 from armctl.text import fmt_xyz_mm
@@ -70,23 +71,19 @@ def _ticks(duration: float, dt: float) -> NDArray[np.float64]:
 def joint_move(
     arm: Arm, q_start: ArrayLike, q_goal: ArrayLike, *, dt: float, speed: float = 1.0, duration: float | None = None
 ) -> Trajectory:
-    """A synchronised quintic move from ``q_start`` to ``q_goal`` (n,) rad, sampled every ``dt`` s.
+    """A synchronised straight joint move from ``q_start`` to ``q_goal`` (n,) rad, sampled every ``dt`` s.
 
-    The duration defaults to the shortest that keeps every joint within its speed and acceleration limits
-    scaled by ``speed`` (0 < speed ≤ 1 slows it down); a given ``duration`` must respect them too.
+    Timed time-optimally (:func:`armctl.motion.timing.joint_line`: the synchronised trapezoid) within every
+    joint's speed and acceleration limits scaled by ``speed`` (0 < speed ≤ 1 slows it down), at least
+    :data:`MIN_DURATION`; a given ``duration`` must respect them too (it stretches the profile uniformly).
     """
     q_start, q_goal = start_within_limits(arm, q_start), np.asarray(q_goal, dtype=float)
     if not np.all(arm.within_limits(q_goal)):
         raise PlanningError("joint move: the goal is outside the joint limits")
-    shortest = _quintic_duration(arm, q_goal - q_start, speed)
-    if duration is not None and duration < shortest - 1e-9:
-        raise PlanningError(
-            f"joint move: {duration:.3f} s is too fast for the joint limits (shortest {shortest:.3f} s)"
-        )
-    T = shortest if duration is None else duration
-    t = _ticks(T, dt)
-    s = quintic(t / t[-1])
-    return Trajectory(t, q_start + s[:, None] * (q_goal - q_start))
+    # ---- timing (armctl.motion.timing): the time-optimal synchronised move along the straight joint line ----
+    v_max, a_max = arm_limits(arm, speed)
+    return joint_line(q_start, q_goal, v_max, a_max, dt=dt, duration=duration, min_duration=MIN_DURATION)
+    # ---- end of timing ----
 
 
 def relative_goal(
@@ -157,11 +154,12 @@ def line_move(
 ) -> Trajectory:
     """A straight Cartesian line from the tool pose at ``q_start`` to ``goal`` (4, 4), orientation by slerp.
 
-    The tool follows ``p(s) = p0 + s·(p1 − p0)``, ``R(s) = R0·exp(s·log(R0ᵀR1))`` with the quintic ``s(τ)``;
+    The tool follows ``p(s) = p0 + s·(p1 − p0)``, ``R(s) = R0·exp(s·log(R0ᵀR1))``, sampled at the quintic ``s(τ)``;
     :func:`~armctl.motion.tracking.track_poses` solves every sample seeded by the previous one (so the arm never
     flips branch); a sample that fails, or whose joints jump from the previous one, stops the plan (the workspace
-    edge, or a singularity: a :class:`PlanningError` with :data:`JOINT_PATH_HINT`). The duration is the shortest
-    that keeps the joints within their limits (× ``speed``), found by re-timing the sampled path. ``mask`` as in
+    edge, or a singularity: a :class:`PlanningError` with :data:`JOINT_PATH_HINT`). The samples are then timed
+    time-optimally within the joint limits (× ``speed``) by :func:`armctl.motion.timing.time_optimal` (TOPP-RA
+    along the spline through them), at least :data:`MIN_DURATION`, or stretched to a given ``duration``. ``mask`` as in
     :func:`armctl.kinematics.ik.solve` (default: full pose with 6+ joints, position only below).
     """
     q_start = start_within_limits(arm, q_start)
@@ -197,17 +195,28 @@ def line_move(
             )
         plan = Trajectory(t, np.vstack([q_start[None], solved]))
         factor = retime_factor(arm, plan.scaled(1.0 / speed))
-        if factor <= 1.0:
-            return plan
-        if duration is not None:
-            raise PlanningError(
-                f"line move: {duration:.3f} s is too fast for the joint limits (needs about {duration * factor:.2f} s)"
-            )
         if factor > _SINGULAR_SLOWDOWN:
             raise PlanningError(
                 f"the straight line passes too close to a singularity: the joints would need "
                 f"{factor:.0f}× their speed limits",
                 hint=JOINT_PATH_HINT,
             )
+        if factor <= 1.0 or duration is not None:
+            break  # sampled at least as densely in time as the limits will let it play
         T *= factor * 1.05
-    raise PlanningError(f"line move: could not time the path within the joint limits in {max_passes} passes")
+    # ---- timing (armctl.motion.timing): the sampled line timed time-optimally along its own samples ----
+    v_max, a_max = arm_limits(arm, speed)
+    try:
+        return time_optimal(
+            plan.q,
+            v_max,
+            a_max,
+            dt=dt,
+            s=s,
+            bounds=(arm.lower, arm.upper),
+            duration=duration,
+            min_duration=MIN_DURATION,
+        )
+    except PlanningError as exc:
+        raise PlanningError(f"line move: {exc}", hint=exc.hint) from None
+    # ---- end of timing ----

@@ -23,8 +23,9 @@ __all__ = ["Trajectory", "limit_usage", "retime_factor", "retime", "check_limits
 # Accelerations are judged over this window (s): recorded servo positions carry encoder-tick noise that second
 # differences at 100 Hz would turn into spurious accelerations.
 ACCEL_WINDOW = 0.05
-# The advice a too-fast trajectory's error carries (ArmctlError.hint): slowing it uniformly makes it fit.
-RETIME_HINT = "re-time it: slow it uniformly until it fits the limits"
+# The advice a too-fast trajectory's error carries (ArmctlError.hint): re-timing it (locally: armctl.motion.retiming;
+# uniformly: retime) makes it fit.
+RETIME_HINT = "re-time it: slow it down where it is too fast for the limits"
 
 
 @dataclass(frozen=True)

@@ -86,12 +86,12 @@ def test_warp_writes_a_trajectory_whose_json_matches_its_fk(tmp_path: Path) -> N
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     warped = read_trajectory(out, arm)
-    assert len(warped) == len(traj) == data["samples"] and data["file"] == str(out)
-    change = np.linalg.norm(arm.fk(warped.q)[:, :3, 3] - arm.fk(traj.q)[:, :3, 3], axis=1)
-    assert data["max_change_m"] == pytest.approx(change.max(), abs=1e-9)
-    assert data["max_change_sample"] == int(np.argmax(change)) == i == data["sample"]
+    assert len(warped) == data["samples"] and data["file"] == str(out)
+    assert data["max_change_sample"] == i == data["sample"]
     assert data["max_change_m"] == pytest.approx(math.hypot(0.010, 0.015), abs=1e-6)
-    assert data["max_change_t_s"] == pytest.approx(warped.t[i], abs=1e-9)
+    # re-timed where too fast, so the samples moved in time: the warped sample i is at the reported time
+    at = arm.fk(warped.sample(data["max_change_t_s"])[0])[:3, 3]
+    assert np.linalg.norm(at - arm.fk(traj.q[i])[:3, 3]) == pytest.approx(data["max_change_m"], abs=5e-4)
     assert data["max_residual_m"] < 1e-6 and data["max_rotation_residual_deg"] < 1e-4
     assert data["retime_factor"] >= 1.0 and data["duration_s"] == pytest.approx(warped.duration, abs=1e-5)
     # --at picks the nearest sample: the same edit

@@ -12,6 +12,7 @@ from armctl.deform import Lattice
 from armctl.edit.path_edit import edit_trajectory, gate_dry_run, tool_poses, warp_edit
 from armctl.errors import PlanningError, UnreachableError
 from armctl.motion import planning
+from armctl.motion.conditioning import AUTO_RETIME
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, retime_factor
 from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
 from tests.helpers import load
@@ -118,20 +119,33 @@ def test_samples_pushed_out_of_reach_are_all_listed() -> None:
     assert f"sample {first.index} at t = {traj.t[first.index]:.3f} s" in message and "mm" in message
 
 
-def test_a_warp_that_is_too_fast_is_refused_unless_retimed() -> None:
+def test_a_warp_that_is_too_fast_is_refused_naming_the_factor_retiming_then_applies() -> None:
     arm, traj = plan("wx250s", speed=1.0)  # timed at the joint limits
-    edit = warp_edit(len(traj) // 2, [0.0, 0.0, 0.03], 8, 0.0)
-    with pytest.raises(PlanningError, match=r"too fast: .* \(limit .*needs to play .*× slower") as caught:
+    edit = warp_edit(len(traj) // 2, [0.0, 0.0, 0.06], 8, 0.0)
+    with pytest.raises(PlanningError, match=r"too fast for the joint limits: re-timing would slow it") as caught:
         edit_trajectory(arm, traj, edit)
-    assert any(name in str(caught.value) for name in arm.joint_names)
     assert caught.value.hint == RETIME_HINT and "--" not in str(caught.value)
+    promised = float(str(caught.value).split("would slow it ")[1].split("×")[0])
+    assert promised > AUTO_RETIME
     result = edit_trajectory(arm, traj, edit, retime=True)
-    assert result.retime_factor > 1.0
+    assert result.retime_factor == pytest.approx(promised, abs=0.005)  # the factor the message named
     assert result.trajectory.duration == pytest.approx(traj.duration * result.retime_factor)
+    assert "slower" in result.retime_summary and " at " in result.retime_summary  # where it was slowed
     check_limits(arm, result.trajectory)  # within the speed and acceleration limits
     assert retime_factor(arm, result.trajectory) <= 1.0
     gate_dry_run(arm, result.trajectory, dt=0.01)  # and the gate passes it unchanged at the replay rate
     assert np.abs(result.achieved_poses[:, :3, 3] - result.target_poses[:, :3, 3]).max() < 1e-6
+
+
+def test_a_small_warp_is_re_timed_locally_without_being_asked() -> None:
+    arm, traj = plan("wx250s", speed=1.0)
+    uniform = edit_trajectory(arm, traj, warp_edit(len(traj) // 2, [0.0, 0.0, 0.01], 8, 0.0), retime=True)
+    assert 1.0 < uniform.retime_factor <= AUTO_RETIME
+    result = edit_trajectory(arm, traj, warp_edit(len(traj) // 2, [0.0, 0.0, 0.01], 8, 0.0))
+    assert result.retime_factor == pytest.approx(uniform.retime_factor)
+    # only around the warped sample: the stretches slowed lie within the warp's reach of it
+    assert result.retime_summary and "×" in result.retime_summary
+    gate_dry_run(arm, result.trajectory, dt=0.01)
 
 
 def test_the_gate_dry_run_catches_a_step_that_check_limits_lets_through() -> None:
@@ -144,9 +158,11 @@ def test_the_gate_dry_run_catches_a_step_that_check_limits_lets_through() -> Non
     with pytest.raises(PlanningError, match="safety gate") as caught:
         gate_dry_run(arm, bad)
     assert "shoulder" in str(caught.value) and "t = 0.300 s" in str(caught.value)
-    with pytest.raises(PlanningError, match="safety gate") as refused:  # so an edit of it is refused too
-        edit_trajectory(arm, bad, lambda poses, times, orientation: poses)
-    assert refused.value.hint == RETIME_HINT and "--" not in str(refused.value)
-    result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses, retime=True)
+    # an edit of it is re-timed where the step is (the gate then passes it), or refused naming the factor
+    try:
+        result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses)
+    except PlanningError as exc:
+        assert "re-timing would slow it" in str(exc) and exc.hint == RETIME_HINT and "--" not in str(exc)
+        result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses, retime=True)
     gate_dry_run(arm, result.trajectory, dt=0.01)
-    assert result.retime_factor > 1.0
+    assert result.retime_factor > 1.0 and result.retime_summary
