@@ -302,7 +302,7 @@ def _edits(arm: Arm, rec: Trajectory, dt: float) -> list[dict[str, Any]]:
     from armctl.edit.deformation_file import parse_deformation
     from armctl.edit.path_edit import edit_trajectory, warp_edit
     from armctl.errors import ArmctlError
-    from armctl.motion.trajectory import Trajectory, retime
+    from armctl.motion.trajectory import retime
 
     mid = len(rec) // 2
     edits: list[tuple[str, Any, str]] = [
@@ -322,8 +322,13 @@ def _edits(arm: Arm, rec: Trajectory, dt: float) -> list[dict[str, Any]]:
         except ArmctlError as exc:
             rows.append({"edit": name, "error": f"uniform re-timing failed: {exc}"})
             continue
-        edited = Trajectory(rec.t, result.trajectory.q, rec.gripper)  # the edited path at the original timing
-        rows.append({"edit": name, "uniform_factor": result.retime_factor, **_local(arm, edited, dt)})
+        edited = result.path if result.path is not None else result.trajectory  # at the original timing
+        try:
+            uniform = retime(arm, edited).duration / edited.duration
+        except ArmctlError:
+            uniform = math.nan
+        row = {"edit": name, "uniform_factor": uniform, "edit_retime_factor": result.retime_factor}
+        rows.append({**row, **_local(arm, edited, dt)})
     return rows
 
 

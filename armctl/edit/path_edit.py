@@ -102,7 +102,8 @@ class EditResult:
     """The outcome of :func:`edit_trajectory`.
 
     ``trajectory``: the new joint trajectory (the original times, or re-timed: ``retime_factor`` × longer, where
-    ``retime_summary`` says, e.g. ``"2.0 % slower (3.06 s → 3.12 s): 1.30× at 1.20–1.40 s"``).
+    ``retime_summary`` says, e.g. ``"2.0 % slower (3.06 s → 3.12 s): 1.30× at 1.20–1.40 s"``); ``path``: the
+    edited joints at the original times (before any re-timing).
     ``original_poses``, ``target_poses``, ``achieved_poses`` (N, 4, 4): the tool before, as asked, and as the
     solution reaches it (FK). ``max_change_m``: the largest tool displacement, achieved vs original, at sample
     ``max_change_index``, time ``max_change_time`` s (of ``trajectory``). ``max_residual_m``: the largest
@@ -121,6 +122,7 @@ class EditResult:
     max_rotation_residual_rad: float | None
     retime_factor: float = 1.0
     retime_summary: str = ""
+    path: Trajectory | None = None
 
     @property
     def changes_m(self) -> NDArray[np.float64]:
@@ -329,7 +331,7 @@ def edit_trajectory(
     )
     if failures:
         raise _unreachable(arm, trajectory, failures)
-    result = Trajectory(trajectory.t, Q, trajectory.gripper)
+    result = edited = Trajectory(trajectory.t, Q, trajectory.gripper)
     summary, new_time = "", (lambda t: t)
     if not _replays_unchanged(arm, result, period, source):
         result, summary, new_time = _retimed(arm, result, period, source)
@@ -361,6 +363,7 @@ def edit_trajectory(
         rot_residual,
         float(factor),
         summary,
+        edited,
     )
 
 
