@@ -218,5 +218,7 @@ def line_move(
             min_duration=MIN_DURATION,
         )
     except PlanningError as exc:
+        if factor <= 1.0 and "too fast" not in str(exc):
+            return plan  # TOPP-RA found no profile for these samples: the quintic, within the limits, still is one
         raise PlanningError(f"line move: {exc}", hint=exc.hint) from None
     # ---- end of timing ----

@@ -11,8 +11,9 @@ import pytest
 
 from armctl.edit.path_edit import gate_dry_run
 from armctl.errors import PlanningError, TrajectoryError
+from armctl.model.arm import Arm
 from armctl.motion.joint_path import JointPath, _Smoother
-from armctl.motion.planning import joint_move
+from armctl.motion.planning import joint_move, quintic
 from armctl.motion.retiming import measurement_tolerance, retime_local, retime_measured
 from armctl.motion.timing import arm_limits, tick_usage
 from armctl.motion.trajectory import Trajectory, limit_usage, retime
@@ -105,13 +106,24 @@ def test_measurement_tolerance_is_one_encoder_tick() -> None:
     assert measurement_tolerance(ARM) == pytest.approx(np.full(ARM.n, TICK))
 
 
+def quintic_move(arm: Arm, q0: np.ndarray, q1: np.ndarray) -> Trajectory:
+    """A smooth (minimum-jerk) straight joint move at its limits, as planning timed moves before TOPP-RA: the
+    quintic's peak speed is 15/8·D/T and its peak acceleration 10/√3·D/T²."""
+    d = np.abs(q1 - q0)
+    T = max(
+        np.max(15.0 / 8.0 * d / arm.max_velocity), np.max(np.sqrt(10.0 / math.sqrt(3.0) * d / arm.max_acceleration))
+    )
+    t = np.arange(int(math.ceil(T / DT - 1e-9)) + 1) * DT
+    return Trajectory(t, q0 + quintic(t / t[-1])[:, None] * (q1 - q0))
+
+
 @pytest.mark.parametrize("arm", [ARM, OMX], ids=["wx250s", "open_manipulator_x"])
 @pytest.mark.parametrize("fraction", [0.1, 0.4])
 def test_tick_quantised_plans_are_judged_after_smoothing_within_a_tick(arm, fraction: float) -> None:
     # a plan near its limits, read back through 4096-tick encoders: tick noise alone reads, over one control
     # tick, as 1.6-2.4x the acceleration limit; smoothed within one tick the plan's own usage shows again
     v, a = arm_limits(arm)
-    plan = joint_move(arm, arm.home, arm.home + fraction * (arm.upper - arm.home), dt=DT)
+    plan = quintic_move(arm, arm.home, arm.home + fraction * (arm.upper - arm.home))
     quantised = Trajectory(plan.t, np.round(plan.q / TICK) * TICK)
     path = JointPath.from_samples(quantised.q, quantised.t, tolerance=measurement_tolerance(arm))
     smoothed = path(plan.t)

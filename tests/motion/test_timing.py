@@ -148,14 +148,16 @@ def test_a_sampled_path_given_a_duration_stretches_and_refuses_one_too_short() -
         time_optimal(samples, V, A, dt=DT, s=u, duration=0.5 * best.duration)
 
 
-def test_todays_quintic_is_slower_than_the_optimum_by_its_textbook_factor() -> None:
+def test_joint_move_is_the_time_optimal_line_where_the_quintic_took_its_textbook_factor() -> None:
     # a synchronised quintic peaks at 1.875·D/T in speed and 5.77·D/T² in acceleration: acceleration-bound
-    # (a short move) it takes √5.77/2 = 1.20× the triangle's time
+    # (a short move) it took √5.77/2 = 1.20× the triangle's time; planning.joint_move is now the triangle
     q0 = ARM.home.copy()
     q1 = q0.copy()
     q1[1] += 0.2
-    ratio = joint_move(ARM, q0, q1, dt=1e-4).duration / joint_line_duration(q1 - q0, V, A)
-    assert ratio == pytest.approx(math.sqrt(10.0 / math.sqrt(3.0)) / 2.0, rel=2e-3)
+    optimal = joint_line_duration(q1 - q0, V, A)
+    quintic = math.sqrt(10.0 / math.sqrt(3.0) * 0.2 / A[1])
+    assert quintic / optimal == pytest.approx(math.sqrt(10.0 / math.sqrt(3.0)) / 2.0, rel=1e-9)
+    assert joint_move(ARM, q0, q1, dt=1e-4).duration == pytest.approx(optimal, abs=1e-4)
 
 
 # ------------------------------------------------------------------------------------ paths given as samples
@@ -194,7 +196,7 @@ def test_a_cartesian_line_from_ik_samples_is_timed_within_the_limits_and_stays_o
     plan = line_move(ARM, q0, goal, dt=DT)  # IK samples of the straight line
     best = time_optimal(plan.q, V, A, dt=DT, bounds=(ARM.lower, ARM.upper))
     assert_feasible(ARM, best)
-    assert best.duration < plan.duration
+    assert best.duration <= plan.duration + DT  # line_move is itself timed by time_optimal
     p0, p1 = ARM.fk(q0)[:3, 3], goal[:3, 3]
     p = ARM.fk(best.q)[:, :3, 3]
     along = np.clip((p - p0) @ (p1 - p0) / np.dot(p1 - p0, p1 - p0), 0.0, 1.0)
