@@ -219,9 +219,12 @@ def test_space_stops_a_step_and_quit_stops_and_ends(session) -> None:
     teleop.press("space")
     assert not teleop.busy and "stopped" in teleop.message
     assert np.all(teleop.controller.gate.velocity == 0.0)
-    held = teleop.controller.q
+    # the command it holds (the measured arm may still lag it by its tracking error, 0.05 deg after braking a
+    # time-optimal step): the arm settles there and stays
+    held = teleop.controller.gate.stopping_point()
     for _ in range(50):
         teleop.update()
+    assert np.array_equal(teleop.controller.gate.stopping_point(), held)
     assert np.max(np.abs(teleop.controller.q - held)) < math.radians(0.05)
     assert 0 < teleop.controller.pose()[0, 3] - T0[0, 3] < 0.05
     teleop.press("w")
