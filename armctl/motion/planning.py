@@ -31,12 +31,18 @@ __all__ = [
     "goal_joints",
     "relative_goal",
     "start_within_limits",
+    "jerk_bounded",
     "MIN_DURATION",
+    "JERK_WINDOW",
     "START_TOLERANCE",
     "JOINT_PATH_HINT",
 ]
 
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
+# Time-optimal plans switch acceleration at once (infinite jerk); servos answer a step in acceleration with an
+# overshoot, and a replay of the recording of such a move overshoots again (sim-bus: 1.4 deg after a teleop step).
+# Plans are therefore averaged over this window (s) (jerk_bounded): jerk ≤ 2·a_max/JERK_WINDOW, 30 ms longer.
+JERK_WINDOW = 0.03
 # A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
 # overshoots it a little (the twin: 0.3 deg after a stream clamped there). Farther out, something is wrong.
 START_TOLERANCE = math.radians(1.0)
@@ -63,6 +69,23 @@ def _quintic_duration(arm: Arm, delta: NDArray[np.float64], speed: float) -> flo
     return float(max(MIN_DURATION, np.max(_QUINTIC_PEAK_SPEED * d / v), np.max(np.sqrt(_QUINTIC_PEAK_ACCEL * d / a))))
 
 
+def jerk_bounded(plan: Trajectory, dt: float, window: float | None = None) -> Trajectory:
+    """``plan`` (sampled every ``dt`` s, at rest at both ends) averaged over a moving ``window`` s (default
+    :data:`JERK_WINDOW`): every joint's speed and acceleration are averages of the plan's, so within the same
+    limits, its position stays within the joint limits (an average of positions within them), its jerk is at most
+    2·a_max/window, and it ends ``window`` (less a tick) later. The path moves off the plan's by at most
+    ``|q''|·(v·window)²/24`` (rad) where it curves."""
+    k = max(1, int(round((JERK_WINDOW if window is None else window) / dt)))
+    if k == 1 or len(plan) < 2:
+        return plan
+    q = plan.q
+    padded = np.vstack([np.repeat(q[:1], k - 1, axis=0), q, np.repeat(q[-1:], k - 1, axis=0)])
+    total = np.vstack([np.zeros((1, q.shape[1])), np.cumsum(padded, axis=0)])
+    averaged = (total[k:] - total[:-k]) / k
+    averaged[0], averaged[-1] = q[0], q[-1]  # exactly the ends (the sums round)
+    return Trajectory(plan.t[0] + np.arange(len(averaged)) * dt, averaged)
+
+
 def _ticks(duration: float, dt: float) -> NDArray[np.float64]:
     steps = max(1, int(math.ceil(duration / dt - 1e-9)))
     return np.arange(steps + 1, dtype=np.float64) * dt
@@ -82,7 +105,8 @@ def joint_move(
         raise PlanningError("joint move: the goal is outside the joint limits")
     # ---- timing (armctl.motion.timing): the time-optimal synchronised move along the straight joint line ----
     v_max, a_max = arm_limits(arm, speed)
-    return joint_line(q_start, q_goal, v_max, a_max, dt=dt, duration=duration, min_duration=MIN_DURATION)
+    plan = joint_line(q_start, q_goal, v_max, a_max, dt=dt, duration=duration, min_duration=MIN_DURATION)
+    return plan if duration is not None else jerk_bounded(plan, dt)
     # ---- end of timing ----
 
 
@@ -207,7 +231,7 @@ def line_move(
     # ---- timing (armctl.motion.timing): the sampled line timed time-optimally along its own samples ----
     v_max, a_max = arm_limits(arm, speed)
     try:
-        return time_optimal(
+        timed = time_optimal(
             plan.q,
             v_max,
             a_max,
@@ -217,6 +241,7 @@ def line_move(
             duration=duration,
             min_duration=MIN_DURATION,
         )
+        return timed if duration is not None else jerk_bounded(timed, dt)
     except PlanningError as exc:
         if factor <= 1.0 and "too fast" not in str(exc):
             return plan  # TOPP-RA found no profile for these samples: the quintic, within the limits, still is one

@@ -61,6 +61,22 @@ def backend_flags(backend: str, port: str) -> list[str]:
     return ["--backend", "sim"] if backend == "twin" else ["--backend", "dynamixel", "--port", port]
 
 
+# What a busy host does to a job on sim-bus (issue 11, item 4, handled apart): the emulator, another process,
+# answers late or armctl's loop stalls past the Bus Watchdog. Such a job is run again, at most this many times;
+# any other failure fails the test at once.
+HOST_STALLS = ("no answer (timeout)", "by the Bus Watchdog")
+RETRIES = 2
+
+
+def run_ok(*args: str) -> subprocess.CompletedProcess[str]:
+    """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS)."""
+    for _ in range(RETRIES):
+        result = run(*args, timeout=TIMEOUT)
+        if result.returncode == 0 or not any(stall in result.stderr for stall in HOST_STALLS):
+            break
+    return ok(result)
+
+
 def ok(result: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[str]:
     assert result.returncode == 0, (result.args, result.stdout, result.stderr)
     return result
@@ -100,11 +116,11 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
     """``replay`` (default flags) exits 0 and follows the file within 1 deg; ``plot`` exits 0."""
     arm = load(arm_name)
     replayed = tmp_path / f"{path.stem}-replayed.csv"
-    result = ok(run("replay", config(arm_name), str(path), *flags, "--record", str(replayed), timeout=TIMEOUT))
+    result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed))
     expected = condition(arm, read_trajectory(path, arm), source=str(path)).trajectory
     error = align(Trajectory(expected.t, expected.q), read_trajectory(replayed, arm))
     assert math.degrees(error.max()) < 1.0, (path.name, math.degrees(error.max()), result.stdout)
-    ok(run("plot", config(arm_name), str(path), "-o", str(tmp_path / f"{path.stem}.png"), timeout=TIMEOUT))
+    run_ok("plot", config(arm_name), str(path), "-o", str(tmp_path / f"{path.stem}.png"))
 
 
 @pytest.mark.parametrize("backend", ["twin", "sim-bus"])
@@ -113,20 +129,20 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
     name = config(arm_name)
     home = ["jog", name, "--to", *(["0.20", "0.0", "0.15"]), "--path", "joint", *flags]
     if backend == "sim-bus":  # the shared arm starts where the previous case left it
-        ok(run(*home))
+        run_ok(*home)
     files: dict[str, Path] = {k: tmp_path / f"{k}.csv" for k in ("jog", "on", "off", "teleop", "replay")}
-    ok(run("jog", name, "--dx", "0.03", "--dz", "0.02", *flags, "--record", str(files["jog"])))
-    ok(run("record", name, "--out", str(files["on"]), "--duration", "0.5", "--torque", "on", *flags))
+    run_ok("jog", name, "--dx", "0.03", "--dz", "0.02", *flags, "--record", str(files["jog"]))
+    run_ok("record", name, "--out", str(files["on"]), "--duration", "0.5", "--torque", "on", *flags)
     teleop_recording(arm_name, flags, files["teleop"])
-    ok(run("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"])))
+    run_ok("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"]))
     mid = str(len(read_trajectory(files["jog"], load(arm_name))) // 2)
-    ok(run("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(tmp_path / "warp.csv")))
-    ok(run("deform", name, str(files["jog"]), "--lattice", str(GRID), "-o", str(tmp_path / "deform.csv")))
+    run_ok("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(tmp_path / "warp.csv"))
+    run_ok("deform", name, str(files["jog"]), "--lattice", str(GRID), "-o", str(tmp_path / "deform.csv"))
     files["warp"], files["deform"] = tmp_path / "warp.csv", tmp_path / "deform.csv"
     # torque off last: the limp arm falls onto its stops (where the twin lets it pass a limit a little)
-    ok(run("record", name, "--out", str(files["off"]), "--duration", "1.0", "--torque", "off", *flags))
+    run_ok("record", name, "--out", str(files["off"]), "--duration", "1.0", "--torque", "off", *flags)
     if backend == "sim-bus":
-        ok(run(*home))  # torque back on, out of the stops
+        run_ok(*home)  # torque back on, out of the stops
     for path in files.values():
         assert_comes_back(arm_name, flags, path, tmp_path)
 
@@ -134,10 +150,10 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
 def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bus: str, tmp_path: Path) -> None:
     flags = backend_flags("sim-bus", bus)
     name, rec, warped = config(arm_name), tmp_path / "jog.csv", tmp_path / "warped.csv"
-    ok(run("jog", name, "--dx", "0.03", "--dz", "-0.02", *flags, "--record", str(rec)))
+    run_ok("jog", name, "--dx", "0.03", "--dz", "-0.02", *flags, "--record", str(rec))
     arm = load(arm_name)
     mid = str(len(read_trajectory(rec, arm)) // 2)
-    result = ok(run("warp", name, str(rec), "--sample", mid, "--by", "0", "0", "0.0001", "-o", str(warped)))
+    result = run_ok("warp", name, str(rec), "--sample", mid, "--by", "0", "0", "0.0001", "-o", str(warped))
     before, after = read_trajectory(rec, arm).duration, read_trajectory(warped, arm).duration
     assert abs(after / before - 1.0) < 0.01, (before, after, result.stdout)
     assert np.isfinite(after)

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from armctl.edit.path_edit import gate_dry_run
 from armctl.errors import PlanningError
 from armctl.motion.joint_path import JointPath
-from armctl.motion.planning import joint_move
+from armctl.motion.planning import JERK_WINDOW, joint_move
 from armctl.motion.timing import (
     arm_limits,
     joint_line,
@@ -150,14 +150,15 @@ def test_a_sampled_path_given_a_duration_stretches_and_refuses_one_too_short() -
 
 def test_joint_move_is_the_time_optimal_line_where_the_quintic_took_its_textbook_factor() -> None:
     # a synchronised quintic peaks at 1.875·D/T in speed and 5.77·D/T² in acceleration: acceleration-bound
-    # (a short move) it took √5.77/2 = 1.20× the triangle's time; planning.joint_move is now the triangle
+    # (a short move) it took √5.77/2 = 1.20× the triangle's time; planning.joint_move is now the triangle ...
     q0 = ARM.home.copy()
     q1 = q0.copy()
     q1[1] += 0.2
     optimal = joint_line_duration(q1 - q0, V, A)
     quintic = math.sqrt(10.0 / math.sqrt(3.0) * 0.2 / A[1])
     assert quintic / optimal == pytest.approx(math.sqrt(10.0 / math.sqrt(3.0)) / 2.0, rel=1e-9)
-    assert joint_move(ARM, q0, q1, dt=1e-4).duration == pytest.approx(optimal, abs=1e-4)
+    # ... averaged over JERK_WINDOW for a bounded jerk, which adds the window (less a tick)
+    assert joint_move(ARM, q0, q1, dt=1e-4).duration == pytest.approx(optimal + JERK_WINDOW, abs=2e-4)
 
 
 # ------------------------------------------------------------------------------------ paths given as samples
@@ -198,9 +199,16 @@ def test_a_cartesian_line_from_ik_samples_is_timed_within_the_limits_and_stays_o
     assert_feasible(ARM, best)
     assert best.duration <= plan.duration + DT  # line_move is itself timed by time_optimal
     p0, p1 = ARM.fk(q0)[:3, 3], goal[:3, 3]
-    p = ARM.fk(best.q)[:, :3, 3]
-    along = np.clip((p - p0) @ (p1 - p0) / np.dot(p1 - p0, p1 - p0), 0.0, 1.0)
-    assert np.linalg.norm(p - (p0 + along[:, None] * (p1 - p0)), axis=1).max() < 1e-5
+
+    def off_line(q: np.ndarray) -> float:
+        p = ARM.fk(q)[:, :3, 3]
+        along = np.clip((p - p0) @ (p1 - p0) / np.dot(p1 - p0, p1 - p0), 0.0, 1.0)
+        return float(np.linalg.norm(p - (p0 + along[:, None] * (p1 - p0)), axis=1).max())
+
+    # the plan is averaged over JERK_WINDOW, which cuts the joint path's curves by a hair (below an encoder tick
+    # at the tool); timing its samples again keeps to them
+    assert off_line(plan.q) < 2e-4
+    assert off_line(best.q) < off_line(plan.q) + 1e-5
 
 
 def test_a_path_that_cannot_be_timed_is_refused_with_the_reason() -> None:
