@@ -24,6 +24,8 @@ __all__ = ["JointPath", "check_samples", "MAX_STEP"]
 MAX_STEP = math.radians(20.0)
 # A sample this close (rad) to a joint limit touches it.
 _TOUCH = 1e-9
+# Without parameters, samples closer together than this fraction of the path's length are thinned out.
+_MIN_SPACING = 1e-4
 # The smoothing weight search: a factor of 10³ per bracketing step, then this many bisections of its logarithm.
 _BRACKET, _BISECTIONS = 1e3, 14
 # Weights over u ∈ [0, 1]; the spline's smoothing length is about weight^¼ of the path: from ≪ a sample
@@ -58,6 +60,26 @@ def check_samples(
             f"sample (more than {math.degrees(MAX_STEP):.0f} deg): the path is not continuous, it cannot be timed"
         )
     return Q
+
+
+def _spread(Q: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Which samples (N,) to keep so that consecutive ones lie at least :data:`_MIN_SPACING` of the path's
+    length apart (the first and the last always kept)."""
+    step = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+    length = float(step.sum())
+    keep = np.zeros(len(Q), dtype=bool)
+    keep[0] = True
+    if length == 0.0:
+        return keep
+    gap, last = _MIN_SPACING * length, 0
+    for i in range(1, len(Q)):
+        if np.linalg.norm(Q[i] - Q[last]) >= gap:
+            keep[i], last = True, i
+    if not keep[-1]:  # the end: it replaces the last kept sample if that lies too close to it
+        if last > 0 and np.linalg.norm(Q[-1] - Q[last]) < gap:
+            keep[last] = False
+        keep[-1] = True
+    return keep
 
 
 class JointPath:
@@ -96,7 +118,8 @@ class JointPath:
         joint_names: Sequence[str] | None = None,
     ) -> JointPath:
         """The path through samples ``q`` (N, n) rad at parameters ``s`` (N,), strictly increasing (default: the
-        joint-space arc length, samples that repeat the previous one dropped).
+        joint-space arc length, keeping only samples at least :data:`_MIN_SPACING` of the path's length apart:
+        samples closer than that, as a plan's first and last ticks are, carry no geometry but their noise).
 
         ``tolerance`` (rad: one for all, (n,) per joint or (N, n) per sample) > 0: the smoothest cubic spline
         within it of every sample, for measured samples; 0: the interpolating cubic spline (not-a-knot).
@@ -114,7 +137,7 @@ class JointPath:
         if np.any(tol < 0) or not np.all(np.isfinite(tol)):
             raise ValueError(f"tolerance must be finite and ≥ 0, got {tolerance!r}")
         if s is None:
-            keep = np.concatenate([[True], np.any(np.diff(Q, axis=0) != 0.0, axis=1)])
+            keep = _spread(Q)
             Q, tol = Q[keep], tol[keep]
             if len(Q) < 2:
                 raise error(f"{source}: every sample is the same: there is no path to time")

@@ -67,9 +67,9 @@ GATE_EXACT = 1.0 + 1e-6
 
 
 def arm_limits(arm: Arm, speed: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The joint speed (n,) rad/s and acceleration (n,) rad/s² limits of ``arm`` at ``speed`` (0 < speed):
-    ``max_velocity·speed`` and ``max_acceleration·speed²``, so a path timed within them, played ``speed`` times
-    slower than it could be, is within the arm's own (as :mod:`armctl.motion.planning` scales its moves)."""
+    """The joint speed (n,) rad/s and acceleration (n,) rad/s² limits of ``arm`` scaled by ``speed`` > 0:
+    ``max_velocity·speed`` and ``max_acceleration·speed²``, as :mod:`armctl.motion.planning` scales its moves
+    (speed < 1: a slower motion). A trajectory to be played k times as fast keeps within ``arm_limits(arm, 1/k)``."""
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")
     return arm.max_velocity * speed, arm.max_acceleration * speed * speed
@@ -356,16 +356,23 @@ def timed_samples(
     count = max(len(path.samples_s), _MIN_GRIDPOINTS)
     previous: PathTiming | None = None
     for attempt in range(_REFINEMENTS):
-        grid = _gridpoints(path, count, previous)
-        timing = parameterize(
-            path,
-            v * PLAN_FRACTION,
-            a * PLAN_FRACTION,
-            gridpoints=grid,
-            max_path_speed=max_path_speed,
-            start_speed=start_speed,
-            end_speed=end_speed,
-        )
+        for retry in (False, True):
+            # TOPP-RA's LP steps fail now and then on a badly conditioned gridpoint: another grid may not
+            grid = _gridpoints(path, count + (count // 2 + 1 if retry else 0), previous)
+            try:
+                timing = parameterize(
+                    path,
+                    v * PLAN_FRACTION,
+                    a * PLAN_FRACTION,
+                    gridpoints=grid,
+                    max_path_speed=max_path_speed,
+                    start_speed=start_speed,
+                    end_speed=end_speed,
+                )
+                break
+            except PlanningError:
+                if retry:
+                    raise
         t, s, q = sample_timing(path, timing, dt, t0=t0)
         q = _clipped(q, bounds)
         usage = tick_usage(q, dt, v, a)

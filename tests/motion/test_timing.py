@@ -165,6 +165,7 @@ def test_todays_quintic_is_slower_than_the_optimum_by_its_textbook_factor() -> N
 @given(st.integers(0, 2**32 - 1))
 def test_random_paths_are_timed_within_the_limits_no_slower_than_a_uniform_retime(seed: int) -> None:
     from scipy.interpolate import CubicSpline
+    from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(seed)
     waypoints = ARM.home + rng.uniform(-0.6, 0.6, (4, ARM.n))
@@ -182,8 +183,8 @@ def test_random_paths_are_timed_within_the_limits_no_slower_than_a_uniform_retim
     # the result stays on the path: each sample is the path (scipy's spline through the samples) somewhere
     dense = CubicSpline(u, samples)(np.linspace(0.0, 1.0, 20001))
     spacing = np.linalg.norm(np.diff(dense, axis=0), axis=1).max()
-    gap = [np.min(np.linalg.norm(dense - q, axis=1)) for q in plan.q]
-    assert max(gap) <= spacing
+    gap, _ = cKDTree(dense).query(plan.q)
+    assert gap.max() <= spacing
 
 
 def test_a_cartesian_line_from_ik_samples_is_timed_within_the_limits_and_stays_on_the_line() -> None:
