@@ -55,11 +55,11 @@ from armctl.deform import Taper, Twist, attenuated_warp_poses, deform_poses
 from armctl.deform.base import Deformation, TimeVaryingDeformation, as_float, as_int
 from armctl.errors import DeformError, PlanningError, TrajectoryError, UnreachableError
 from armctl.kinematics.ik import default_mask
-from armctl.motion.conditioning import AUTO_RETIME
+from armctl.motion.conditioning import AUTO_RETIME, MEASURED_USAGE
 from armctl.motion.gate import SafetyGate
 from armctl.motion.retiming import retime_measured
 from armctl.motion.tracking import TrackFailure, track_poses
-from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, limit_usage
 from armctl.text import fmt_xyz_mm
 from armctl.transforms import rotvec_from_matrix
 
@@ -333,7 +333,11 @@ def edit_trajectory(
         raise _unreachable(arm, trajectory, failures)
     result = edited = Trajectory(trajectory.t, Q, trajectory.gripper)
     summary, new_time = "", (lambda t: t)
-    if not _replays_unchanged(arm, result, period, source):
+    # a measured input (the gate would smooth its noise, within a servo's tracking overshoot) is judged as
+    # replay judges it: an edit that keeps it within that overshoot keeps its timing
+    measured = not _replays_unchanged(arm, trajectory, period, source)
+    as_measured = measured and len(result) > 2 and limit_usage(arm, result) <= MEASURED_USAGE
+    if not as_measured and not _replays_unchanged(arm, result, period, source):
         result, summary, new_time = _retimed(arm, result, period, source)
         factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
         if factor > AUTO_RETIME and not retime:

@@ -6,8 +6,9 @@ Measured samples differ from commands in ways that are not the user's fault, and
 LIMIT_TOLERANCE` of the joint limits. :func:`condition` then
 
 1. **clamps** every joint and the gripper into its limits (counting the samples it moved and how far);
-2. **judges speeds** as the replay check does (:func:`~armctl.motion.trajectory.check_limits`); a file within
-   the limits is left exactly as it is;
+2. **judges speeds** as the replay check does (:func:`~armctl.motion.trajectory.limit_usage`); a file within
+   the limits, or over them by no more than a servo's tracking overshoot (:data:`MEASURED_USAGE`), is left
+   exactly as it is;
 3. otherwise **re-times it locally** (:func:`armctl.motion.retiming.retime_measured`): the samples are smoothed
    within the measurement's own noise (one encoder tick plus 2 ms of the joint's speed) before accelerations are
    judged, and only the stretches still too fast are slowed, time-optimally. When that lengthens it at most
@@ -32,12 +33,12 @@ from numpy.typing import NDArray
 from armctl.errors import TrajectoryError
 from armctl.motion.joint_path import MAX_STEP
 from armctl.motion.retiming import Retiming, retime_measured
-from armctl.motion.trajectory import RETIME_HINT, Trajectory, retime_factor
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, limit_usage
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Conditioned", "clamp_into_limits", "condition", "sample_lines", "AUTO_RETIME"]
+__all__ = ["Conditioned", "clamp_into_limits", "condition", "sample_lines", "AUTO_RETIME", "MEASURED_USAGE"]
 
 # A file whose local re-timing makes it at most this much longer is re-timed without being asked. Measured
 # files exceed the limits where the arm was not driven by a plan: a position loop overshoots a plan at its
@@ -46,6 +47,11 @@ __all__ = ["Conditioned", "clamp_into_limits", "condition", "sample_lines", "AUT
 # twin). A file that needs more than 1.5× was not played on this arm within its limits (another arm's limits, a
 # hand-made file): it is refused, naming the factor re-timing would apply.
 AUTO_RETIME = 1.5
+# A measured file is played as it is while its limit usage (armctl.motion.trajectory.limit_usage) is at most
+# this: a position loop tracking a plan at its limits overshoots the plan's acceleration by 3-8 % (issue 11:
+# 847 deg/s² for 720 on sim-bus), i.e. √1.08 = 1.04 in time. The safety gate still holds every command to the
+# limits on replay; what it smooths is that overshoot, not a path.
+MEASURED_USAGE = math.sqrt(1.08)
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,7 @@ def condition(
     clamped = clamp_into_limits(arm, trajectory, source=source)
     result = clamped.trajectory
     count, largest = clamped.clamped, clamped.clamped_max
-    if len(result) < 3 or retime_factor(arm, result.scaled(1.0 / speed)) <= 1.0:
+    if len(result) < 3 or limit_usage(arm, result.scaled(1.0 / speed)) <= MEASURED_USAGE:
         return Conditioned(result, count, largest)
     period = None if dt is None else dt * speed
     retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)

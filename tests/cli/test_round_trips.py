@@ -30,7 +30,6 @@ from tests.helpers import ROOT, Tmux, align, command_line, config, load, readlin
 from tests.helpers import run_armctl as run
 
 ARMS = ("open_manipulator_x", "wx250s")
-GRID = ROOT / "tests" / "data" / "grid_example.toml"
 TIMEOUT = 120.0  # s: for any one wait, on a loaded machine
 
 
@@ -137,7 +136,7 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
     run_ok("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"]))
     mid = str(len(read_trajectory(files["jog"], load(arm_name))) // 2)
     run_ok("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(tmp_path / "warp.csv"))
-    run_ok("deform", name, str(files["jog"]), "--lattice", str(GRID), "-o", str(tmp_path / "deform.csv"))
+    run_ok("deform", name, str(files["jog"]), "--twist", "20", "-o", str(tmp_path / "deform.csv"))
     files["warp"], files["deform"] = tmp_path / "warp.csv", tmp_path / "deform.csv"
     # torque off last: the limp arm falls onto its stops (where the twin lets it pass a limit a little)
     run_ok("record", name, "--out", str(files["off"]), "--duration", "1.0", "--torque", "off", *flags)
