@@ -7,8 +7,8 @@ LIMIT_TOLERANCE` of the joint limits. :func:`condition` then
 
 1. **clamps** every joint and the gripper into its limits (counting the samples it moved and how far);
 2. **judges speeds** as the replay check does (:func:`~armctl.motion.trajectory.limit_usage`); a file within
-   the limits, or over them by no more than a servo's tracking overshoot (:data:`MEASURED_USAGE`), is left
-   exactly as it is;
+   the limits is left exactly as it is (an edit of a measured file keeps its timing while within
+   :data:`MEASURED_USAGE`, a servo's tracking overshoot: replay then re-times the little it needs);
 3. otherwise **re-times it locally** (:func:`armctl.motion.retiming.retime_measured`): the samples are smoothed
    within the measurement's own noise (one encoder tick plus 2 ms of the joint's speed) before accelerations are
    judged, and only the stretches still too fast are slowed, time-optimally. When that lengthens it at most
@@ -47,10 +47,10 @@ __all__ = ["Conditioned", "clamp_into_limits", "condition", "sample_lines", "AUT
 # twin). A file that needs more than 1.5× was not played on this arm within its limits (another arm's limits, a
 # hand-made file): it is refused, naming the factor re-timing would apply.
 AUTO_RETIME = 1.5
-# A measured file is played as it is while its limit usage (armctl.motion.trajectory.limit_usage) is at most
-# this: a position loop tracking a plan at its limits overshoots the plan's acceleration by 3-8 % (issue 11:
-# 847 deg/s² for 720 on sim-bus), i.e. √1.08 = 1.04 in time. The safety gate still holds every command to the
-# limits on replay; what it smooths is that overshoot, not a path.
+# An edit of a measured file keeps its timing while its limit usage (armctl.motion.trajectory.limit_usage) is at
+# most this: a position loop tracking a plan at its limits overshoots the plan's acceleration by 3-8 % (issue 11:
+# 847 deg/s² for 720 on sim-bus), i.e. √1.08 = 1.04 in time; the edit adds nothing to re-time, and replay's own
+# conditioning re-times what that overshoot needs (armctl.edit.path_edit).
 MEASURED_USAGE = math.sqrt(1.08)
 
 
@@ -102,7 +102,7 @@ def condition(
     clamped = clamp_into_limits(arm, trajectory, source=source)
     result = clamped.trajectory
     count, largest = clamped.clamped, clamped.clamped_max
-    if len(result) < 3 or limit_usage(arm, result.scaled(1.0 / speed)) <= MEASURED_USAGE:
+    if len(result) < 3 or limit_usage(arm, result.scaled(1.0 / speed)) <= 1.0:
         return Conditioned(result, count, largest)
     period = None if dt is None else dt * speed
     retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)
