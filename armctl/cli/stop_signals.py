@@ -18,10 +18,14 @@ from types import FrameType
 
 from armctl.errors import EXIT_INTERRUPTED
 
-__all__ = ["STOP_SIGNALS", "Terminated", "stop_signals", "stopped"]
+__all__ = ["STOP_SIGNALS", "Terminated", "stop_signal_received", "stop_signals", "stopped"]
 
 #: The signals handled like Ctrl-C, and the word the one line ends with.
 STOP_SIGNALS: dict[signal.Signals, str] = {signal.SIGTERM: "terminated", signal.SIGHUP: "hung up"}
+
+
+#: The ``received`` lists of the :func:`stop_signals` blocks in force, innermost last.
+_ACTIVE: list[list[int]] = []
 
 
 class Terminated(KeyboardInterrupt):
@@ -39,8 +43,12 @@ def stop_signals() -> Iterator[list[int]]:
     the parent set to be ignored (``nohup``) stays ignored; the previous handlers are restored on exit. Outside the
     main thread (no signal handlers there) it does nothing."""
     received: list[int] = []
+    _ACTIVE.append(received)
     if threading.current_thread() is not threading.main_thread():
-        yield received
+        try:
+            yield received
+        finally:
+            _ACTIVE.remove(received)
         return
 
     def handler(signum: int, frame: FrameType | None) -> None:
@@ -58,6 +66,12 @@ def stop_signals() -> Iterator[list[int]]:
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
+        _ACTIVE.remove(received)
+
+
+def stop_signal_received() -> int | None:
+    """The stop signal (SIGTERM, SIGHUP) received inside the innermost :func:`stop_signals` block, or None."""
+    return _ACTIVE[-1][0] if _ACTIVE and _ACTIVE[-1] else None
 
 
 def stopped(command: str, received: list[int]) -> tuple[str, int]:
