@@ -32,6 +32,7 @@ __all__ = [
     "load_arm",
     "parse_arm",
     "NAME_PATTERN",
+    "MAX_JOINTS",
     "MAX_LENGTH",
     "MAX_ANGLE",
     "MIN_RANGE",
@@ -48,6 +49,7 @@ _NAME_RULE = "a letter or _ followed by at most 63 letters, digits, _ . or -"
 
 # Plausible ranges of the numbers in a description, in its units (m, deg, deg/s, deg/s²): wide enough for any
 # desk or industrial arm, narrow enough that no product or sum of them overflows a float.
+MAX_JOINTS = 32  # a serial arm; the twin nests one body per joint, and MuJoCo's XML parser bounds the depth
 MAX_LENGTH = 10.0  # m: |a|, |d|, |tool.xyz|, |base.xyz|
 MAX_ANGLE = 3600.0  # deg (ten turns, extended position): |alpha|, |theta_offset|, |rpy|, limits, gripper angles
 MIN_RANGE = 0.01  # deg: upper - lower, and a gripper's |open - closed|
@@ -261,6 +263,8 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
     raw_joints = top.get("joints", required=True)
     if not isinstance(raw_joints, list) or not raw_joints:
         raise top.error("joints", "must be a non-empty array of tables ([[joints]])")
+    if len(raw_joints) > MAX_JOINTS:
+        raise top.error("joints", f"{len(raw_joints)} joints; at most {MAX_JOINTS}")
     joints = tuple(_parse_joint(_Table(j, path, f"joints[{i}]")) for i, j in enumerate(raw_joints))
     tool = _parse_transform(top.table("tool"))
     base = _parse_transform(top.table("base"))

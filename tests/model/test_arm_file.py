@@ -292,3 +292,12 @@ def test_special_or_huge_files_are_refused_before_reading(tmp_path: Path, specia
         path = Path(special)
     with pytest.raises(ConfigError, match="not a regular file|too large"):
         armctl.load_arm(path)
+
+
+def test_more_joints_than_an_arm_has_are_refused(tmp_path: Path) -> None:
+    head, joint = VALID.split("[[joints]]")[0], "[[joints]]" + VALID.split("[[joints]]")[1].split("[tool]")[0]
+    joints = "".join(joint.replace('name = "j1"', f'name = "j{i}"').replace("id = 1", f"id = {i}") for i in range(33))
+    path = tmp_path / "many.toml"
+    path.write_text(head + joints)
+    with pytest.raises(ConfigError, match=r"many.toml: joints: 33 joints; at most 32"):
+        armctl.load_arm(path)
