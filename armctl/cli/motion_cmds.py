@@ -20,6 +20,7 @@ from armctl.cli.common import add_config_argument, arm_from, print_json
 from armctl.cli.session import ProgressBar, add_motion_options, check_speed, describe_pose, motion_session, pose_json
 from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
+from armctl.motion.planning import LinePlan
 from armctl.transforms import pose
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
@@ -130,6 +131,7 @@ def run_jog(args: argparse.Namespace) -> int:
         e = pose_error(goal, arm.fk(q)) * (mask > 0)
         pos_err, rot_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     success = pos_err <= REACHED_POSITION and rot_err <= REACHED_ROTATION
+    notes = plan.notes() if isinstance(plan, LinePlan) else []
     if args.json:
         print_json(
             {
@@ -138,9 +140,13 @@ def run_jog(args: argparse.Namespace) -> int:
                 "rot_err_deg": math.degrees(rot_err),
                 "success": success,
                 "duration_s": plan.duration,
+                "line_deviation_mm": plan.deviation * 1000 if isinstance(plan, LinePlan) else None,
+                "notes": notes,
             }
         )
     else:
+        for note in notes:
+            print(f"note: {note}")
         print(describe_pose(arm, q))
         print(f"error: {pos_err * 1000:.2f} mm, {math.degrees(rot_err):.2f} deg after {plan.duration:.2f} s")
     if not success:

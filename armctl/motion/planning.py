@@ -8,6 +8,7 @@ Units: rad, m, s.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,10 +16,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import PlanningError
 from armctl.kinematics.ik import IKResult, default_mask
-from armctl.motion.tracking import track_poses
+from armctl.motion.line_path import Line, LineBreak, LinePath, Unfold, follow_line, line_deviation
 from armctl.motion.trajectory import Trajectory, retime_factor
 from armctl.text import fmt_xyz_mm
-from armctl.transforms import matrix_from_rotvec, pose, rotvec_from_matrix
+from armctl.transforms import pose
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -27,6 +28,7 @@ __all__ = [
     "quintic",
     "joint_move",
     "line_move",
+    "LinePlan",
     "goal_joints",
     "relative_goal",
     "start_within_limits",
@@ -144,6 +146,21 @@ def goal_joints(
     return r
 
 
+@dataclass(frozen=True)
+class LinePlan(Trajectory):
+    """A timed straight line: the :class:`Trajectory`, plus the tool's largest deviation from the line over every
+    sample (``deviation`` m, ``rotation_deviation`` rad, by FK) and the unfolds on the way (joint-space stretches
+    at a singularity, the tool held on the line; :meth:`~armctl.motion.line_path.Unfold.describe` says each)."""
+
+    deviation: float = 0.0
+    rotation_deviation: float = 0.0
+    unfolds: tuple[Unfold, ...] = ()
+
+    def notes(self) -> list[str]:
+        """What a person should know about the plan, in words (empty for a plain line)."""
+        return [u.describe() for u in self.unfolds]
+
+
 def line_move(
     arm: Arm,
     q_start: ArrayLike,
@@ -153,52 +170,107 @@ def line_move(
     speed: float = 1.0,
     mask: ArrayLike | None = None,
     duration: float | None = None,
-    max_passes: int = 5,
-) -> Trajectory:
+    max_passes: int = 6,
+) -> LinePlan:
     """A straight Cartesian line from the tool pose at ``q_start`` to ``goal`` (4, 4), orientation by slerp.
 
-    The tool follows ``p(s) = p0 + s·(p1 − p0)``, ``R(s) = R0·exp(s·log(R0ᵀR1))`` with the quintic ``s(τ)``;
-    :func:`~armctl.motion.tracking.track_poses` solves every sample seeded by the previous one (so the arm never
-    flips branch); a sample that fails, or whose joints jump from the previous one, stops the plan (the workspace
-    edge, or a singularity: a :class:`PlanningError` with :data:`JOINT_PATH_HINT`). The duration is the shortest
-    that keeps the joints within their limits (× ``speed``), found by re-timing the sampled path. ``mask`` as in
-    :func:`armctl.kinematics.ik.solve` (default: full pose with 6+ joints, position only below).
+    The joint path is :func:`~armctl.motion.line_path.follow_line`'s: the line sampled finely and followed by IK
+    sample by sample (so the arm never flips branch), with a short joint-space *unfold* where a singularity
+    breaks that, the tool held within :data:`~armctl.motion.line_path.DEVIATION_LIMIT` of the line. Each stretch
+    of line between unfolds is timed by the quintic ``s(τ)`` and each unfold by a joint quintic, at rest where
+    they meet; every sample's deviation from the line is measured by FK and reported in the :class:`LinePlan`.
+    The duration is the shortest that keeps the joints within their limits (× ``speed``), found by re-timing
+    the sampled path; a given ``duration`` stretches all pieces alike. A line that cannot be followed is a
+    :class:`PlanningError` with the true reason (a joint limit, the workspace edge, a singularity) and
+    :data:`JOINT_PATH_HINT`. ``mask`` as in :func:`armctl.kinematics.ik.solve` (default: full pose with 6+
+    joints, position only below).
     """
     q_start = start_within_limits(arm, q_start)
     goal = np.asarray(goal, dtype=float)
     w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
-    start_pose = arm.fk(q_start)
-    goal_q = goal_joints(arm, goal, q_start, w).q
-    p0, p1 = start_pose[:3, 3], goal[:3, 3]
-    R0 = start_pose[:3, :3]
-    rotation = rotvec_from_matrix(R0.T @ goal[:3, :3]) if np.any(w[3:] > 0) else np.zeros(3)
-    T = _quintic_duration(arm, goal_q - q_start, speed) if duration is None else duration
+    goal_joints(arm, goal, q_start, w)  # a goal out of reach says so, with the closest pose
+    line = Line(arm.fk(q_start), goal, w)
+    try:
+        path = follow_line(arm, line, q_start)
+    except LineBreak as stop:
+        what = {"joint_limit": "runs into a joint limit", "workspace_edge": "leaves the reachable workspace"}
+        raise PlanningError(
+            f"the straight line {what.get(stop.reason, 'passes a singularity')} at {stop.s:.0%} of the way, "
+            f"{fmt_xyz_mm(stop.position)}: {stop.detail}",
+            hint=JOINT_PATH_HINT,
+        ) from None
+    pieces = _pieces(path)
+    shortest = [_time_piece(arm, s, q, dt, speed, None, max_passes) for s, q in pieces]
+    total = sum(p.duration for p in shortest)
+    if duration is not None:
+        if duration < total - 1e-9:
+            raise PlanningError(
+                f"line move: {duration:.3f} s is too fast for the joint limits (needs about {total:.2f} s)"
+            )
+        shortest = [
+            _time_piece(arm, s, q, dt, speed, p.duration * duration / total, max_passes)
+            for (s, q), p in zip(pieces, shortest)
+        ]
+    t, s_all, q_all = [0.0], [0.0], [q_start]
+    for timed in shortest:
+        t.extend(t[-1] + timed.t[1:])
+        q_all.extend(timed.q[1:])
+        s_all.extend(timed.s[1:])
+    q_arr = np.array(q_all)
+    dev = line_deviation(arm, line, np.array(s_all), q_arr)
+    return LinePlan(
+        np.array(t),
+        q_arr,
+        deviation=float(dev[:, 0].max()),
+        rotation_deviation=float(dev[:, 1].max()),
+        unfolds=tuple(path.unfolds),
+    )
+
+
+@dataclass(frozen=True)
+class _Timed:
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    s: NDArray[np.float64]
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+def _pieces(path: LinePath) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """The path split at its unfolds into line stretches and unfolds: (s (m,), q (m, n)) each, consecutive
+    pieces sharing their end sample."""
+    cuts = sorted({0, len(path.s) - 1, *(i for span in path.spans for i in span)})
+    return [(path.s[a : b + 1], path.q[a : b + 1]) for a, b in zip(cuts[:-1], cuts[1:])]
+
+
+def _time_piece(
+    arm: Arm,
+    s: NDArray[np.float64],
+    q: NDArray[np.float64],
+    dt: float,
+    speed: float,
+    duration: float | None,
+    max_passes: int,
+) -> _Timed:
+    """One piece timed by the quintic from rest to rest over its samples (``s`` (m,) its line parameters, ``q``
+    (m, n) its joints: interpolated by arc position along the piece), re-timed until within the limits."""
+    # the piece's own parameter: its cumulative joint travel, so an unfold (s held) is timed like a line
+    u = np.concatenate([[0.0], np.cumsum(np.max(np.abs(np.diff(q, axis=0)), axis=1))])
+    if u[-1] <= 0.0:
+        return _Timed(np.array([0.0, MIN_DURATION]), q[[0, -1]], s[[0, -1]])
+    u /= u[-1]
+    T = _quintic_duration(arm, q[-1] - q[0], speed) if duration is None else duration
     for _ in range(max_passes):
         t = _ticks(T, dt)
-        s = quintic(t / t[-1])
-        targets = np.broadcast_to(np.eye(4), (len(t) - 1, 4, 4)).copy()
-        for k in range(1, len(t)):
-            targets[k - 1, :3, :3] = R0 @ matrix_from_rotvec(s[k] * rotation)
-            targets[k - 1, :3, 3] = p0 + s[k] * (p1 - p0)
-        solved, failures = track_poses(arm, targets, q_start, w, stop_at_first=True)
-        if failures:
-            f, k = failures[0], failures[0].index + 1
-            if f.status is not None:
-                raise PlanningError(
-                    f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
-                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value})",
-                    hint=JOINT_PATH_HINT,
-                )
-            assert f.joint is not None
-            raise PlanningError(
-                f"the straight line passes a singularity at {s[k]:.0%} of the way: "
-                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg",
-                hint=JOINT_PATH_HINT,
-            )
-        plan = Trajectory(t, np.vstack([q_start[None], solved]))
-        factor = retime_factor(arm, plan.scaled(1.0 / speed))
+        x = quintic(t / t[-1])
+        qt = np.stack([np.interp(x, u, q[:, j]) for j in range(q.shape[1])], axis=1)
+        qt[-1] = q[-1]
+        timed = _Timed(t, qt, np.interp(x, u, s))
+        factor = retime_factor(arm, Trajectory(t, qt).scaled(1.0 / speed))
         if factor <= 1.0:
-            return plan
+            return timed
         if duration is not None:
             raise PlanningError(
                 f"line move: {duration:.3f} s is too fast for the joint limits (needs about {duration * factor:.2f} s)"
