@@ -21,7 +21,6 @@ from armctl.cli.session import ProgressBar, add_motion_options, check_speed, des
 from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
 from armctl.motion.planning import LinePlan
-from armctl.transforms import pose
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
@@ -38,6 +37,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         type=float,
         metavar=("R", "P", "Y"),
         help="absolute goal orientation, deg (omit: orientation free)",
+    )
+    p.add_argument(
+        "--pitch",
+        type=float,
+        metavar="DEG",
+        help="absolute tool pitch, deg, with --to (arms with a planar wrist: the yaw follows the position)",
     )
     for axis in "xyz":
         p.add_argument(f"--d{axis}", type=float, default=0.0, metavar="M", help=f"relative move along {axis}, m")
@@ -93,9 +98,10 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def _jog_goal(
     args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The goal pose (4, 4) and task mask of a jog, from the flags and the measured tool pose."""
-    from armctl.motion.planning import relative_goal
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
+    """The goal pose (4, 4), task mask and notes (what the arm cannot follow) of a jog, from the flags and the
+    measured tool pose."""
+    from armctl.motion.planning import relative_goal, task_goal
 
     deltas = (args.dx, args.dy, args.dz, args.droll, args.dpitch, args.dyaw)
     relative = any(v != 0.0 for v in deltas)
@@ -104,14 +110,19 @@ def _jog_goal(
     if args.to is not None and relative:
         raise UsageError("--to and relative moves (--dx ... --dyaw) exclude each other")
     if args.to is not None:
-        if args.rpy is None:  # position only: the orientation is free, the nearest solution wins
-            return pose(args.to), np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-        return pose(args.to, np.radians(args.rpy)), np.ones(6)
-    if args.rpy is not None:
-        raise UsageError("--rpy goes with --to; a relative turn is --droll/--dpitch/--dyaw")
-    return relative_goal(
+        if args.rpy is not None and args.pitch is not None:
+            raise UsageError("--rpy and --pitch exclude each other")
+        # in the arm's own task: without --rpy/--pitch the orientation is free (a planar wrist keeps its pitch)
+        rpy = None if args.rpy is None else np.radians(args.rpy)
+        pitch = None if args.pitch is None else math.radians(args.pitch)
+        goal, mask, notes = task_goal(arm, args.to, rpy, pitch=pitch, current=current)
+        return goal, mask, notes
+    if args.rpy is not None or args.pitch is not None:
+        raise UsageError("--rpy and --pitch go with --to; a relative turn is --droll/--dpitch/--dyaw")
+    goal, mask = relative_goal(
         arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]), args.frame
     )
+    return goal, mask, []
 
 
 def run_jog(args: argparse.Namespace) -> int:
@@ -122,7 +133,7 @@ def run_jog(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be positive, got {args.duration}")
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
-        goal, mask = _jog_goal(args, arm, controller.pose())
+        goal, mask, task_notes = _jog_goal(args, arm, controller.pose())
         # planned in full before anything moves: a PlanningError (exit 1) leaves the arm where it was
         plan = controller.plan_move(goal, path=args.path, duration=args.duration, mask=mask)
         with ProgressBar("jog") as bar:
@@ -131,7 +142,7 @@ def run_jog(args: argparse.Namespace) -> int:
         e = pose_error(goal, arm.fk(q)) * (mask > 0)
         pos_err, rot_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     success = pos_err <= REACHED_POSITION and rot_err <= REACHED_ROTATION
-    notes = plan.notes() if isinstance(plan, LinePlan) else []
+    notes = task_notes + (plan.notes() if isinstance(plan, LinePlan) else [])
     if args.json:
         print_json(
             {

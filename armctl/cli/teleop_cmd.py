@@ -26,7 +26,7 @@ from typing import TextIO
 from armctl.cli.common import add_config_argument, arm_from, print_json
 from armctl.cli.session import add_motion_options, check_speed, describe_pose, motion_session, pose_json
 from armctl.errors import UsageError
-from armctl.motion.teleop import HELP, Status, Teleop
+from armctl.motion.teleop import HELP, Status, Teleop, help_lines
 
 __all__ = ["register", "run_teleop", "readout", "decode_keys"]
 
@@ -101,12 +101,13 @@ def _loop(teleop: Teleop, screen: _Screen, title: str) -> None:
             next_tick = now + dt
             teleop.update()
         if keys or now >= next_draw:
-            screen.draw(readout(teleop.status(), title, screen.width()))
+            screen.draw(readout(teleop.status(), title, screen.width(), keys=help_lines(teleop.arm)))
             next_draw = now + 1.0 / REDRAW_HZ
 
 
-def readout(status: Status, title: str, width: int = 80) -> list[str]:
-    """The screen's lines: pose in mm and deg, joints in deg, gripper, frame, step, activity, message, keys."""
+def readout(status: Status, title: str, width: int = 80, keys: tuple[str, ...] = HELP) -> list[str]:
+    """The screen's lines: pose in mm and deg, joints in deg, gripper, frame, step, activity, message, ``keys``
+    (the help lines: the arm's own, :func:`armctl.motion.teleop.help_lines`)."""
     x, y, z = (_tidy(v) for v in status.xyz_mm)
     roll, pitch, yaw = (_tidy(v) for v in status.rpy_deg)
     joints = "  ".join(f"{name} {_tidy(deg):+.1f}" for name, deg in status.joints_deg)
@@ -122,7 +123,7 @@ def readout(status: Status, title: str, width: int = 80) -> list[str]:
         state,
         *textwrap.wrap(f"> {status.message}", width, subsequent_indent="  ", max_lines=3),
         "",
-        *HELP,
+        *keys,
     ]
 
 

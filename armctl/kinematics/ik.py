@@ -36,7 +36,21 @@ if TYPE_CHECKING:
 
     from armctl.model.arm import Arm
 
-__all__ = ["IKStatus", "IKResult", "IKBatchResult", "solve", "solve_batch", "two_link_ik", "default_mask", "pose_error"]
+__all__ = [
+    "IKStatus",
+    "IKResult",
+    "IKBatchResult",
+    "solve",
+    "solve_batch",
+    "two_link_ik",
+    "default_mask",
+    "pose_error",
+    "Task",
+    "arm_task",
+    "null_space_step",
+    "limit_gradient",
+    "TASK_COMPONENTS",
+]
 
 
 class IKStatus(Enum):
@@ -104,6 +118,81 @@ class IKBatchResult:
 def default_mask(arm: Arm) -> NDArray[np.float64]:
     """Task weights [x, y, z, rx, ry, rz]: the full pose for arms with 6+ joints, position only below that."""
     return np.ones(6) if arm.n >= 6 else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+
+
+TASK_COMPONENTS = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class Task:
+    """The task components an arm controls: a subset of :data:`TASK_COMPONENTS` (``x y z`` world position;
+    ``roll pitch yaw`` the tool's orientation, ``pitch`` of a planar wrist on a vertical first joint being the
+    tool's tilt in the arm's vertical plane), and how many orientation components it controls in all
+    (``rotations``: may exceed the named ones where no axis names them)."""
+
+    components: tuple[str, ...]
+    rotations: int
+
+    @property
+    def full(self) -> bool:
+        """True for an arm that controls the whole pose (6 components)."""
+        return len(self.components) == 6
+
+    def describe(self) -> str:
+        named = [c for c in self.components]
+        extra = self.rotations - sum(c in TASK_COMPONENTS[3:] for c in self.components)
+        if extra > 0:
+            named.append(f"{extra} of roll/pitch/yaw")
+        return ", ".join(named)
+
+
+def arm_task(arm: Arm, samples: int = 12) -> Task:
+    """The task ``arm`` controls, from the rank of its Jacobian at ``samples`` random configurations (seeded):
+    the position components whose rows are ever nonzero (all three if the position block has rank 3), then
+    the orientation: the world axes about which it can turn when those are as many as the spare rank (a planar
+    arm: yaw), else ``pitch`` for one spare rank on a vertical first joint carrying parallel horizontal joints
+    (OM-X), else unnamed."""
+    J = arm.jacobian(arm.random_q(np.random.default_rng(0), samples))
+    rank = max(int(np.linalg.matrix_rank(j, tol=1e-9)) for j in J)
+    if rank >= 6:
+        return Task(TASK_COMPONENTS, 3)
+    position_rank = max(int(np.linalg.matrix_rank(j[:3], tol=1e-9)) for j in J)
+    moves = np.abs(J).max(axis=(0, 2)) > 1e-9  # (6,): which rows ever move
+    position = [c for c, m in zip(TASK_COMPONENTS[:3], moves[:3]) if m or position_rank == 3]
+    spare = rank - len(position)
+    turning = [c for c, m in zip(("roll", "pitch", "yaw"), moves[3:]) if m]
+    if len(turning) == spare:
+        return Task(tuple(position + turning), spare)
+    axes = J[:, 3:, :]  # (samples, 3, n): each joint's axis in the world
+    first_vertical = bool(np.all(np.abs(np.abs(axes[:, 2, 0]) - 1.0) < 1e-9))
+    distal = axes[:, :, 1:]
+    planar_wrist = bool(
+        np.all(np.abs(distal[:, 2, :]) < 1e-9)  # horizontal
+        and np.all(np.linalg.norm(np.cross(distal[:, :, :1], distal, axis=1), axis=1) < 1e-9)  # parallel
+    )
+    if spare == 1 and first_vertical and planar_wrist:
+        return Task(tuple(position + ["pitch"]), 1)
+    return Task(tuple(position), spare)
+
+
+def null_space_step(J: ArrayLike, mask: ArrayLike, gradient: ArrayLike, rcond: float = 1e-9) -> NDArray[np.float64]:
+    """``gradient`` (n,) projected into the null space of the masked task: ``(I − J_w⁺ J_w) g`` with
+    ``J_w = W·J`` (``J`` (6, n), ``mask`` (6,) weights), the pseudo-inverse by SVD (singular values below
+    ``rcond`` × the largest count as zero). Moving along it leaves the task unchanged to first order."""
+    Jw = np.asarray(mask, dtype=float)[:, None] * np.asarray(J, dtype=float)
+    g = np.asarray(gradient, dtype=float)
+    _, sv, Vt = np.linalg.svd(Jw, full_matrices=False)
+    rank = int(np.sum(sv > rcond * max(float(sv[0]) if sv.size else 0.0, 1e-300)))
+    V = Vt[:rank]
+    return g - V.T @ (V @ g)
+
+
+def limit_gradient(arm: Arm, q: ArrayLike, zone: float = 0.25) -> NDArray[np.float64]:
+    """A direction (n,) rad away from the joint limits: for a joint within ``zone`` × its range of a limit, the
+    depth into that zone (rad) pointing inwards; 0 elsewhere (the descent direction of ½ Σ depth²)."""
+    q = np.asarray(q, dtype=float)
+    band = zone * (arm.upper - arm.lower)
+    return np.maximum(arm.lower + band - q, 0.0) - np.maximum(q - (arm.upper - band), 0.0)
 
 
 def _mask(arm: Arm, mask: ArrayLike | None) -> NDArray[np.float64]:

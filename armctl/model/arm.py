@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.model.servos import ServoModel
+from armctl.model.workspace import Workspace
 
 if TYPE_CHECKING:
     from types import ModuleType
@@ -125,7 +126,8 @@ class Arm:
     """An arm description in SI units: DH chain, limits, servo map, tool, base, gripper and bus.
 
     Joint order is the order of ``q`` everywhere. ``tool`` is the fixed transform from the last DH frame to the
-    tool point, ``base`` from the world to DH frame 0, both (4, 4).
+    tool point, ``base`` from the world to DH frame 0, both (4, 4). ``workspace``: where the arm must not go
+    (:mod:`armctl.model.workspace`; the default forbids nothing but self-collision).
     """
 
     name: str
@@ -138,6 +140,7 @@ class Arm:
     description: str = ""
     source: str = ""
     path: Path | None = None
+    workspace: Workspace = Workspace()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tool", _frozen(self.tool))

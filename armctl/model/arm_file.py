@@ -19,6 +19,7 @@ from armctl.errors import ConfigError
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
+from armctl.model.workspace import Workspace, parse_workspace
 from armctl.transforms import pose
 
 __all__ = ["load_arm", "parse_arm"]
@@ -190,6 +191,10 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
     gripper_table = top.table("gripper")
     gripper = _parse_gripper(gripper_table) if gripper_table is not None else None
     bus = _parse_bus(top.table("bus"))
+    # --- [workspace] (issue 12: table, base keep-out, boxes; armctl.model.workspace) ---------------------------
+    workspace_table = top.table("workspace")
+    workspace = parse_workspace(workspace_table) if workspace_table is not None else Workspace()
+    # --- end [workspace] ---------------------------------------------------------------------------------------
     top.finish()
 
     seen_names: dict[str, int] = {}
@@ -228,4 +233,5 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
         description=description,
         source=source,
         path=path,
+        workspace=workspace,
     )

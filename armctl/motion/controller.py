@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import Interrupted, ParameterError
 from armctl.motion.gate import GatedCommand, SafetyGate
-from armctl.motion.planning import goal_joints, joint_move, line_move
+from armctl.motion.planning import check_workspace, goal_joints, joint_move, line_move
 from armctl.motion.trajectory import Trajectory, check_limits, limit_usage
 
 if TYPE_CHECKING:
@@ -245,6 +245,7 @@ class Controller:
         if not speed > 0:
             raise ParameterError(f"speed must be positive, got {speed}")
         check_limits(self.arm, trajectory, source=source, speed=speed)
+        check_workspace(self.arm, trajectory)  # the table, the base keep-out, self-collision: before anything moves
         first = trajectory.q[0]
         g0 = None if trajectory.gripper is None else float(trajectory.gripper[0])
         self.move_joints(first, speed=APPROACH_SPEED * self.speed, gripper=g0)

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from armctl.kinematics.ik import IKStatus, pose_error
 from armctl.motion.tracking import TrackFailure, track_poses
-from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
+from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix, rpy_to_matrix
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -34,6 +34,7 @@ __all__ = [
     "Unfold",
     "follow_line",
     "line_deviation",
+    "pitch_of",
     "DEVIATION_LIMIT",
     "ROTATION_LIMIT",
     "GRID_STEP",
@@ -58,13 +59,26 @@ class Line:
     start: NDArray[np.float64]
     goal: NDArray[np.float64]
     mask: NDArray[np.float64]
+    wrist_axis: NDArray[np.float64] | None = None
 
     @property
     def rotation(self) -> NDArray[np.float64]:
         """The rotation vector (3,) rad of the whole line, in the start's tool frame (zero if the task has none)."""
         if not np.any(self.mask[3:] > 0):
             return np.zeros(3)
+        if self.wrist_axis is not None:  # a planar wrist: the pitch turns, the yaw follows the position
+            return np.array([0.0, self._pitches()[1] - self._pitches()[0], 0.0])
         return rotvec_from_matrix(self.start[:3, :3].T @ self.goal[:3, :3])
+
+    def _yaw(self, p: NDArray[np.float64]) -> float:
+        assert self.wrist_axis is not None
+        return math.atan2(p[1] - self.wrist_axis[1], p[0] - self.wrist_axis[0])
+
+    def _pitches(self) -> tuple[float, float]:
+        return (
+            pitch_of(self.start, self._yaw(self.start[:3, 3])),
+            pitch_of(self.goal, self._yaw(self.goal[:3, 3])),
+        )
 
     @property
     def length(self) -> float:
@@ -74,9 +88,13 @@ class Line:
         """The line's poses (N, 4, 4) at path parameters ``s`` (N,)."""
         out = np.broadcast_to(np.eye(4), (len(s), 4, 4)).copy()
         p0, p1, R0, rot = self.start[:3, 3], self.goal[:3, 3], self.start[:3, :3], self.rotation
+        pitch0, pitch1 = self._pitches() if self.wrist_axis is not None else (0.0, 0.0)
         for k, sk in enumerate(s):
-            out[k, :3, :3] = R0 @ matrix_from_rotvec(sk * rot)
             out[k, :3, 3] = p0 + sk * (p1 - p0)
+            if self.wrist_axis is not None:
+                out[k, :3, :3] = rpy_to_matrix([0.0, pitch0 + sk * (pitch1 - pitch0), self._yaw(out[k, :3, 3])])
+            else:
+                out[k, :3, :3] = R0 @ matrix_from_rotvec(sk * rot)
         return out
 
     def grid(self) -> NDArray[np.float64]:
@@ -123,6 +141,13 @@ class LineBreak(Exception):
     detail: str
 
 
+def pitch_of(T: NDArray[np.float64], yaw: float) -> float:
+    """The tilt (rad) of the tool x axis of ``T`` (4, 4) in the vertical plane at ``yaw`` rad: rpy's pitch."""
+    x = T[:3, 0]
+    forward = math.cos(yaw) * x[0] + math.sin(yaw) * x[1]
+    return math.atan2(-x[2], forward)
+
+
 def line_deviation(arm: Arm, line: Line, s: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
     """The tool's distance (N, 2) from the line's pose at ``s`` (N,) with joints ``q`` (N, n): position (m) and,
     where the task controls orientation, rotation (rad) over the masked components."""
@@ -139,9 +164,11 @@ def follow_line(arm: Arm, line: Line, q_start: NDArray[np.float64]) -> LinePath:
     path_s, path_q = [0.0], [np.array(q_start, dtype=float)]
     unfolds: list[Unfold] = []
     spans: list[tuple[int, int]] = []
+    # a redundant task (more joints than it uses) keeps away from the joint limits in its null space
+    avoid = 1.0 if int(np.count_nonzero(line.mask)) < arm.n else 0.0
     k = 1
     while k < len(s):
-        solved, failures = track_poses(arm, targets[k:], path_q[-1], line.mask, stop_at_first=True)
+        solved, failures = track_poses(arm, targets[k:], path_q[-1], line.mask, stop_at_first=True, avoid_limits=avoid)
         done = len(s) - k if not failures else failures[0].index
         path_s.extend(s[k : k + done])
         path_q.extend(solved[:done])

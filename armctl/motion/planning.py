@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import PlanningError
-from armctl.kinematics.ik import IKResult, default_mask
-from armctl.motion.line_path import Line, LineBreak, LinePath, Unfold, follow_line, line_deviation
+from armctl.kinematics.ik import IKResult, arm_task, default_mask
+from armctl.motion.collision import first_violation
+from armctl.motion.line_path import Line, LineBreak, LinePath, Unfold, follow_line, line_deviation, pitch_of
 from armctl.motion.trajectory import Trajectory, retime_factor
 from armctl.text import fmt_xyz_mm
 from armctl.transforms import pose
@@ -29,8 +30,10 @@ __all__ = [
     "joint_move",
     "line_move",
     "LinePlan",
+    "check_workspace",
     "goal_joints",
     "relative_goal",
+    "task_goal",
     "start_within_limits",
     "MIN_DURATION",
     "START_TOLERANCE",
@@ -88,7 +91,20 @@ def joint_move(
     T = shortest if duration is None else duration
     t = _ticks(T, dt)
     s = quintic(t / t[-1])
-    return Trajectory(t, q_start + s[:, None] * (q_goal - q_start))
+    return check_workspace(arm, Trajectory(t, q_start + s[:, None] * (q_goal - q_start)))
+
+
+def check_workspace(arm: Arm, plan: Trajectory) -> Trajectory:
+    """``plan`` itself if every sample keeps the arm in its workspace (:mod:`armctl.motion.collision`: the table,
+    the base keep-out, boxes, self-collision); else a :class:`PlanningError` naming the reason and the first
+    offending sample. Checked before anything moves."""
+    found = first_violation(arm, plan)
+    if found is None:
+        return plan
+    k, why = found
+    raise PlanningError(
+        f"the move leaves the workspace at sample {k} of {len(plan)} (t = {plan.t[k] - plan.t[0]:.2f} s): {why}"
+    )
 
 
 def relative_goal(
@@ -99,6 +115,8 @@ def relative_goal(
     ``translation`` (3,) m and ``rotation_rpy`` (3,) rad are along/about the base axes (``frame="base"``,
     turning about the tool point) or the tool's own (``frame="tool"``). The mask is the arm's default
     (:func:`armctl.kinematics.ik.default_mask`), or the whole pose when an arm with fewer than 6 joints is asked to turn.
+    A planar wrist (OM-X, base frame) keeps its pitch, turned by ``rotation_rpy``'s pitch, the yaw following the
+    position (:func:`task_goal`); asked to roll or yaw it is a PlanningError.
     """
     rotation_rpy = np.asarray(rotation_rpy, dtype=float)
     delta = pose(translation, rotation_rpy)
@@ -110,10 +128,94 @@ def relative_goal(
         goal[:3, 3] = current[:3, 3] + delta[:3, 3]
     else:
         raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
+    axis = _wrist_axis(arm)
+    if axis is not None and frame == "base":  # a planar wrist: keep (or turn) the pitch, the yaw follows
+        if abs(rotation_rpy[0]) > 0.0 or abs(rotation_rpy[2]) > 0.0:
+            raise PlanningError(
+                f"{arm.name} controls {arm_task(arm).describe()}: it cannot roll or yaw the tool on its own "
+                "(the yaw follows the position)"
+            )
+        yaw = math.atan2(current[1, 3] - axis[1], current[0, 3] - axis[0])
+        goal_pose, mask, _ = task_goal(
+            arm, goal[:3, 3], pitch=pitch_of(current, yaw) + float(rotation_rpy[1]), current=current
+        )
+        return goal_pose, mask
     mask = default_mask(arm)
     if np.any(rotation_rpy != 0.0) and arm.n < 6:
         mask = np.ones(6)  # asked to turn: the whole pose, reached where the arm can
     return goal, mask
+
+
+def task_goal(
+    arm: Arm,
+    xyz: ArrayLike,
+    rpy: ArrayLike | None = None,
+    *,
+    pitch: float | None = None,
+    current: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
+    """An absolute goal in the arm's own task (:func:`armctl.kinematics.ik.arm_task`): the pose (4, 4), its mask
+    and notes on what of the request the arm cannot follow (in words, degrees).
+
+    ``xyz`` (3,) m; ``rpy`` (3,) rad or ``pitch`` rad (the tool's tilt, as rpy's pitch). An arm with the whole
+    pose takes them as given (``pitch`` alone: roll and yaw 0). A planar wrist on a vertical first joint (OM-X:
+    position + pitch) gets the yaw that points its vertical plane at ``xyz`` and roll 0, so the pose is exactly
+    reachable; without either, it keeps the pitch of the ``current`` tool pose (4, 4) if given. Arms with other
+    partial tasks keep the orientation components they control (world axes) and drop the rest; what a goal asks
+    that the arm cannot control is named in the notes, never failed on.
+    """
+    xyz = np.asarray(xyz, dtype=float)
+    asked = None if rpy is None else np.asarray(rpy, dtype=float)
+    if asked is None and pitch is not None:
+        asked = np.array([0.0, pitch, 0.0])
+    task = arm_task(arm)
+    if task.full:
+        return (pose(xyz, asked), np.ones(6), []) if asked is not None else (pose(xyz), _POSITION, [])
+    notes: list[str] = []
+    if "pitch" in task.components and "yaw" not in task.components:  # a planar wrist on a vertical waist
+        axis = _wrist_axis(arm)
+        assert axis is not None
+        yaw = math.atan2(xyz[1] - axis[1], xyz[0] - axis[0])
+        if asked is None:
+            if current is None:
+                return pose(xyz), _POSITION, []
+            tilt = pitch_of(current, yaw)
+            return pose(xyz, [0.0, tilt, yaw]), np.ones(6), [f"pitch kept at {math.degrees(tilt):.1f} deg"]
+        if abs(asked[0]) > 1e-9:
+            notes.append(f"roll is not this arm's to choose: {math.degrees(asked[0]):.1f} deg ignored")
+        if rpy is not None and abs(_wrapped(asked[2] - yaw)) > 1e-9:
+            notes.append(
+                f"yaw follows the position: {math.degrees(yaw):.1f} deg (asked {math.degrees(asked[2]):.1f} deg)"
+            )
+        return pose(xyz, [0.0, asked[1], yaw]), np.ones(6), notes
+    if asked is None:
+        return pose(xyz), _POSITION, []
+    axes = {"roll": 3, "pitch": 4, "yaw": 5}
+    kept = [c for c in ("roll", "pitch", "yaw") if c in task.components]
+    mask = _POSITION.copy()
+    for c in kept:
+        mask[axes[c]] = 1.0
+    rpy_kept = np.array([asked[i] if c in kept else 0.0 for i, c in enumerate(("roll", "pitch", "yaw"))])
+    dropped = [c for i, c in enumerate(("roll", "pitch", "yaw")) if c not in kept and abs(asked[i]) > 1e-9]
+    if dropped:
+        notes.append(f"{' and '.join(dropped)} not this arm's to choose: ignored (it controls {task.describe()})")
+    return pose(xyz, rpy_kept), mask, notes
+
+
+_POSITION = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+
+
+def _wrist_axis(arm: Arm) -> NDArray[np.float64] | None:
+    """Where (x, y, m) the vertical first joint of a planar-wrist arm (task: position + pitch) stands; None for
+    other arms."""
+    task = arm_task(arm)
+    if task.full or "pitch" not in task.components or "yaw" in task.components:
+        return None
+    return np.array(arm.chain_constants[0][:2, 3])
+
+
+def _wrapped(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
@@ -189,7 +291,7 @@ def line_move(
     goal = np.asarray(goal, dtype=float)
     w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
     goal_joints(arm, goal, q_start, w)  # a goal out of reach says so, with the closest pose
-    line = Line(arm.fk(q_start), goal, w)
+    line = Line(arm.fk(q_start), goal, w, _wrist_axis(arm) if np.all(w > 0) else None)
     try:
         path = follow_line(arm, line, q_start)
     except LineBreak as stop:
@@ -218,13 +320,15 @@ def line_move(
         s_all.extend(timed.s[1:])
     q_arr = np.array(q_all)
     dev = line_deviation(arm, line, np.array(s_all), q_arr)
-    return LinePlan(
+    plan = LinePlan(
         np.array(t),
         q_arr,
         deviation=float(dev[:, 0].max()),
         rotation_deviation=float(dev[:, 1].max()),
         unfolds=tuple(path.unfolds),
     )
+    check_workspace(arm, plan)
+    return plan
 
 
 @dataclass(frozen=True)

@@ -21,15 +21,28 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import PlanningError
-from armctl.kinematics.ik import pose_error
+from armctl.kinematics.ik import arm_task, pose_error
 from armctl.motion.planning import joint_move, relative_goal
 from armctl.transforms import rpy_from_matrix
 
 if TYPE_CHECKING:
+    from armctl.model.arm import Arm
     from armctl.motion.controller import Controller
     from armctl.motion.trajectory import Trajectory
 
-__all__ = ["Action", "Binding", "Frame", "KEYMAP", "STEP_LADDER", "DEFAULT_STEP", "SETTLE_TIMEOUT", "Status", "Teleop"]
+__all__ = [
+    "Action",
+    "Binding",
+    "Frame",
+    "KEYMAP",
+    "STEP_LADDER",
+    "DEFAULT_STEP",
+    "SETTLE_TIMEOUT",
+    "Status",
+    "Teleop",
+    "offered_axes",
+    "help_lines",
+]
 
 
 class Action(Enum):
@@ -99,6 +112,22 @@ HELP = (
     "w/s ±x  a/d ±y  r/f ±z  u/j ±roll  i/k ±pitch  o/l ±yaw  arrows, PgUp/PgDn: xyz",
     "t frame  -/+ step  v/c gripper open/close  h home  space stop  q quit",
 )
+_AXIS_KEYS = ("w/s", "a/d", "r/f", "u/j", "i/k", "o/l")
+
+
+def offered_axes(arm: Arm) -> tuple[int, ...]:
+    """The step axes (0..5 = x, y, z, roll, pitch, yaw) teleop offers ``arm``: those of its task
+    (:func:`armctl.kinematics.ik.arm_task`; OM-X: x, y, z and pitch, no roll or yaw)."""
+    components = arm_task(arm).components
+    return tuple(i for i, name in enumerate(AXES) if name in components)
+
+
+def help_lines(arm: Arm) -> tuple[str, str]:
+    """:data:`HELP` with only the step keys of ``arm``'s task."""
+    axes = offered_axes(arm)
+    steps = "  ".join(f"{_AXIS_KEYS[i]} ±{AXES[i]}" for i in axes)
+    return f"{steps}  arrows, PgUp/PgDn: xyz", HELP[1]
+
 
 # (translation mm, rotation deg) per step-size level, smallest first
 STEP_LADDER: tuple[tuple[float, float], ...] = (
@@ -152,6 +181,7 @@ class Teleop:
             raise ValueError(f"step level must index the ladder (0..{len(ladder) - 1}), got {step}")
         self.controller = controller
         self.arm = controller.arm
+        self.axes = offered_axes(self.arm)  # the step axes of the arm's task
         self.ladder = ladder
         self.level = step
         self.frame = Frame.BASE
@@ -204,6 +234,12 @@ class Teleop:
         action = binding.action
         if action is Action.STEP:
             assert binding.axis is not None
+            if binding.axis not in self.axes:
+                self.message = (
+                    f"key {key!r} ({AXES[binding.axis]}) does nothing: {self.arm.name} controls "
+                    f"{arm_task(self.arm).describe()}"
+                )
+                return Action.NONE
             self._step(binding.axis, binding.sign)
         elif action in (Action.STEP_UP, Action.STEP_DOWN):
             level = self.level + (1 if action is Action.STEP_UP else -1)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.kinematics.ik import IKStatus, default_mask
+from armctl.kinematics.ik import IKStatus, default_mask, limit_gradient, null_space_step
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -24,6 +24,13 @@ __all__ = ["track_poses", "TrackFailure", "BRANCH_JUMP"]
 
 # A sample whose IK solution jumps this far (rad) from its prediction has changed branch: no timing fixes that.
 BRANCH_JUMP = math.radians(20.0)
+_MAX_SECONDARY_STEP = math.radians(0.5)  # rad per sample: the most the limit-avoiding secondary task moves a joint
+
+
+def _bounded(step: NDArray[np.float64], largest: float) -> NDArray[np.float64]:
+    """``step`` scaled down so no joint moves more than ``largest`` rad."""
+    peak = float(np.max(np.abs(step))) if step.size else 0.0
+    return step if peak <= largest else step * (largest / peak)
 
 
 @dataclass(frozen=True)
@@ -78,6 +85,7 @@ def track_poses(
     branch_jump: float = BRANCH_JUMP,
     pos_tol: float = 1e-6,
     rot_tol: float = 1e-6,
+    avoid_limits: float = 0.0,
 ) -> tuple[NDArray[np.float64], list[TrackFailure]]:
     """Follow tool poses ``targets`` (N, 4, 4) by IK, sample by sample, from joints ``q_start`` (n,) rad.
 
@@ -95,7 +103,10 @@ def track_poses(
     an unreachable one is not checked for a jump: the path is already broken there); with ``stop_at_first`` it
     stops at the first (the rows from there on are then unset). ``mask`` as in
     :func:`armctl.kinematics.ik.solve` (default: the full pose with 6+ joints, position only below); ``pos_tol`` m and
-    ``rot_tol`` rad the IK success thresholds.
+    ``rot_tol`` rad the IK success thresholds. ``avoid_limits`` > 0 (a gain, at most 1) adds a secondary task to a
+    redundant one: each prediction steps that fraction of :func:`~armctl.kinematics.ik.limit_gradient` within the
+    null space of the masked task (:func:`~armctl.kinematics.ik.null_space_step`), so the arm drifts away from
+    its limits instead of onto them while the tool follows the targets.
     """
     T = np.asarray(targets, dtype=float)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
@@ -112,6 +123,9 @@ def track_poses(
     continuous = check_first  # whether the previous sample was reached, so a jump from it means something
     for k in range(len(T)):
         predicted = prev if ref is None or k == 0 else prev + (ref[k] - ref[k - 1])
+        if avoid_limits > 0.0:
+            step = null_space_step(arm.jacobian(prev), w, limit_gradient(arm, prev))
+            predicted = np.clip(predicted + avoid_limits * _bounded(step, _MAX_SECONDARY_STEP), arm.lower, arm.upper)
         r = arm.ik(T[k], q0=predicted, mask=w, max_searches=1, pos_tol=pos_tol, rot_tol=rot_tol)
         if not r.success and retries > 0:
             again = arm.ik(

@@ -36,7 +36,10 @@ def link_radius(arm: Arm) -> float:
 
 def floor_height(arm: Arm) -> float:
     """Floor z (m): 0, or lower when the arm at ``home`` reaches below z = 0 (the planar arms lie in z = 0); a
-    pedestal then carries the base. Counts the link capsules and the servo housings on the hinge axes."""
+    pedestal then carries the base. Counts the link capsules and the servo housings on the hinge axes. An arm
+    description with a table (``[workspace] table_z``) stands on it: the floor is the table."""
+    if arm.workspace.table_z is not None:
+        return arm.workspace.table_z
     _, chain = bodies(arm)
     r = link_radius(arm)
     lowest = math.inf

@@ -164,11 +164,14 @@ def model_xml(arm: Arm, *, gravcomp: bool = False) -> str:
             f'range="{_f(joint.lower)} {_f(joint.upper)}" damping="{_g(drive.friction)}" '
             f'actuatorgravcomp="true" actuatorfrcrange="{_g(-drive.force)} {_g(drive.force)}"/>'
         )
-        out.append(
+        geoms = [
             f'{indent}<geom class="servo" size="{_g(HOUSING_RADIUS * r)} {_g(HOUSING_HALF_LENGTH * r)}" '
-            f'mass="{_g(drive.mass)}"/>'
-        )
-        out += _segments(body.path, r, "link", indent)
+            f'mass="{_g(drive.mass)}"/>',
+            *_segments(body.path, r, "link", indent),
+        ]
+        if i == 0 and arm.workspace.table_z is not None:  # the column standing on the table: part of the base
+            geoms = [g.replace("<geom ", '<geom contype="0" conaffinity="0" ', 1) for g in geoms]
+        out += geoms
         out.append(f'{indent}<site name="{body.joint}_frame" size="{_g(0.5 * r)}"{_placement(body.frame)}/>')
     tool = arm.chain_constants[arm.n]
     out.append(f'{indent}<site name="tool" size="{_g(0.6 * r)}" group="2"{_placement(tool)}/>')

@@ -15,8 +15,8 @@
     <site name="base_frame" size="0.00756" pos="0.012 0 0.017"/>
     <body name="joint1_link" pos="0.012 0 0.017">
       <joint name="joint1" type="hinge" axis="0 0 1" range="-3.141592653589793 3.141592653589793" damping="0.1" actuatorgravcomp="true" actuatorfrcrange="-4.1 4.1"/>
-      <geom class="servo" size="0.01764 0.01512" mass="0.082"/>
-      <geom class="link" type="capsule" size="0.0126" fromto="0 0 0 0 0 0.0595" mass="0.020825"/>
+      <geom contype="0" conaffinity="0" class="servo" size="0.01764 0.01512" mass="0.082"/>
+      <geom contype="0" conaffinity="0" class="link" type="capsule" size="0.0126" fromto="0 0 0 0 0 0.0595" mass="0.020825"/>
       <site name="joint1_frame" size="0.0063" pos="0 0 0.0595" quat="0.7071067811865476 -0.7071067811865475 0 0"/>
       <body name="joint2_link" pos="0 0 0.0595" quat="0.5441251085573485 -0.5441251085573485 -0.4515837311478943 -0.45158373114789435">
         <joint name="joint2" type="hinge" axis="0 0 1" range="-1.5 1.5" damping="0.1" actuatorgravcomp="true" actuatorfrcrange="-4.1 4.1"/>

@@ -12,7 +12,7 @@
   </asset>
   <worldbody>
     <light pos="0.2322 0 2.5159" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="2.32238 2.32238 0.05" pos="0 0 -0.1" material="grid" contype="1" conaffinity="2"/>
+    <geom name="floor" type="plane" size="2.32238 2.32238 0.05" pos="0 0 0" material="grid" contype="1" conaffinity="2"/>
     <camera name="overview" pos="0.9523 -0.9601 0.7336" xyaxes="0.8 0.6 0 -0.246219 0.328292 0.911922"/>
   </worldbody>
 </mujoco>

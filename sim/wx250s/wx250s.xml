@@ -11,12 +11,11 @@
     <site group="3" rgba="0.9 0.1 0.1 1"/>
   </default>
   <worldbody>
-    <geom class="base" type="cylinder" size="0.04" fromto="0 0 -0.1 0 0 0" mass="0"/>
     <site name="base_frame" size="0.015"/>
     <body name="waist_link">
       <joint name="waist" type="hinge" axis="0 0 1" range="-3.141582653589793 3.141582653589793" damping="0.1" actuatorgravcomp="true" actuatorfrcrange="-4.1 4.1"/>
-      <geom class="servo" size="0.035 0.03" mass="0.082"/>
-      <geom class="link" type="capsule" size="0.025" fromto="0 0 0 0 0 0.11065" mass="0.0387275"/>
+      <geom contype="0" conaffinity="0" class="servo" size="0.035 0.03" mass="0.082"/>
+      <geom contype="0" conaffinity="0" class="link" type="capsule" size="0.025" fromto="0 0 0 0 0 0.11065" mass="0.0387275"/>
       <site name="waist_frame" size="0.0125" pos="0 0 0.11065" quat="0.7071067811865476 -0.7071067811865475 0 0"/>
       <body name="shoulder_link" pos="0 0 0.11065" quat="0.5466198399001138 -0.5466198399001138 -0.4485607546671621 -0.44856075466716216">
         <joint name="shoulder" type="hinge" axis="0 0 1" range="-1.8849555921538759 1.9896753472735358" damping="0.2" actuatorgravcomp="true" actuatorfrcrange="-8.2 8.2"/>

@@ -11,7 +11,15 @@ from hypothesis import strategies as st
 
 import armctl
 from armctl import parse_arm
-from armctl.kinematics.ik import IKStatus, default_mask, pose_error, two_link_ik
+from armctl.kinematics.ik import (
+    IKStatus,
+    arm_task,
+    default_mask,
+    limit_gradient,
+    null_space_step,
+    pose_error,
+    two_link_ik,
+)
 from tests.helpers import CONFIG_IDS, load
 
 POS_TOL, ROT_TOL = 1e-5, 1e-4  # the benchmark's success criterion
@@ -150,3 +158,60 @@ def test_bad_mask_and_goal_are_usage_errors() -> None:
         arm.ik(np.eye(4), mask=np.zeros(6))
     with pytest.raises(ValueError, match="finite"):
         arm.ik(np.full((4, 4), np.nan))
+
+
+# ------------------------------------------------------------------------------------ the arm's task
+
+
+@pytest.mark.parametrize(
+    ("name", "components"),
+    [
+        ("wx250s", ("x", "y", "z", "roll", "pitch", "yaw")),
+        ("open_manipulator_x", ("x", "y", "z", "pitch")),  # a vertical waist carrying a planar wrist
+        ("planar_2link", ("x", "y")),
+        ("textbook_planar_abc", ("x", "y", "yaw")),
+    ],
+)
+def test_each_arm_states_the_task_components_it_controls(name: str, components: tuple[str, ...]) -> None:
+    task = arm_task(load(name))
+    assert task.components == components
+    assert task.full == (len(components) == 6)
+
+
+def test_the_om_x_tool_orientation_is_its_pitch_with_the_yaw_set_by_the_position() -> None:
+    # hand derivation: joints 2-4 turn about one horizontal axis, so R = Rz(q1)·Ry(q2 + q3 + q4) and the tool
+    # stays in the vertical plane through the waist axis, which stands at the base's (x, y)
+    arm = load("open_manipulator_x")
+    for q in arm.random_q(np.random.default_rng(3), 20):
+        T = arm.fk(q)
+        R = armctl.transforms.rpy_to_matrix([0.0, q[1] + q[2] + q[3], q[0]])
+        np.testing.assert_allclose(T[:3, :3], R, atol=1e-12)
+        offset = T[:2, 3] - arm.base[:2, 3]
+        assert abs(offset[0] * math.sin(q[0]) - offset[1] * math.cos(q[0])) < 1e-12
+
+
+# ----------------------------------------------------------------------- the null-space secondary task
+
+
+@pytest.mark.parametrize("name", ["wx250s", "open_manipulator_x"])
+def test_a_null_space_step_leaves_the_primary_task_unchanged(name: str) -> None:
+    arm = load(name)
+    rng = np.random.default_rng(5)
+    position = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    for q in arm.random_q(rng, 20):
+        J = arm.jacobian(q)
+        step = null_space_step(J, position, rng.normal(size=arm.n))
+        assert np.abs(J[:3] @ step).max() < 1e-9  # the tool point does not move, to first order
+        # a finite step along it: the position changes only to second order
+        h = 1e-4 * step / max(float(np.linalg.norm(step)), 1e-300)
+        assert np.linalg.norm(arm.fk(q + h)[:3, 3] - arm.fk(q)[:3, 3]) < 1e-6 * 1e-2
+
+
+def test_the_limit_gradient_points_away_from_the_limits_and_is_zero_in_the_middle() -> None:
+    arm = load("open_manipulator_x")
+    middle = 0.5 * (arm.lower + arm.upper)
+    assert np.all(limit_gradient(arm, middle) == 0.0)
+    near_upper = middle.copy()
+    near_upper[3] = arm.upper[3] - 0.01
+    g = limit_gradient(arm, near_upper)
+    assert g[3] < 0.0 and np.all(np.delete(g, 3) == 0.0)

@@ -3,6 +3,8 @@ limits; a command that did not pass through it cannot be made."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -111,9 +113,11 @@ def test_gripper_is_gated_too() -> None:
 
 def test_a_plan_within_the_limits_passes_the_gate_unchanged() -> None:
     """Streaming a feasible quintic must not be throttled: the gate changes only what breaks a limit."""
+    from armctl.model.workspace import Workspace
     from armctl.motion.planning import joint_move
 
-    arm = load("wx250s")
+    # random joint moves, not all of them above the table: the workspace is not what this test is about
+    arm = dataclasses.replace(load("wx250s"), workspace=Workspace(self_collision=False))
     rng = np.random.default_rng(7)
     for _ in range(10):
         q0, q1 = arm.random_q(rng), arm.random_q(rng)

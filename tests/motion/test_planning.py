@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from armctl.errors import PlanningError
-from armctl.motion.planning import JOINT_PATH_HINT, goal_joints, joint_move, line_move
+from armctl.motion.planning import JOINT_PATH_HINT, goal_joints, joint_move, line_move, relative_goal, task_goal
+from armctl.transforms import rpy_from_matrix
 from tests.helpers import load
 
 ARM = load("wx250s")
@@ -45,3 +48,44 @@ def test_goal_joints_names_the_closest_pose_when_the_goal_is_out_of_reach() -> N
     with pytest.raises(PlanningError, match=r"goal \(1500.0, 0.0, 200.0\) mm is not reachable .* closest pose") as info:
         goal_joints(ARM, goal, ARM.home, None)
     assert info.value.hint is None
+
+
+# --------------------------------------------------------------------- goals in the arm's own task
+
+
+def test_a_pitch_goal_on_the_om_x_is_exactly_reachable_and_a_rounded_rpy_is_reported_not_failed() -> None:
+    arm = load("open_manipulator_x")
+    goal, mask, notes = task_goal(arm, [0.2, 0.05, 0.15], pitch=math.radians(30.0))
+    assert notes == [] and np.all(mask == 1.0)
+    plan = line_move(arm, arm.home, goal, dt=0.01, mask=mask)
+    T = arm.fk(plan.q[-1])
+    np.testing.assert_allclose(T[:3, 3], [0.2, 0.05, 0.15], atol=1e-6)
+    # rpy's pitch, the yaw pointing the arm's plane at the goal from the waist axis at (12, 0) mm
+    np.testing.assert_allclose(
+        rpy_from_matrix(T[:3, :3]), [0.0, math.radians(30), math.atan2(0.05, 0.2 - 0.012)], atol=1e-6
+    )
+    # a yaw 0.003 deg off (or any other) is the position's to set: reported, and the same goal planned
+    rounded, _, notes = task_goal(arm, [0.2, 0.05, 0.15], np.radians([0.0, 30.0, 0.003]))
+    assert any("yaw follows the position" in n for n in notes)
+    np.testing.assert_allclose(rounded, goal, atol=1e-12)
+
+
+def test_position_only_moves_of_the_om_x_keep_the_pitch() -> None:
+    arm = load("open_manipulator_x")
+    start = np.radians([0.0, -20.0, 10.0, 35.0])  # pitched 25 deg down
+    current = arm.fk(start)
+    goal, mask = relative_goal(arm, current, [-0.05, 0.04, -0.03], [0.0, 0.0, 0.0])
+    plan = line_move(arm, start, goal, dt=0.01, mask=mask)
+    pitch = plan.q[:, 1] + plan.q[:, 2] + plan.q[:, 3]  # the tool's pitch at every sample (hand-derived)
+    assert np.abs(pitch - math.radians(25.0)).max() < math.radians(1.0)
+    assert abs(pitch[-1] - math.radians(25.0)) < 1e-6
+    with pytest.raises(PlanningError, match="cannot roll or yaw"):
+        relative_goal(arm, current, [0.0, 0.0, 0.0], [0.0, 0.0, 0.1])
+
+
+def test_orientation_the_arm_cannot_control_is_named_and_dropped() -> None:
+    planar = load("planar_2link")
+    goal, mask, notes = task_goal(planar, [1.0, 1.0, 0.0], np.radians([10.0, 0.0, 20.0]))
+    assert np.all(mask == [1, 1, 1, 0, 0, 0]) and notes and "x, y" in notes[0]
+    wx = load("wx250s")
+    assert task_goal(wx, [0.3, 0.1, 0.25], np.radians([0, 30, 0]))[2] == []

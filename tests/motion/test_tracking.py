@@ -75,3 +75,22 @@ def test_bad_shapes_are_refused() -> None:
         track_poses(ARM, ARM.fk(_path()), START[:3])
     with pytest.raises(ValueError, match="reference"):
         track_poses(ARM, ARM.fk(_path()), START, reference=_path(4))
+
+
+def test_a_redundant_task_drifts_away_from_a_limit_in_its_null_space_not_onto_it() -> None:
+    arm = load("open_manipulator_x")
+    start = np.radians([0.0, -30.0, 20.0, 105.0])  # joint4 8 deg from its upper limit (112.9 deg)
+    p0 = arm.fk(start)[:3, 3]
+    targets = np.broadcast_to(np.eye(4), (200, 4, 4)).copy()
+    targets[:, :3, 3] = p0 + np.linspace(0.0, 1.0, 200)[:, None] * np.array([0.0, 0.0, 0.04])  # straight up
+    mask = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+    plain, failures = track_poses(arm, targets, start, mask)
+    assert failures == []
+    avoiding, failures = track_poses(arm, targets, start, mask, avoid_limits=1.0)
+    assert failures == []
+    # the tool follows the targets either way (the secondary task does not disturb the primary one)
+    np.testing.assert_allclose(arm.fk(avoiding)[:, :3, 3], targets[:, :3, 3], atol=1e-6)
+    room_plain, room_avoiding = arm.upper[3] - plain[:, 3], arm.upper[3] - avoiding[:, 3]
+    assert room_plain[-1] < np.radians(4.0)  # the nearest solution drifts onto the limit (measured 3.1 deg)
+    assert room_avoiding[-1] > np.radians(15.0)  # the secondary task keeps it away (measured 21.8 deg)
+    assert room_avoiding.min() >= room_avoiding[0] - 1e-9  # and never closer than it started

@@ -121,7 +121,12 @@ def test_gravity_on_and_no_self_collision(arm: armctl.Arm) -> None:
         return bool(contype[a] & conaffinity[b] or contype[b] & conaffinity[a])
 
     assert not any(collide(a, b) for a in moving for b in moving if a < b)
-    assert all(collide(floor, g) for g in moving)
+    # an arm standing on a table: its first body (the column on the base) rests in it and does not touch it
+    column = model.body(f"{arm.joints[0].name}_link").id if arm.workspace.table_z is not None else -1
+    assert all(collide(floor, g) for g in moving if model.geom_bodyid[g] != column)
+    assert not any(collide(floor, g) for g in moving if model.geom_bodyid[g] == column)
+    if arm.workspace.table_z is not None:
+        assert model.geom("floor").pos[2] == arm.workspace.table_z  # the twin's table is the description's
 
 
 def test_masses_and_inertias_are_plausible(arm: armctl.Arm) -> None:
