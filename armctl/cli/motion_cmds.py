@@ -97,7 +97,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _jog_goal(
-    args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]
+    args: argparse.Namespace, arm: Arm, current: NDArray[np.float64], q: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
     """The goal pose (4, 4), task mask and notes (what the arm cannot follow) of a jog, from the flags and the
     measured tool pose."""
@@ -115,12 +115,12 @@ def _jog_goal(
         # in the arm's own task: without --rpy/--pitch the orientation is free (a planar wrist keeps its pitch)
         rpy = None if args.rpy is None else np.radians(args.rpy)
         pitch = None if args.pitch is None else math.radians(args.pitch)
-        goal, mask, notes = task_goal(arm, args.to, rpy, pitch=pitch, current=current)
+        goal, mask, notes = task_goal(arm, args.to, rpy, pitch=pitch, current=current, q=q)
         return goal, mask, notes
     if args.rpy is not None or args.pitch is not None:
         raise UsageError("--rpy and --pitch go with --to; a relative turn is --droll/--dpitch/--dyaw")
     goal, mask = relative_goal(
-        arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]), args.frame
+        arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]), args.frame, q
     )
     return goal, mask, []
 
@@ -133,7 +133,8 @@ def run_jog(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be positive, got {args.duration}")
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
-        goal, mask, task_notes = _jog_goal(args, arm, controller.pose())
+        # the plan's arm (limits less the margin) judges which goals are in reach
+        goal, mask, task_notes = _jog_goal(args, controller.plan_arm, controller.pose(), controller.q)
         # planned in full before anything moves: a PlanningError (exit 1) leaves the arm where it was
         plan = controller.plan_move(goal, path=args.path, duration=args.duration, mask=mask)
         with ProgressBar("jog") as bar:

@@ -108,7 +108,12 @@ def check_workspace(arm: Arm, plan: Trajectory) -> Trajectory:
 
 
 def relative_goal(
-    arm: Arm, current: NDArray[np.float64], translation: ArrayLike, rotation_rpy: ArrayLike, frame: str = "base"
+    arm: Arm,
+    current: NDArray[np.float64],
+    translation: ArrayLike,
+    rotation_rpy: ArrayLike,
+    frame: str = "base",
+    q: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The goal pose (4, 4) and task mask of a relative move from the tool pose ``current`` (4, 4).
 
@@ -137,7 +142,7 @@ def relative_goal(
             )
         yaw = math.atan2(current[1, 3] - axis[1], current[0, 3] - axis[0])
         goal_pose, mask, _ = task_goal(
-            arm, goal[:3, 3], pitch=pitch_of(current, yaw) + float(rotation_rpy[1]), current=current
+            arm, goal[:3, 3], pitch=pitch_of(current, yaw) + float(rotation_rpy[1]), current=current, q=q
         )
         return goal_pose, mask
     mask = default_mask(arm)
@@ -153,6 +158,7 @@ def task_goal(
     *,
     pitch: float | None = None,
     current: NDArray[np.float64] | None = None,
+    q: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
     """An absolute goal in the arm's own task (:func:`armctl.kinematics.ik.arm_task`): the pose (4, 4), its mask
     and notes on what of the request the arm cannot follow (in words, degrees).
@@ -160,7 +166,9 @@ def task_goal(
     ``xyz`` (3,) m; ``rpy`` (3,) rad or ``pitch`` rad (the tool's tilt, as rpy's pitch). An arm with the whole
     pose takes them as given (``pitch`` alone: roll and yaw 0). A planar wrist on a vertical first joint (OM-X:
     position + pitch) gets the yaw that points its vertical plane at ``xyz`` and roll 0, so the pose is exactly
-    reachable; without either, it keeps the pitch of the ``current`` tool pose (4, 4) if given. Arms with other
+    reachable; without either, it keeps the pitch of the ``current`` tool pose (4, 4) if given (where that pitch
+    can be had at ``xyz``, solving from joints ``q`` (n,) as the plan will; else the orientation is free, and a
+    note says so). Arms with other
     partial tasks keep the orientation components they control (world axes) and drop the rest; what a goal asks
     that the arm cannot control is named in the notes, never failed on.
     """
@@ -180,7 +188,10 @@ def task_goal(
             if current is None:
                 return pose(xyz), _POSITION, []
             tilt = pitch_of(current, yaw)
-            return pose(xyz, [0.0, tilt, yaw]), np.ones(6), [f"pitch kept at {math.degrees(tilt):.1f} deg"]
+            same_pitch = pose(xyz, [0.0, tilt, yaw])
+            if arm.ik(same_pitch, q0=q, mask=np.ones(6), seed=0).success:  # as the plan will solve it
+                return same_pitch, np.ones(6), [f"pitch kept at {math.degrees(tilt):.1f} deg"]
+            return pose(xyz), _POSITION, [f"the pitch of {math.degrees(tilt):.1f} deg cannot be kept there: pitch free"]
         if abs(asked[0]) > 1e-9:
             notes.append(f"roll is not this arm's to choose: {math.degrees(asked[0]):.1f} deg ignored")
         if rpy is not None and abs(_wrapped(asked[2] - yaw)) > 1e-9:

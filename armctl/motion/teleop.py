@@ -282,7 +282,9 @@ class Teleop:
             return
         values = np.zeros(6)
         values[axis] = sign * (self.step_m if axis < 3 else self.step_rad)
-        goal, mask = relative_goal(self.arm, self._reference(), values[:3], values[3:], self.frame.value)
+        goal, mask = relative_goal(
+            self.arm, self._reference(), values[:3], values[3:], self.frame.value, self.controller.q
+        )
         try:
             plan = self.controller.plan_move(goal, path="line", mask=mask)
         except PlanningError as exc:
