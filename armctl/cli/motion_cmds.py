@@ -26,7 +26,7 @@ from armctl.cli.session import ProgressBar, add_force_flag, add_motion_options, 
 from armctl.cli.stop_signals import stop_signal_received
 from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
-from armctl.transforms import pose
+from armctl.motion.planning import LinePlan
 
 if TYPE_CHECKING:
     from armctl.motion.controller import Controller
@@ -54,6 +54,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         type=ANGLE,
         metavar=("R", "P", "Y"),
         help=f"absolute goal orientation, {ANGLE.describe()} (omit: orientation free)",
+    )
+    p.add_argument(
+        "--pitch",
+        type=float,
+        metavar="DEG",
+        help="absolute tool pitch, deg, with --to (arms with a planar wrist: the yaw follows the position)",
     )
     for axis in "xyz":
         p.add_argument(
@@ -130,10 +136,11 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _jog_goal(
-    args: argparse.Namespace, arm: Arm, current: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The goal pose (4, 4) and task mask of a jog, from the flags and the measured tool pose."""
-    from armctl.motion.planning import relative_goal
+    args: argparse.Namespace, arm: Arm, current: NDArray[np.float64], q: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
+    """The goal pose (4, 4), task mask and notes (what the arm cannot follow) of a jog, from the flags and the
+    measured tool pose."""
+    from armctl.motion.planning import relative_goal, task_goal
 
     deltas = (args.dx, args.dy, args.dz, args.droll, args.dpitch, args.dyaw)
     relative = any(v != 0.0 for v in deltas)
@@ -142,14 +149,19 @@ def _jog_goal(
     if args.to is not None and relative:
         raise UsageError("--to and relative moves (--dx ... --dyaw) exclude each other")
     if args.to is not None:
-        if args.rpy is None:  # position only: the orientation is free, the nearest solution wins
-            return pose(args.to), np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-        return pose(args.to, np.radians(args.rpy)), np.ones(6)
-    if args.rpy is not None:
-        raise UsageError("--rpy goes with --to; a relative turn is --droll/--dpitch/--dyaw")
-    return relative_goal(
-        arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]), args.frame
+        if args.rpy is not None and args.pitch is not None:
+            raise UsageError("--rpy and --pitch exclude each other")
+        # in the arm's own task: without --rpy/--pitch the orientation is free (a planar wrist keeps its pitch)
+        rpy = None if args.rpy is None else np.radians(args.rpy)
+        pitch = None if args.pitch is None else math.radians(args.pitch)
+        goal, mask, notes = task_goal(arm, args.to, rpy, pitch=pitch, current=current, q=q)
+        return goal, mask, notes
+    if args.rpy is not None or args.pitch is not None:
+        raise UsageError("--rpy and --pitch go with --to; a relative turn is --droll/--dpitch/--dyaw")
+    goal, mask = relative_goal(
+        arm, current, [args.dx, args.dy, args.dz], np.radians([args.droll, args.dpitch, args.dyaw]), args.frame, q
     )
+    return goal, mask, []
 
 
 def _plan_jog(
@@ -197,7 +209,8 @@ def run_jog(args: argparse.Namespace) -> int:
     arm = arm_from(args)
     speed = args.speed
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
-        goal, mask = _jog_goal(args, arm, controller.pose())
+        # the plan's arm (limits less the margin) judges which goals are in reach
+        goal, mask, task_notes = _jog_goal(args, controller.plan_arm, controller.pose(), controller.q)
         # planned in full before anything moves: a PlanningError (exit 1) leaves the arm where it was
         plan = _plan_jog(controller, args, goal, mask)
         with ProgressBar("jog") as bar:
@@ -206,6 +219,7 @@ def run_jog(args: argparse.Namespace) -> int:
         e = pose_error(goal, arm.fk(q)) * (mask > 0)
         pos_err, rot_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     success = pos_err <= REACHED_POSITION and rot_err <= REACHED_ROTATION
+    notes = task_notes + (plan.notes() if isinstance(plan, LinePlan) else [])
     if args.json:
         print_json(
             {
@@ -215,9 +229,13 @@ def run_jog(args: argparse.Namespace) -> int:
                 "success": success,
                 "ok": success,
                 "duration_s": plan.duration,
+                "line_deviation_mm": plan.deviation * 1000 if isinstance(plan, LinePlan) else None,
+                "notes": notes,
             }
         )
     else:
+        for note in notes:
+            print(f"note: {note}")
         print(describe_pose(arm, q))
         print(f"error: {pos_err * 1000:.2f} mm, {math.degrees(rot_err):.2f} deg after {plan.duration:.2f} s")
     if not success:

@@ -8,18 +8,21 @@ Units: rad, m, s.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import PlanningError
-from armctl.kinematics.ik import IKResult, default_mask
-from armctl.motion.timing import arm_limits, joint_line, time_optimal
-from armctl.motion.tracking import track_poses
+from armctl.kinematics.ik import IKResult, arm_task, default_mask
+from armctl.motion.collision import first_violation
+from armctl.motion.joint_path import JointPath
+from armctl.motion.line_path import Line, LineBreak, LinePath, Unfold, follow_line, line_deviation, pitch_of
+from armctl.motion.timing import arm_limits, joint_line, sample_timing, timed_samples
 from armctl.motion.trajectory import Trajectory, retime_factor
 from armctl.text import fmt_xyz_mm
-from armctl.transforms import matrix_from_rotvec, pose, rotvec_from_matrix
+from armctl.transforms import pose
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -28,12 +31,15 @@ __all__ = [
     "quintic",
     "joint_move",
     "line_move",
+    "LinePlan",
+    "check_workspace",
     "goal_joints",
     "relative_goal",
+    "task_goal",
     "start_within_limits",
-    "jerk_bounded",
     "MIN_DURATION",
     "JERK_WINDOW",
+    "jerk_bounded",
     "START_TOLERANCE",
     "JOINT_PATH_HINT",
 ]
@@ -98,26 +104,45 @@ def joint_move(
 
     Timed time-optimally (:func:`armctl.motion.timing.joint_line`: the synchronised trapezoid) within every
     joint's speed and acceleration limits scaled by ``speed`` (0 < speed ≤ 1 slows it down), at least
-    :data:`MIN_DURATION`; a given ``duration`` must respect them too (it stretches the profile uniformly).
+    :data:`MIN_DURATION`, and averaged over :data:`JERK_WINDOW`; a given ``duration`` must respect the limits too
+    (it stretches the profile uniformly). Checked against the workspace before it is returned.
     """
     q_start, q_goal = start_within_limits(arm, q_start), np.asarray(q_goal, dtype=float)
     if not np.all(arm.within_limits(q_goal)):
         raise PlanningError("joint move: the goal is outside the joint limits")
-    # ---- timing (armctl.motion.timing): the time-optimal synchronised move along the straight joint line ----
     v_max, a_max = arm_limits(arm, speed)
     plan = joint_line(q_start, q_goal, v_max, a_max, dt=dt, duration=duration, min_duration=MIN_DURATION)
-    return plan if duration is not None else jerk_bounded(plan, dt)
-    # ---- end of timing ----
+    return check_workspace(arm, plan if duration is not None else jerk_bounded(plan, dt))
+
+
+def check_workspace(arm: Arm, plan: Trajectory) -> Trajectory:
+    """``plan`` itself if every sample keeps the arm in its workspace (:mod:`armctl.motion.collision`: the table,
+    the base keep-out, boxes, self-collision); else a :class:`PlanningError` naming the reason and the first
+    offending sample. Checked before anything moves."""
+    found = first_violation(arm, plan)
+    if found is None:
+        return plan
+    k, why = found
+    raise PlanningError(
+        f"the move leaves the workspace at sample {k} of {len(plan)} (t = {plan.t[k] - plan.t[0]:.2f} s): {why}"
+    )
 
 
 def relative_goal(
-    arm: Arm, current: NDArray[np.float64], translation: ArrayLike, rotation_rpy: ArrayLike, frame: str = "base"
+    arm: Arm,
+    current: NDArray[np.float64],
+    translation: ArrayLike,
+    rotation_rpy: ArrayLike,
+    frame: str = "base",
+    q: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The goal pose (4, 4) and task mask of a relative move from the tool pose ``current`` (4, 4).
 
     ``translation`` (3,) m and ``rotation_rpy`` (3,) rad are along/about the base axes (``frame="base"``,
     turning about the tool point) or the tool's own (``frame="tool"``). The mask is the arm's default
     (:func:`armctl.kinematics.ik.default_mask`), or the whole pose when an arm with fewer than 6 joints is asked to turn.
+    A planar wrist (OM-X, base frame) keeps its pitch, turned by ``rotation_rpy``'s pitch, the yaw following the
+    position (:func:`task_goal`); asked to roll or yaw it is a PlanningError.
     """
     rotation_rpy = np.asarray(rotation_rpy, dtype=float)
     delta = pose(translation, rotation_rpy)
@@ -129,10 +154,100 @@ def relative_goal(
         goal[:3, 3] = current[:3, 3] + delta[:3, 3]
     else:
         raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
+    axis = _wrist_axis(arm)
+    if axis is not None and frame == "base":  # a planar wrist: keep (or turn) the pitch, the yaw follows
+        if abs(rotation_rpy[0]) > 0.0 or abs(rotation_rpy[2]) > 0.0:
+            raise PlanningError(
+                f"{arm.name} controls {arm_task(arm).describe()}: it cannot roll or yaw the tool on its own "
+                "(the yaw follows the position)"
+            )
+        yaw = math.atan2(current[1, 3] - axis[1], current[0, 3] - axis[0])
+        goal_pose, mask, _ = task_goal(
+            arm, goal[:3, 3], pitch=pitch_of(current, yaw) + float(rotation_rpy[1]), current=current, q=q
+        )
+        return goal_pose, mask
     mask = default_mask(arm)
     if np.any(rotation_rpy != 0.0) and arm.n < 6:
         mask = np.ones(6)  # asked to turn: the whole pose, reached where the arm can
     return goal, mask
+
+
+def task_goal(
+    arm: Arm,
+    xyz: ArrayLike,
+    rpy: ArrayLike | None = None,
+    *,
+    pitch: float | None = None,
+    current: NDArray[np.float64] | None = None,
+    q: ArrayLike | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
+    """An absolute goal in the arm's own task (:func:`armctl.kinematics.ik.arm_task`): the pose (4, 4), its mask
+    and notes on what of the request the arm cannot follow (in words, degrees).
+
+    ``xyz`` (3,) m; ``rpy`` (3,) rad or ``pitch`` rad (the tool's tilt, as rpy's pitch). An arm with the whole
+    pose takes them as given (``pitch`` alone: roll and yaw 0). A planar wrist on a vertical first joint (OM-X:
+    position + pitch) gets the yaw that points its vertical plane at ``xyz`` and roll 0, so the pose is exactly
+    reachable; without either, it keeps the pitch of the ``current`` tool pose (4, 4) if given (where that pitch
+    can be had at ``xyz``, solving from joints ``q`` (n,) as the plan will; else the orientation is free, and a
+    note says so). Arms with other
+    partial tasks keep the orientation components they control (world axes) and drop the rest; what a goal asks
+    that the arm cannot control is named in the notes, never failed on.
+    """
+    xyz = np.asarray(xyz, dtype=float)
+    asked = None if rpy is None else np.asarray(rpy, dtype=float)
+    if asked is None and pitch is not None:
+        asked = np.array([0.0, pitch, 0.0])
+    task = arm_task(arm)
+    if task.full:
+        return (pose(xyz, asked), np.ones(6), []) if asked is not None else (pose(xyz), _POSITION, [])
+    notes: list[str] = []
+    if "pitch" in task.components and "yaw" not in task.components:  # a planar wrist on a vertical waist
+        axis = _wrist_axis(arm)
+        assert axis is not None
+        yaw = math.atan2(xyz[1] - axis[1], xyz[0] - axis[0])
+        if asked is None:
+            if current is None:
+                return pose(xyz), _POSITION, []
+            tilt = pitch_of(current, yaw)
+            same_pitch = pose(xyz, [0.0, tilt, yaw])
+            if arm.ik(same_pitch, q0=q, mask=np.ones(6), seed=0).success:  # as the plan will solve it
+                return same_pitch, np.ones(6), [f"pitch kept at {math.degrees(tilt):.1f} deg"]
+            return pose(xyz), _POSITION, [f"the pitch of {math.degrees(tilt):.1f} deg cannot be kept there: pitch free"]
+        if abs(asked[0]) > 1e-9:
+            notes.append(f"roll is not this arm's to choose: {math.degrees(asked[0]):.1f} deg ignored")
+        if rpy is not None and abs(_wrapped(asked[2] - yaw)) > 1e-9:
+            notes.append(
+                f"yaw follows the position: {math.degrees(yaw):.1f} deg (asked {math.degrees(asked[2]):.1f} deg)"
+            )
+        return pose(xyz, [0.0, asked[1], yaw]), np.ones(6), notes
+    if asked is None:
+        return pose(xyz), _POSITION, []
+    axes = {"roll": 3, "pitch": 4, "yaw": 5}
+    kept = [c for c in ("roll", "pitch", "yaw") if c in task.components]
+    mask = _POSITION.copy()
+    for c in kept:
+        mask[axes[c]] = 1.0
+    rpy_kept = np.array([asked[i] if c in kept else 0.0 for i, c in enumerate(("roll", "pitch", "yaw"))])
+    dropped = [c for i, c in enumerate(("roll", "pitch", "yaw")) if c not in kept and abs(asked[i]) > 1e-9]
+    if dropped:
+        notes.append(f"{' and '.join(dropped)} not this arm's to choose: ignored (it controls {task.describe()})")
+    return pose(xyz, rpy_kept), mask, notes
+
+
+_POSITION = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+
+
+def _wrist_axis(arm: Arm) -> NDArray[np.float64] | None:
+    """Where (x, y, m) the vertical first joint of a planar-wrist arm (task: position + pitch) stands; None for
+    other arms."""
+    task = arm_task(arm)
+    if task.full or "pitch" not in task.components or "yaw" in task.components:
+        return None
+    return np.array(arm.chain_constants[0][:2, 3])
+
+
+def _wrapped(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
@@ -165,6 +280,21 @@ def goal_joints(
     return r
 
 
+@dataclass(frozen=True)
+class LinePlan(Trajectory):
+    """A timed straight line: the :class:`Trajectory`, plus the tool's largest deviation from the line over every
+    sample (``deviation`` m, ``rotation_deviation`` rad, by FK) and the unfolds on the way (joint-space stretches
+    at a singularity, the tool held on the line; :meth:`~armctl.motion.line_path.Unfold.describe` says each)."""
+
+    deviation: float = 0.0
+    rotation_deviation: float = 0.0
+    unfolds: tuple[Unfold, ...] = ()
+
+    def notes(self) -> list[str]:
+        """What a person should know about the plan, in words (empty for a plain line)."""
+        return [u.describe() for u in self.unfolds]
+
+
 def line_move(
     arm: Arm,
     q_start: ArrayLike,
@@ -174,76 +304,160 @@ def line_move(
     speed: float = 1.0,
     mask: ArrayLike | None = None,
     duration: float | None = None,
-    max_passes: int = 5,
-) -> Trajectory:
+    max_passes: int = 6,
+) -> LinePlan:
     """A straight Cartesian line from the tool pose at ``q_start`` to ``goal`` (4, 4), orientation by slerp.
 
-    The tool follows ``p(s) = p0 + s·(p1 − p0)``, ``R(s) = R0·exp(s·log(R0ᵀR1))``, sampled at the quintic ``s(τ)``;
-    :func:`~armctl.motion.tracking.track_poses` solves every sample seeded by the previous one (so the arm never
-    flips branch); a sample that fails, or whose joints jump from the previous one, stops the plan (the workspace
-    edge, or a singularity: a :class:`PlanningError` with :data:`JOINT_PATH_HINT`). The samples are then timed
-    time-optimally within the joint limits (× ``speed``) by :func:`armctl.motion.timing.time_optimal` (TOPP-RA
-    along the spline through them), at least :data:`MIN_DURATION`, or stretched to a given ``duration``. ``mask`` as in
-    :func:`armctl.kinematics.ik.solve` (default: full pose with 6+ joints, position only below).
+    The joint path is :func:`~armctl.motion.line_path.follow_line`'s: the line sampled finely and followed by IK
+    sample by sample (so the arm never flips branch), with a short joint-space *unfold* where a singularity
+    breaks that, the tool held within :data:`~armctl.motion.line_path.DEVIATION_LIMIT` of the line. Each stretch
+    of line between unfolds is timed by the quintic ``s(τ)`` and each unfold by a joint quintic, at rest where
+    they meet; every sample's deviation from the line is measured by FK and reported in the :class:`LinePlan`.
+    The duration is the shortest that keeps the joints within their limits (× ``speed``), found by re-timing
+    the sampled path; a given ``duration`` stretches all pieces alike. A line that cannot be followed is a
+    :class:`PlanningError` with the true reason (a joint limit, the workspace edge, a singularity) and
+    :data:`JOINT_PATH_HINT`. ``mask`` as in :func:`armctl.kinematics.ik.solve` (default: full pose with 6+
+    joints, position only below).
     """
     q_start = start_within_limits(arm, q_start)
     goal = np.asarray(goal, dtype=float)
     w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
-    start_pose = arm.fk(q_start)
-    goal_q = goal_joints(arm, goal, q_start, w).q
-    p0, p1 = start_pose[:3, 3], goal[:3, 3]
-    R0 = start_pose[:3, :3]
-    rotation = rotvec_from_matrix(R0.T @ goal[:3, :3]) if np.any(w[3:] > 0) else np.zeros(3)
-    T = _quintic_duration(arm, goal_q - q_start, speed) if duration is None else duration
+    goal_joints(arm, goal, q_start, w)  # a goal out of reach says so, with the closest pose
+    line = Line(arm.fk(q_start), goal, w, _wrist_axis(arm) if np.all(w > 0) else None)
+    try:
+        path = follow_line(arm, line, q_start)
+    except LineBreak as stop:
+        what = {"joint_limit": "runs into a joint limit", "workspace_edge": "leaves the reachable workspace"}
+        raise PlanningError(
+            f"the straight line {what.get(stop.reason, 'passes a singularity')} at {stop.s:.0%} of the way, "
+            f"{fmt_xyz_mm(stop.position)}: {stop.detail}",
+            hint=JOINT_PATH_HINT,
+        ) from None
+    pieces = _pieces(path)
+    shortest = [_time_piece(arm, s, q, dt, speed, None, max_passes) for s, q in pieces]
+    total = sum(p.duration for p in shortest)
+    if duration is not None:
+        if duration < total - 1e-9:
+            raise PlanningError(
+                f"line move: {duration:.3f} s is too fast for the joint limits (needs about {total:.2f} s)"
+            )
+        shortest = [
+            _time_piece(arm, s, q, dt, speed, p.duration * duration / total, max_passes)
+            for (s, q), p in zip(pieces, shortest)
+        ]
+    t, s_all, q_all = [0.0], [0.0], [q_start]
+    for timed in shortest:
+        t.extend(t[-1] + timed.t[1:])
+        q_all.extend(timed.q[1:])
+        s_all.extend(timed.s[1:])
+    q_arr, s_arr, t_arr = np.array(q_all), np.array(s_all), np.array(t)
+    if duration is None:  # averaged like a joint move; the deviation below is measured on what is sent
+        smooth = jerk_bounded(Trajectory(t_arr, np.column_stack([q_arr, s_arr])), dt)
+        t_arr, q_arr, s_arr = smooth.t, smooth.q[:, :-1], smooth.q[:, -1]
+    dev = line_deviation(arm, line, s_arr, q_arr)
+    plan = LinePlan(
+        t_arr,
+        q_arr,
+        deviation=float(dev[:, 0].max()),
+        rotation_deviation=float(dev[:, 1].max()),
+        unfolds=tuple(path.unfolds),
+    )
+    check_workspace(arm, plan)
+    return plan
+
+
+@dataclass(frozen=True)
+class _Timed:
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    s: NDArray[np.float64]
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+def _pieces(path: LinePath) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """The path split at its unfolds into line stretches and unfolds: (s (m,), q (m, n)) each, consecutive
+    pieces sharing their end sample."""
+    cuts = sorted({0, len(path.s) - 1, *(i for span in path.spans for i in span)})
+    return [(path.s[a : b + 1], path.q[a : b + 1]) for a, b in zip(cuts[:-1], cuts[1:])]
+
+
+def _time_piece(
+    arm: Arm,
+    s: NDArray[np.float64],
+    q: NDArray[np.float64],
+    dt: float,
+    speed: float,
+    duration: float | None,
+    max_passes: int,
+) -> _Timed:
+    """One piece timed by the quintic from rest to rest over its samples (``s`` (m,) its line parameters, ``q``
+    (m, n) its joints: interpolated by arc position along the piece), re-timed until within the limits."""
+    # the piece's own parameter: its cumulative joint travel, so an unfold (s held) is timed like a line
+    u = np.concatenate([[0.0], np.cumsum(np.max(np.abs(np.diff(q, axis=0)), axis=1))])
+    if u[-1] <= 0.0:
+        return _Timed(np.array([0.0, MIN_DURATION]), q[[0, -1]], s[[0, -1]])
+    u /= u[-1]
+    try:
+        return _time_piece_optimal(arm, s, q, u, dt, speed, duration)
+    except PlanningError as exc:
+        if duration is not None and "too fast" in str(exc):
+            raise
+    # TOPP-RA found no profile for these samples: the quintic over them, re-timed within the limits, still is one
+    T = _quintic_duration(arm, q[-1] - q[0], speed) if duration is None else duration
     for _ in range(max_passes):
         t = _ticks(T, dt)
-        s = quintic(t / t[-1])
-        targets = np.broadcast_to(np.eye(4), (len(t) - 1, 4, 4)).copy()
-        for k in range(1, len(t)):
-            targets[k - 1, :3, :3] = R0 @ matrix_from_rotvec(s[k] * rotation)
-            targets[k - 1, :3, 3] = p0 + s[k] * (p1 - p0)
-        solved, failures = track_poses(arm, targets, q_start, w, stop_at_first=True)
-        if failures:
-            f, k = failures[0], failures[0].index + 1
-            if f.status is not None:
-                raise PlanningError(
-                    f"the straight line leaves the reachable workspace at {s[k]:.0%} of the way, "
-                    f"{fmt_xyz_mm(f.target[:3, 3])} ({f.status.value})",
-                    hint=JOINT_PATH_HINT,
-                )
-            assert f.joint is not None
+        x = quintic(t / t[-1])
+        qt = np.stack([np.interp(x, u, q[:, j]) for j in range(q.shape[1])], axis=1)
+        qt[-1] = q[-1]
+        timed = _Timed(t, qt, np.interp(x, u, s))
+        factor = retime_factor(arm, Trajectory(t, qt).scaled(1.0 / speed))
+        if factor <= 1.0:
+            return timed
+        if duration is not None:
             raise PlanningError(
-                f"the straight line passes a singularity at {s[k]:.0%} of the way: "
-                f"{arm.joint_names[f.joint]} would jump {math.degrees(f.jump):.0f} deg",
-                hint=JOINT_PATH_HINT,
+                f"line move: {duration:.3f} s is too fast for the joint limits (needs about {duration * factor:.2f} s)"
             )
-        plan = Trajectory(t, np.vstack([q_start[None], solved]))
-        factor = retime_factor(arm, plan.scaled(1.0 / speed))
         if factor > _SINGULAR_SLOWDOWN:
             raise PlanningError(
                 f"the straight line passes too close to a singularity: the joints would need "
                 f"{factor:.0f}× their speed limits",
                 hint=JOINT_PATH_HINT,
             )
-        if factor <= 1.0 or duration is not None:
-            break  # sampled at least as densely in time as the limits will let it play
         T *= factor * 1.05
-    # ---- timing (armctl.motion.timing): the sampled line timed time-optimally along its own samples ----
+    raise PlanningError(f"line move: could not time the path within the joint limits in {max_passes} passes")
+
+
+def _time_piece_optimal(
+    arm: Arm,
+    s: NDArray[np.float64],
+    q: NDArray[np.float64],
+    u: NDArray[np.float64],
+    dt: float,
+    speed: float,
+    duration: float | None,
+) -> _Timed:
+    """One piece timed time-optimally (TOPP-RA, :func:`armctl.motion.timing.timed_samples`) along the spline
+    through its samples ``q`` (m, n) at their joint-travel parameters ``u`` (m,) in [0, 1], from rest to rest
+    within the joint limits × ``speed``; a ``duration`` stretches that timing uniformly (shorter than it: a
+    PlanningError). ``s`` (m,) maps back to the line parameter of every timed sample."""
+    keep = np.concatenate([[True], np.diff(u) > 1e-12])
+    keep[-1] = True
+    if np.count_nonzero(keep) < 2:
+        raise PlanningError("the piece is too short to time")
+    bounds = (arm.lower, arm.upper)
+    path = JointPath.from_samples(q[keep], u[keep], bounds=bounds, error=PlanningError)
     v_max, a_max = arm_limits(arm, speed)
-    try:
-        timed = time_optimal(
-            plan.q,
-            v_max,
-            a_max,
-            dt=dt,
-            s=s,
-            bounds=(arm.lower, arm.upper),
-            duration=duration,
-            min_duration=MIN_DURATION,
-        )
-        return timed if duration is not None else jerk_bounded(timed, dt)
-    except PlanningError as exc:
-        if factor <= 1.0 and "too fast" not in str(exc):
-            return plan  # TOPP-RA found no profile for these samples: the quintic, within the limits, still is one
-        raise PlanningError(f"line move: {exc}", hint=exc.hint) from None
-    # ---- end of timing ----
+    timing, t, uu, qt = timed_samples(path, v_max, a_max, dt, 0.0, bounds)
+    if duration is not None:
+        if duration < timing.duration - 1e-9:
+            raise PlanningError(
+                f"line move: {duration:.3f} s is too fast for the joint limits (needs about {timing.duration:.2f} s)"
+            )
+        t, uu, qt = sample_timing(path, timing.stretched(duration / timing.duration), dt)
+        qt = np.clip(qt, arm.lower, arm.upper)
+    qt = np.array(qt, dtype=float)
+    qt[-1] = q[-1]
+    return _Timed(np.asarray(t, dtype=float), qt, np.interp(uu, u, s))
