@@ -7,7 +7,8 @@
   of joint configurations within the limits;
 * ``line_move``: :func:`armctl.motion.planning.line_move`'s duration ÷ the time-optimal duration of the same
   path — the plan's own joint samples, timed by :func:`~armctl.motion.timing.time_optimal` — over ``n_moves``
-  random reachable goals (the FK of random joints) whose straight line the planner accepts. Every time-optimal
+  random reachable goals (the FK of random joints) whose straight line the planner accepts (within
+  :data:`_LINE_PASSES` of its re-timing passes). Every time-optimal
   plan is checked: the safety gate passes it unchanged (a dry run at the control period), its
   :func:`~armctl.motion.timing.tick_usage` is ≤ 1, and its tool stays on the line (``max_line_error_mm``);
 * ``edits``: a recording of line jogs (``recording="sim-bus"``: the twin behind emulated servos on a virtual bus
@@ -57,25 +58,39 @@ GRID_EXAMPLE: dict[str, Any] = {
     }
 }
 _JOGS = 2  # line jogs in the recording
+# line_move re-times its line at most this many times here: near a singularity today's planner can run away
+# (textbook_ball_socket: 0.6 s → 2.1 → 33 → 702 → 14 857 s of IK samples in its 5 passes); such lines count as
+# refused, which leaves today's worst cases out of the ratios
+_LINE_PASSES = 3
 _WARP_NEIGHBOURS = 10  # as armctl warp's default
 
 
 def benchmark_timing(
-    arm: Arm, n_moves: int = 60, seed: int = 0, *, recording: str = "sim-bus", dt: float = 0.01
+    arm: Arm, n_moves: int = 60, seed: int = 0, *, recording: str = "auto", dt: float = 0.01
 ) -> dict[str, Any]:
     """Measure ``arm``'s planned and re-timed motions against time-optimal timing (see the module docstring);
-    ``recording`` is "sim-bus", "twin" or "none" (no edits). Returns a JSON-serialisable dict."""
-    if recording not in ("sim-bus", "twin", "none"):
-        raise ValueError(f"recording must be 'sim-bus', 'twin' or 'none', got {recording!r}")
+    ``recording`` is "sim-bus", "twin", "auto" (sim-bus when every joint has a servo, else the twin) or "none"
+    (no edits). Returns a JSON-serialisable dict."""
+    if recording not in ("auto", "sim-bus", "twin", "none"):
+        raise ValueError(f"recording must be 'auto', 'sim-bus', 'twin' or 'none', got {recording!r}")
+    if recording == "auto":
+        recording = "sim-bus" if all(j.servo is not None for j in arm.joints) else "twin"
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
     report: dict[str, Any] = {"arm": arm.name, "moves": n_moves, "dt": dt}
     report["joint_move"] = _joint_moves(arm, rng, n_moves, dt)
     report["line_move"] = _line_moves(arm, rng, n_moves, dt)
     if recording != "none":
-        rec, notes = _record(arm, recording, dt, rng)
-        report["recording"] = {"source": recording, "samples": len(rec), "duration_s": rec.duration, **notes}
-        report["edits"] = _edits(arm, rec, dt)
+        from armctl.errors import BackendError
+
+        try:
+            rec, notes = _record(arm, recording, dt, rng)
+        except BackendError as exc:  # e.g. the Bus Watchdog stopping a jog on a busy machine (issue 11, item 4)
+            report["recording"] = {"source": recording, "error": str(exc)}
+            report["edits"] = []
+        else:
+            report["recording"] = {"source": recording, "samples": len(rec), "duration_s": rec.duration, **notes}
+            report["edits"] = _edits(arm, rec, dt)
     report["seconds"] = time.perf_counter() - start
     return report
 
@@ -166,7 +181,7 @@ def _line_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[s
         q0 = _random_joints(arm, rng)
         goal = arm.fk(_random_joints(arm, rng))
         try:
-            plan = line_move(arm, q0, goal, dt=dt)
+            plan = line_move(arm, q0, goal, dt=dt, max_passes=_LINE_PASSES)
         except PlanningError:
             refused += 1
             continue
@@ -258,6 +273,7 @@ def _record(arm: Arm, source: str, dt: float, rng: np.random.Generator) -> tuple
     it; and notes on how it was read back."""
     from armctl.errors import PlanningError, TrajectoryError
     from armctl.motion.controller import Controller
+    from armctl.motion.planning import line_move
     from armctl.motion.trajectory import TrajectoryWriter, read_trajectory
 
     notes: dict[str, Any] = {}
@@ -270,8 +286,9 @@ def _record(arm: Arm, source: str, dt: float, rng: np.random.Generator) -> tuple
                 for _ in range(200):
                     if jogs == _JOGS:
                         break
-                    try:
-                        plan = controller.plan_move(arm.fk(_random_joints(arm, rng, 0.6)), path="line")
+                    goal = arm.fk(_random_joints(arm, rng, 0.6))
+                    try:  # as jog plans it (Controller.plan_move), within _LINE_PASSES
+                        plan = line_move(controller.plan_arm, controller.q, goal, dt=dt, max_passes=_LINE_PASSES)
                     except PlanningError:
                         continue
                     controller.follow(plan)
