@@ -8,11 +8,12 @@
 * ``line_move``: :func:`armctl.motion.planning.line_move`'s duration ÷ the time-optimal duration of the same
   path — the plan's own joint samples, timed by :func:`~armctl.motion.timing.time_optimal` — over ``n_moves``
   random reachable goals (the FK of random joints) whose straight line the planner accepts (within
-  :data:`_LINE_PASSES` of its re-timing passes). Every time-optimal
-  plan is checked: the safety gate passes it unchanged (a dry run at the control period), its
-  :func:`~armctl.motion.timing.tick_usage` is ≤ 1, and its tool stays on the line (``max_line_error_mm``);
-* ``edits``: a recording of line jogs (``recording="sim-bus"``: the twin behind emulated servos on a virtual bus
-  in another process, as ``armctl sim-bus`` runs it; ``"twin"``: the twin alone), then that recording warped by
+  :data:`_LINE_PASSES` of its re-timing passes). Every time-optimal plan is checked: the safety gate passes it
+  unchanged (a dry run at the control period), its :func:`~armctl.motion.timing.tick_usage` is ≤ 1, and its
+  tool stays on the line (``max_line_error_mm``);
+* ``edits``: a recording of line jogs (``recording="sim-bus"``, the default for arms with a servo on every joint:
+  the twin behind emulated servos on a virtual bus in another process, as ``armctl sim-bus`` runs it, in real
+  time, so a busy machine shows in it; ``"twin"``: the twin alone, deterministic), then that recording warped by
   20 mm and by 0.1 µm at its middle sample and deformed by a grid (the README's example), each re-timed two
   ways: ``uniform`` (today's ``--retime``: :func:`armctl.edit.path_edit.edit_trajectory` with ``retime=True``) and
   ``local`` (:func:`~armctl.motion.retiming.retime_measured` on the same edited path: smoothed as measured

@@ -261,7 +261,7 @@ def time_optimal(
 
     ``s`` (N,), strictly increasing: the samples' path parameter (e.g. the fraction of a Cartesian line each IK
     sample solves), default the joint-space arc length. ``tolerance`` (rad, or (n,)): how far the fitted path
-    may pass from the samples (0: through them; measured samples: :func:`measurement_tolerance`). ``bounds``
+    may pass from the samples (0: through them; measured samples: :func:`~armctl.motion.retiming.measurement_tolerance`). ``bounds``
     (lower (n,), upper (n,)) rad: the joint limits; the path between samples is kept within them (see
     :meth:`~armctl.motion.joint_path.JointPath.from_samples`). Raises
     :class:`PlanningError` for a path that cannot be timed (a non-finite sample, a jump between samples).
