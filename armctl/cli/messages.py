@@ -56,6 +56,7 @@ HINT_RULES: tuple[HintRule, ...] = (
     HintRule(r"\badapter", _WITH_PORT | {"scan"}, lambda args, exc: "is the USB adapter plugged in? check --port"),
     HintRule(r"serial port", _WITH_PORT, lambda args, exc: "give --port, or set [bus] port in the config"),
     HintRule(r"\bcalibrat", None, lambda args, exc: f"run `armctl calibrate {_config(args)}`"),
+    HintRule(r"long gaps", frozenset({"replay"}), lambda args, exc: "use --allow-gaps"),
 )
 
 

@@ -57,7 +57,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--pitch",
-        type=float,
+        type=ANGLE,
         metavar="DEG",
         help="absolute tool pitch, deg, with --to (arms with a planar wrist: the yaw follows the position)",
     )

@@ -350,10 +350,8 @@ def line_move(
         t.extend(t[-1] + timed.t[1:])
         q_all.extend(timed.q[1:])
         s_all.extend(timed.s[1:])
+    # (not averaged over JERK_WINDOW as joint moves are: that would take the tool off the line)
     q_arr, s_arr, t_arr = np.array(q_all), np.array(s_all), np.array(t)
-    if duration is None:  # averaged like a joint move; the deviation below is measured on what is sent
-        smooth = jerk_bounded(Trajectory(t_arr, np.column_stack([q_arr, s_arr])), dt)
-        t_arr, q_arr, s_arr = smooth.t, smooth.q[:, :-1], smooth.q[:, -1]
     dev = line_deviation(arm, line, s_arr, q_arr)
     plan = LinePlan(
         t_arr,

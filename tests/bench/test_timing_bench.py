@@ -6,6 +6,7 @@ import json
 import math
 
 from armctl.bench.timing import benchmark_timing, format_timing
+from armctl.motion.line_path import DEVIATION_LIMIT
 from tests.helpers import load
 
 
@@ -20,7 +21,7 @@ def test_timing_benchmark_runs_and_reports_every_section() -> None:
         assert moves["optimal_median_s"] > 0
     lines = report["line_move"]
     assert lines["optimal_gate_limited"] == 0 and lines["optimal_tick_usage_max"] <= 1.0 + 1e-6
-    assert lines["max_line_error_mm"] < 0.01
+    assert lines["max_line_error_mm"] < DEVIATION_LIMIT * 1000  # the line planner's own stated bound (m → mm)
     assert report["recording"]["source"] == "twin" and report["recording"]["samples"] > 10
     edits = {e["edit"]: e for e in report["edits"]}
     assert set(edits) == {"none (the recording)", "warp 20 mm", "warp 0.1 um", "grid deform"}

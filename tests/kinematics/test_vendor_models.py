@@ -117,12 +117,20 @@ def test_dh_axes_are_the_vendor_axes(case):
         np.testing.assert_allclose(frames[-1], arm.fk(q), rtol=0, atol=1e-12)
 
 
+# The OpenMANIPULATOR-X's URDF velocity limit is the XM430-W350's no-load speed, which it cannot hold under load:
+# its config plans at 0.6 of it (hardware_configs/README.md; measured on the twin: 2.5 deg tracking error at the
+# full limit, 0.24 deg at 0.6).
+PLANNING_DERATE = {"open_manipulator_x": 0.6}
+
+
 def test_limits_match_vendor(case):
     vendor, arm = case
     tol = vendor.limit_tol
     np.testing.assert_allclose(arm.lower, [j.lower for j in vendor.joints], rtol=0, atol=tol)
     np.testing.assert_allclose(arm.upper, [j.upper for j in vendor.joints], rtol=0, atol=tol)
-    np.testing.assert_allclose(arm.max_velocity, [j.velocity for j in vendor.joints], rtol=0, atol=tol)
+    # a config may plan below the vendor's velocity limit, never above it; a derate is stated in its file
+    derate = PLANNING_DERATE.get(arm.name, 1.0)
+    np.testing.assert_allclose(arm.max_velocity, [derate * j.velocity for j in vendor.joints], rtol=1e-9, atol=tol)
 
 
 def test_servos_match_vendor(case):

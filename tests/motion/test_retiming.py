@@ -4,6 +4,7 @@ limits and a dry run of the safety gate)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from armctl.edit.path_edit import gate_dry_run
 from armctl.errors import PlanningError, TrajectoryError
 from armctl.model.arm import Arm
+from armctl.model.workspace import Workspace
 from armctl.motion.joint_path import JointPath, _Smoother
 from armctl.motion.planning import joint_move, quintic
 from armctl.motion.retiming import measurement_tolerance, retime_local, retime_measured
@@ -141,6 +143,7 @@ def test_tick_quantised_plans_are_judged_after_smoothing_within_a_tick(arm, frac
 def test_samples_taken_off_their_stamps_are_judged_within_their_time_uncertainty(arm) -> None:
     # a plan within its limits, each sample read up to 1.5 ms away from its stamp, then rounded to a tick: the
     # path is the plan's, so replaying it needs no slowdown beyond the few per cent of a plan at its limits
+    arm = dataclasses.replace(arm, workspace=Workspace())  # a joint-space sweep, not a task: no table to hit
     v, a = arm_limits(arm)
     plan = joint_move(arm, arm.home, arm.home + 0.4 * (arm.upper - arm.home), dt=DT, speed=0.9)
     rng = np.random.default_rng(7)
