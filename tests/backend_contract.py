@@ -64,9 +64,8 @@ class BackendContract:
     # helpers
 
     def drive_to(self, backend: Backend, target: np.ndarray, seconds: float, gripper: float | None = None) -> None:
-        """Gate a constant target for ``seconds`` of backend time at CONTROL_DT."""
-        gate = SafetyGate(backend.arm, CONTROL_DT)
-        gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+        """Gate a constant target for ``seconds`` of backend time at CONTROL_DT, through the backend's own gate."""
+        gate = backend.safety_gate(CONTROL_DT)
         for _ in range(int(round(seconds / CONTROL_DT))):
             backend.command_positions(gate(target, gripper))
             backend.wait(CONTROL_DT)
@@ -162,15 +161,23 @@ class BackendContract:
 
     def test_refuses_ungated_commands(self, backend: Backend) -> None:
         arm = backend.arm
+        backend.wait(0.5)  # settled where torque came on (an arm behind a bus may still be swinging at connect)
         before = backend.read_positions()
         with pytest.raises(TypeError):
             backend.command_positions(arm.home.copy())  # type: ignore[arg-type]
         with pytest.raises(TypeError):
             backend.command_positions(list(arm.home))  # type: ignore[arg-type]
         other = load("planar_2link" if arm.n != 2 else "textbook_planar_abc")
-        gate = SafetyGate(other, CONTROL_DT)
-        gate.reset(other.home)
-        with pytest.raises(ValueError):
-            backend.command_positions(gate(other.home))  # gated, but for an arm with another joint count
+        for stranger in (other, arm):  # a gate of another arm, or a second gate of this one: not the arm's gate
+            gate = SafetyGate(stranger, CONTROL_DT)
+            gate.reset(stranger.home)
+            with pytest.raises(BackendError, match="safety_gate"):
+                backend.command_positions(gate(stranger.home))
+        own = backend.safety_gate(CONTROL_DT)
+        stranger_gate = SafetyGate(arm, CONTROL_DT)
+        stranger_gate.reset(backend.read_positions())
+        with pytest.raises(BackendError, match="another gate"):
+            backend.command_positions(stranger_gate(arm.home))
+        assert backend.safety_gate(CONTROL_DT) is own  # one gate per connection
         backend.wait(0.2)
         assert np.abs(backend.read_positions() - before).max() < math.radians(1.0)

@@ -124,15 +124,13 @@ def benchmark_bus(
 
     from armctl.dynamixel.backend import DynamixelBackend
     from armctl.dynamixel.control_table import Item
-    from armctl.motion.gate import SafetyGate
 
     arm = arm or reference_arm()
     with bus_in_subprocess(arm, baudrate) as port:
         backend = DynamixelBackend(arm, port=port, baudrate=baudrate, calibration_file=False)
         with backend:
             smap = backend.servo_map
-            gate = SafetyGate(arm, 0.01)
-            gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+            gate = backend.safety_gate(0.01)
             amplitude = 0.2 * (arm.upper - arm.lower) / 2.0
             centre = (arm.upper + arm.lower) / 2.0
             g = arm.gripper
@@ -192,8 +190,10 @@ def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int
     """Median s per cycle of armctl's own work (no I/O): check, encode, decode, convert."""
     smap = backend.servo_map
     replies = {i: ((2048).to_bytes(4, "little", signed=True), 0) for i in smap.ids}
-    samples = []
+    samples, gate = [], backend.gate
+    assert gate is not None  # the cycles above went through it
     for _ in range(cycles):
+        command = gate(command.q, command.gripper)  # each command is taken once: a fresh one (not timed)
         t0 = time.perf_counter()
         q = backend._check_command(command)
         ids, ticks = smap.goal_ticks(q, command.gripper)

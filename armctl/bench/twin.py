@@ -41,8 +41,9 @@ def benchmark_sim(
     rng = np.random.default_rng(seed)
     backend = MujocoBackend(arm, timestep=timestep)  # not `with ... as`: Backend.__enter__ is typed as the ABC
     with backend:
-        gate = SafetyGate(arm, control_dt)
+        gate = SafetyGate(arm, control_dt)  # a dry run, timed alone; the backend takes only its own gate's commands
         gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+        own = backend.safety_gate(control_dt)
         goal = arm.random_q(rng)
         commands, gate_times = [], []
         for k in range(ticks):
@@ -51,13 +52,14 @@ def benchmark_sim(
             t0 = time.perf_counter()
             commands.append(gate(goal))
             gate_times.append(time.perf_counter() - t0)
-        # physics only: track the last gated goal (the arm moves, then holds)
-        backend.command_positions(commands[-1])
+        # physics only: hold the present pose
+        backend.command_positions(own(backend.read_positions()))
         wall = time.perf_counter()
         backend.wait(sim_seconds)
         wall = time.perf_counter() - wall
         tick_times = []
-        for command in commands[:ticks]:
+        for dry in commands[:ticks]:
+            command = own(dry.q)  # the same stream through the arm's gate (not timed)
             t0 = time.perf_counter()
             backend.command_positions(command)
             backend.wait(control_dt)

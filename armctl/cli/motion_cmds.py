@@ -163,7 +163,7 @@ def run_record(args: argparse.Namespace) -> int:
         raise UsageError(f"--duration must be positive, got {args.duration}")
     out = Path(args.out)
     with motion_session(args, arm, record_to=str(out)) as controller:
-        controller.backend.set_torque(args.torque == "on")
+        controller.set_torque(args.torque == "on")
         with ProgressBar("record") as bar:
             controller.record(args.duration, progress=bar)  # returns on Ctrl-C, every sample written
         dt = controller.dt
@@ -196,7 +196,7 @@ def run_replay(args: argparse.Namespace) -> int:
             with ProgressBar("replay") as bar:
                 report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
         except Interrupted as stop:  # the partial report on stdout; the one-line "interrupted" is main()'s
-            ticks = len(stop.report.t) if stop.report is not None else 0
+            ticks = stop.report.ticks if stop.report is not None else 0
             if args.json:
                 print_json(
                     {**pose_json(arm, controller.q), "samples": len(trajectory), "ticks": ticks, "success": False}
@@ -214,7 +214,7 @@ def run_replay(args: argparse.Namespace) -> int:
             {
                 **pose_json(arm, q),
                 "samples": len(trajectory),
-                "ticks": len(report.t),
+                "ticks": report.ticks,
                 "success": success,
                 "end_error_deg": math.degrees(float(miss.max())),
             }
@@ -255,16 +255,23 @@ def run_gripper(args: argparse.Namespace) -> int:
             )
     speed = check_speed(args)
     with motion_session(args, arm, controller_speed=speed) as controller:
-        hold = controller.q
-        duration = abs(target - (controller.backend.read_gripper() or target)) / (g.max_velocity * speed) + 0.5
-        for _ in range(int(duration / controller.dt) + 1):
-            controller.tick(hold, gripper=target)
-        measured = controller.backend.read_gripper()
+        measured = controller.move_gripper(target)
+    reached = controller.gripper_reached(measured, target)
+    at = "unknown" if measured is None else f"{math.degrees(measured):.1f} deg"
     if args.json:
         print_json(
-            {"gripper_deg": None if measured is None else math.degrees(measured), "target_deg": math.degrees(target)}
+            {
+                "gripper_deg": None if measured is None else math.degrees(measured),
+                "target_deg": math.degrees(target),
+                "success": reached,
+            }
         )
     else:
-        at = "unknown" if measured is None else f"{math.degrees(measured):.1f} deg"
         print(f"gripper at {at} (target {math.degrees(target):.1f} deg)")
+    if not reached:
+        print(
+            f"armctl gripper: the gripper ended at {at}, not at its target {math.degrees(target):.1f} deg",
+            file=sys.stderr,
+        )
+        return 1
     return 0

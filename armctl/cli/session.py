@@ -139,6 +139,7 @@ def motion_session(
             speed=controller_speed if controller_speed else 1.0,
             margin=margin,
             recorder=recorder,
+            on_notice=lambda text: print(f"armctl {args.command}: {text}", file=sys.stderr, flush=True),
         )
 
 

@@ -4,15 +4,20 @@ Radians ↔ ticks follow the servo map (:mod:`armctl.dynamixel.servo_map`: zero 
 gripper), with zero ticks from a calibration file when there is one (:mod:`armctl.dynamixel.calibration`).
 
 * :meth:`~DynamixelBackend.connect` opens the port exclusively, pings every servo and checks its model, then
-  verifies and sets what safe position control needs (:mod:`armctl.dynamixel.preflight`), turns torque on
-  without a jump (Goal Position := Present Position first) and arms each servo's Bus Watchdog, so that a servo
-  stops by itself when armctl stops talking. It warns (:class:`LatencyTimerWarning`) when the USB latency timer
+  verifies and sets what safe position control needs (:mod:`armctl.dynamixel.preflight`) and turns torque on
+  without a jump (Goal Position := Present Position first). Each servo's Bus Watchdog is armed with the first
+  command (the servos hold still until then, so planning after connect cannot starve it), so that a servo stops
+  by itself when armctl stops talking. It warns (:class:`LatencyTimerWarning`) when the USB latency timer
   is above 1 ms.
 * Each control cycle is one Sync Write of Goal Position (:meth:`~DynamixelBackend.command_positions`) and one
   Sync Read of Present Position (:meth:`~DynamixelBackend.read_positions`; ``Feedback.FULL`` widens the same read
   to current/load and velocity). Timeouts and corrupt replies are retried ``retries`` times.
+* A Bus Watchdog that fired is a protective stop. When the last command sent held the arm still (every joint's
+  commanded speed below :data:`~armctl.motion.backend.REST_SPEED`: the gate knows), the servos had nothing left to do: they are re-armed, the stop is counted and
+  announced (:attr:`~armctl.motion.backend.Backend.last_notice`), and the next command continues from where the
+  arm is. When the last command moved the arm, it is a fault: "stopped by the Bus Watchdog while moving".
 * Faults latch: a status error byte or Hardware Error Status (decoded into a :class:`~armctl.errors.BackendError`
-  naming joint, servo and fault), a servo that stops answering, a lost port, or a Bus Watchdog that fired. After
+  naming joint, servo and fault), a servo that stops answering, a lost port, or a Bus Watchdog stop while moving. After
   one, nothing more is sent to the arm: every call raises until :meth:`close` (which then sends nothing either);
   :meth:`connect` starts afresh and refuses while a servo still reports a hardware error (a Reboot clears it).
 * :meth:`~DynamixelBackend.wait` sleeps to a deadline that advances by ``dt`` per call, so a control loop keeps
@@ -55,7 +60,7 @@ from armctl.dynamixel.preflight import (
 from armctl.dynamixel.protocol2 import ALERT_BIT
 from armctl.dynamixel.servo_map import Role, ServoMap
 from armctl.dynamixel.torque import switch_torque
-from armctl.dynamixel.watchdog import check_stopped_at_rest, fired_watchdogs, watchdog_units
+from armctl.dynamixel.watchdog import check_watchdog_stop, fired_watchdogs, watchdog_units
 from armctl.errors import BackendError
 from armctl.motion.backend import Backend
 from armctl.motion.gate import GatedCommand
@@ -146,6 +151,7 @@ class DynamixelBackend(Backend):
         self.eeprom_changes: list[str] = []  # what the last connect() wrote to EEPROM
         self.watchdog_rearms = 0  # silences after which servos stopped at rest by their watchdog were re-armed
         self._last_goal: dict[int, int] = {}  # last Goal Position sent to each servo, ticks
+        self._armed = False  # Bus Watchdog armed (with the first command after connect)
         self._fresh: float | None = None  # the gripper angle of the last read, until something is sent or waited
         self._velocity: NDArray[np.float64] | None = None  # joint velocities of the last read (Feedback.FULL)
         self._current: NDArray[np.int64] | None = None  # Present Current (or Load) of the last read, register units
@@ -195,6 +201,7 @@ class DynamixelBackend(Backend):
         if not self.port:
             raise BackendError(f"no serial port for {self.arm.name}", hint=Hint.NAME_PORT)
         link = Link(self.port, self.baudrate, retries=self.retries).open()
+        self._drop_gate()
         self._fault = None
         self._last_goal = {}
         self._fresh = None
@@ -225,8 +232,7 @@ class DynamixelBackend(Backend):
             self._prepare_cycle(link)
             self._torque = any(s[Item.TORQUE_ENABLE] for s in settings.values())
             self._set_torque(self._torque_on_connect)
-            for c in smap.channels:
-                self._write(c.servo_id, Item.BUS_WATCHDOG, self._watchdog_units)
+            self._armed = False  # the Bus Watchdog is armed with the first command
             self._t0 = self._last_io = time.monotonic()
             self._deadline = None
             self._read()
@@ -254,6 +260,7 @@ class DynamixelBackend(Backend):
         finally:
             self._link = None
             self._torque = False
+            self._drop_gate()
             link.close()
 
     def _leave_defined_state(self) -> None:
@@ -296,19 +303,22 @@ class DynamixelBackend(Backend):
     def command_positions(self, command: GatedCommand) -> None:
         """One Sync Write of Goal Position for every joint servo (and the gripper when the command has an angle).
         With torque off the goals are stored by the servos, not acted on (torque on rewrites them first)."""
-        q = self._check_command(command)
         self._guard()
-        ids, ticks = self.servo_map.goal_ticks(q, command.gripper)
+        q, gripper = self._accept(command)
+        ids, ticks = self.servo_map.goal_ticks(q, gripper)
         self._fresh = None
         with self._io():
             self._check_watchdog_gap()
-            checked, accepted = self._last_io, dict(self._last_goal)
+            checked, moving = self._last_io, self.last_sent_moving
             self._sync_write_goal(ids, ticks)
+            self._sent()
+            if not self._armed and self._watchdog_units and self._torque:
+                self._arm_watchdog()
             # held up between that check and the send (a busy machine)? then the servos may have stopped
             # themselves and refused this goal: look, and send it again once they are armed again
             silence = self.link.sync_write_sent - checked
-            if self._watchdog_units and self._torque and silence > 0.5 * self._watchdog_s:
-                if self._rearm_after(silence, accepted):
+            if self._armed and self._torque and silence > 0.5 * self._watchdog_s:
+                if self._rearm_after(silence, moving):
                     self._sync_write_goal(ids, ticks)
 
     def set_torque(self, on: bool) -> None:
@@ -320,6 +330,8 @@ class DynamixelBackend(Backend):
                 return
             self._check_watchdog_gap()
             self._set_torque(on)
+        if on:
+            self.resync_gate(force=True)  # the servos hold where they are (goal := present): so does the gate
 
     def now(self) -> float:
         """Wall-clock time in s since :meth:`connect` (monotonic)."""
@@ -342,7 +354,7 @@ class DynamixelBackend(Backend):
                 self.overruns += 1
             else:
                 target = now + dt
-        keepalive = self.watchdog / 3.0 if self.watchdog else None
+        keepalive = self.watchdog / 3.0 if self.watchdog and self._armed else None
         while (remaining := target - time.monotonic()) > 0:
             if keepalive is not None and self._torque:
                 due = keepalive - (time.monotonic() - self._last_io)
@@ -455,28 +467,39 @@ class DynamixelBackend(Backend):
             text += "; the servo has turned its torque off. Nothing more is sent to the arm"
         raise BackendError(text, servo_id=servo_id, joint=c.name, hint=Hint.REBOOT if error & ALERT_BIT else None)
 
+    def _arm_watchdog(self) -> None:
+        """Arm every servo's Bus Watchdog (with the first command: until then the servos hold still)."""
+        for c in self.servo_map.channels:
+            self._write(c.servo_id, Item.BUS_WATCHDOG, self._watchdog_units)
+        self._armed = True
+
     def _check_watchdog_gap(self) -> None:
-        """After a silence longer than half the watchdog period, look at the servos' Bus Watchdog. One that fired
-        is re-armed when it stopped at rest, else that is a fault (:mod:`armctl.dynamixel.watchdog`)."""
-        if not self._watchdog_units or not self._torque:
+        """After a silence longer than half the watchdog period, look at the servos' Bus Watchdog (see the module
+        docstring: re-armed after a stop at rest, a fault after one while moving)."""
+        if not self._armed or not self._torque:
             return
         silence = time.monotonic() - self._last_io
         if silence > 0.5 * self._watchdog_s:
-            self._rearm_after(silence, self._last_goal)
+            self._rearm_after(silence, self.last_sent_moving)
 
-    def _rearm_after(self, silence: float, last_goal: dict[int, int]) -> bool:
-        """After ``silence`` s without an instruction: re-arm the servos whose Bus Watchdog fired if each stopped
-        within tolerance of ``last_goal`` (its last goal taken), else a fault. True if any had fired."""
+    def _rearm_after(self, silence: float, moving: bool) -> bool:
+        """After ``silence`` s without an instruction, the last command sent having ``moving`` the arm: a fault if
+        any servo's Bus Watchdog fired while moving, else re-arm those that fired, count and announce the stop.
+        True if any had fired."""
         fired = fired_watchdogs(self.link, self.regs, self.servo_map)
         if not fired:
             return False
+        check_watchdog_stop(self.servo_map, fired, moving, silence, self._watchdog_s)
         present = dict(zip(self.servo_map.ids, self._present_ticks().tolist()))
-        check_stopped_at_rest(self.servo_map, fired, present, last_goal, silence, self._watchdog_s)
         for servo_id in fired:  # at rest: clear the watchdog error and arm it again
             self._write(servo_id, Item.BUS_WATCHDOG, 0)
             self._write(servo_id, Item.BUS_WATCHDOG, self._watchdog_units)
             self._last_goal[servo_id] = present[servo_id]
         self.watchdog_rearms += 1
+        self._notice(
+            f"the Bus Watchdog stopped the arm at rest after {silence * 1000:.0f} ms without a command (limit "
+            f"{self._watchdog_s * 1000:.0f} ms); re-armed, continuing from where the arm is"
+        )
         return True
 
     def _sync_write_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]) -> None:

@@ -1,15 +1,13 @@
 """The Bus Watchdog (ROBOTIS e-Manual, X-series, "Bus Watchdog (98)"): its period in register units, and after a
 silence it may have fired in, which servos it stopped and whether they stopped at rest.
 
-A servo whose watchdog fired has set goal := present and refuses goal writes until Bus Watchdog is written 0. One
-that stopped within :data:`WATCHDOG_REARM_TOLERANCE` of its last goal was at rest: arming it again cannot make
-it jump. One that stopped short of its goal was moving: that is a fault.
+A servo whose watchdog fired has set goal := present and refuses goal writes until Bus Watchdog is written 0.
+Whether that stop is a fault is judged from the commanded velocity of the last command sent (the gate knows it),
+not from the distance to the last goal (a servo tracking a slow stream is always close to it): stopped while
+commanded to hold still, arming it again cannot make it jump; stopped while commanded to move is a fault.
 """
 
 from __future__ import annotations
-
-import math
-from collections.abc import Mapping
 
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.control_table import Item, Registers
@@ -17,9 +15,7 @@ from armctl.dynamixel.link import Link
 from armctl.dynamixel.servo_map import ServoMap
 from armctl.errors import BackendError
 
-__all__ = ["WATCHDOG_REARM_TOLERANCE", "watchdog_units", "fired_watchdogs", "check_stopped_at_rest"]
-
-WATCHDOG_REARM_TOLERANCE = math.radians(2.0)  # a servo its watchdog stopped this close to its goal was at rest
+__all__ = ["watchdog_units", "fired_watchdogs", "check_watchdog_stop"]
 
 
 def watchdog_units(period: float | None) -> int:
@@ -44,31 +40,17 @@ def fired_watchdogs(link: Link, regs: Registers, servo_map: ServoMap) -> list[in
     ]
 
 
-def check_stopped_at_rest(
-    servo_map: ServoMap,
-    fired: list[int],
-    present: Mapping[int, int],
-    last_goal: Mapping[int, int],
-    silence: float,
-    period: float,
-) -> None:
-    """Raise :class:`BackendError` if a servo in ``fired`` stopped more than :data:`WATCHDOG_REARM_TOLERANCE` from
-    its last goal (``present`` and ``last_goal`` in ticks by id), after ``silence`` s without an instruction (the
-    watchdog's ``period`` s)."""
-    moving = [
-        i
-        for i in fired
-        if i in last_goal
-        and abs(servo_map.channel(i).to_rad(present[i]) - servo_map.channel(i).to_rad(last_goal[i]))
-        > WATCHDOG_REARM_TOLERANCE
-    ]
-    if moving:
-        c = servo_map.channel(moving[0])
-        raise BackendError(
-            f"{', '.join(servo_map.channel(i).label for i in moving)} stopped short of its "
-            f"goal by the Bus Watchdog: armctl sent nothing for {silence * 1000:.0f} ms (limit "
-            f"{period * 1000:.0f} ms) while the arm was moving; it holds where it stopped; "
-            "connect again to resume",
-            servo_id=c.servo_id,
-            joint=c.name,
-        )
+def check_watchdog_stop(servo_map: ServoMap, fired: list[int], moving: bool, silence: float, period: float) -> None:
+    """Raise :class:`BackendError` if servos in ``fired`` were stopped by their Bus Watchdog while the last command
+    sent ``moving`` the arm (its commanded velocity not zero), after ``silence`` s without an instruction (the
+    watchdog's ``period`` s). A stop while the arm was held still is not a fault (the caller re-arms)."""
+    if not fired or not moving:
+        return
+    c = servo_map.channel(fired[0])
+    raise BackendError(
+        f"{', '.join(servo_map.channel(i).label for i in fired)} stopped by the Bus Watchdog while moving: armctl "
+        f"sent nothing for {silence * 1000:.0f} ms (limit {period * 1000:.0f} ms); it holds where it stopped; "
+        "connect again to resume",
+        servo_id=c.servo_id,
+        joint=c.name,
+    )

@@ -1,24 +1,31 @@
 """The control loop: plan → safety gate → backend, at a fixed rate; move, jog, replay, record, hold.
 
-Every joint command in armctl goes through :meth:`Controller.tick`, which passes it through the
-:class:`~armctl.motion.gate.SafetyGate` and sends exactly what the gate returns; the measured joints are read back
-after each tick and recorded when a recorder is attached. Plans are made and checked in full before the first
-command. Ctrl-C or a backend fault stops the stream; on Ctrl-C the arm is brought to a stop within its limits.
+Every joint command in armctl goes through :meth:`Controller.tick`, which passes it through the backend's one
+:class:`~armctl.motion.gate.SafetyGate` (:meth:`~armctl.motion.backend.Backend.safety_gate`: two controllers on one
+backend share it, so the arm's limits hold whichever sends) and sends exactly what the gate returns; the measured
+joints are read back after each tick and recorded when a recorder is attached. Plans are made and checked in full
+before the first command. Ctrl-C or a backend fault stops the stream; on Ctrl-C the arm is brought to a stop within
+its limits. Torque changes go through :meth:`Controller.set_torque` (brake first, resync on torque on), and
+:meth:`Controller.resync` brakes before it restarts the gate from the measured joints.
+
+A :class:`RunReport` has a fixed size whatever the length of the motion: counts and extremes, and the last
+:data:`REPORT_HISTORY` ticks in preallocated arrays. A protective stop the backend resumed from at rest (the Bus
+Watchdog, see :mod:`armctl.dynamixel.backend`) is counted in the report and announced through ``on_notice``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import Interrupted, ParameterError
-from armctl.motion.gate import GatedCommand, SafetyGate
+from armctl.motion.gate import GatedCommand, SafetyGate, check_margin
 from armctl.motion.planning import goal_joints, joint_move, line_move
 from armctl.motion.trajectory import Trajectory, check_limits, limit_usage
 
@@ -27,36 +34,82 @@ if TYPE_CHECKING:
     from armctl.motion.backend import Backend
     from armctl.motion.trajectory_file import TrajectoryWriter
 
-__all__ = ["Controller", "RunReport", "APPROACH_SPEED"]
+__all__ = ["Controller", "RunReport", "APPROACH_SPEED", "REPORT_HISTORY", "GRIPPER_TOLERANCE"]
 
 APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's first sample
 # After a late tick a stream catches up with its own clock by playing faster — at most this many times as fast,
 # and only as far as the plan's speed and acceleration leave room under the limits — its rate changing by at
 # most CATCH_UP_RAMP per tick (so the change of rate adds little acceleration of its own).
 MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
+GRIPPER_TOLERANCE = math.radians(2.0)  # rad: a gripper this close to its target got there
+GRIPPER_SETTLE = 0.5  # s a gripper move may take beyond what its velocity limit needs
+REPORT_HISTORY = 4096  # ticks a RunReport keeps (41 s at 100 Hz); older ticks are counted, not kept
 Progress = Callable[[float], None]
+Notice = Callable[[str], None]
 
 
-@dataclass
 class RunReport:
-    """What one streamed motion did: the commands the gate sent and the joints measured after each tick."""
+    """What one streamed motion did, in fixed memory: ``ticks`` sent (``limited_ticks`` of them changed by the
+    gate), ``resumed_stops`` protective stops resumed from at rest, the largest |commanded − measured| per joint
+    (rad), and the last ``history`` ticks' plan time (s), commands and measured joints (rad) in ring buffers."""
 
-    t: list[float]
-    commanded: list[NDArray[np.float64]]
-    measured: list[NDArray[np.float64]]
-    limited_ticks: int = 0
+    def __init__(self, n: int, history: int = REPORT_HISTORY) -> None:
+        self.ticks = 0
+        self.limited_ticks = 0
+        self.resumed_stops = 0
+        self.max_tracking_error = np.zeros(n)
+        self._t = np.empty(history)
+        self._commanded = np.empty((history, n))
+        self._measured = np.empty((history, n))
+
+    def log(self, t: float, commanded: NDArray[np.float64], measured: NDArray[np.float64], limited: bool) -> None:
+        """Keep one tick (copied into the preallocated buffers; nothing is allocated)."""
+        k = self.ticks % len(self._t)
+        self._t[k] = t
+        self._commanded[k] = commanded
+        self._measured[k] = measured
+        np.maximum(self.max_tracking_error, np.abs(self._commanded[k] - self._measured[k]), out=self.max_tracking_error)
+        self.ticks += 1
+        self.limited_ticks += bool(limited)
+
+    def __len__(self) -> int:
+        return self.ticks
+
+    def _window(self, buffer: NDArray[np.float64]) -> NDArray[np.float64]:
+        size = len(self._t)
+        if self.ticks <= size:
+            return buffer[: self.ticks].copy()
+        k = self.ticks % size
+        return np.concatenate([buffer[k:], buffer[:k]])
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """Plan time (s) of the kept ticks (N,), oldest first."""
+        return self._window(self._t)
+
+    @property
+    def commanded(self) -> NDArray[np.float64]:
+        """The commands (N, n) rad the gate sent in the kept ticks."""
+        return self._window(self._commanded)
+
+    @property
+    def measured(self) -> NDArray[np.float64]:
+        """The joints (N, n) rad measured after each kept tick."""
+        return self._window(self._measured)
 
     def as_arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """(t (N,), commanded (N, n), measured (N, n))."""
-        return np.array(self.t), np.array(self.commanded), np.array(self.measured)
+        """(t (N,), commanded (N, n), measured (N, n)) of the kept ticks."""
+        return self.t, self.commanded, self.measured
 
 
 class Controller:
     """Drives one connected backend at ``rate_hz``.
 
     ``margin`` (rad) keeps commands inside the joint limits; ``speed`` (0, 1] scales every planned motion's
-    speed and acceleration. ``recorder``: measured joints are written to it at every tick. A rate, speed or
-    margin out of range is a :class:`~armctl.errors.ParameterError` (a ValueError).
+    speed and acceleration. ``recorder``: measured joints are written to it at every tick. ``on_notice`` is
+    called with one line when the backend resumed after a protective stop at rest. A rate, speed or margin out
+    of range is a :class:`~armctl.errors.ParameterError` (a ValueError), and so is a rate or margin other than
+    those of a controller already driving the same backend (they share its one gate).
     """
 
     def __init__(
@@ -67,16 +120,18 @@ class Controller:
         margin: float = 0.0,
         speed: float = 1.0,
         recorder: TrajectoryWriter | None = None,
+        on_notice: Notice | None = None,
     ) -> None:
-        if not rate_hz > 0:
-            raise ParameterError(f"rate must be positive, got {rate_hz} Hz")
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ParameterError(f"rate must be positive and finite, got {rate_hz} Hz")
         if not 0 < speed <= 1:
             raise ParameterError(f"speed must be in (0, 1], got {speed}")
         self.backend = backend
         self.arm: Arm = backend.arm
         self.dt = 1.0 / rate_hz
         self.speed = speed
-        self.gate = SafetyGate(self.arm, self.dt, margin=margin)
+        self.on_notice = on_notice
+        self.gate: SafetyGate = backend.safety_gate(self.dt, margin=check_margin(self.arm, margin))
         # plans (IK included) keep to the limits less the margin too, so the gate passes them unchanged
         self.plan_arm: Arm = self.arm if margin == 0 else _narrowed(self.arm, margin)
         self.recorder = recorder
@@ -85,7 +140,7 @@ class Controller:
         self.settle_tolerance = min(math.radians(0.05), 2e-4 / max(self.arm.reach, 1e-3))
         self._t0: float | None = None
         self._q = self.backend.read_positions()
-        self.gate.reset(self._q, gripper=self.backend.read_gripper())
+        self._stops_seen = backend.protective_stops
 
     # ------------------------------------------------------------------------------------- measurement
 
@@ -99,9 +154,23 @@ class Controller:
         return self.arm.fk(self._q)
 
     def resync(self) -> None:
-        """Re-read the arm and restart the gate from it at rest (after hand-guiding, a torque change...)."""
+        """Re-read the arm and restart the gate from it (after hand-guiding, say). While the last command moved
+        the arm, it first brakes to rest within the limits (:meth:`stop`): a restart mid-motion would drop the
+        commanded velocity to zero in one tick."""
+        if self.gate.moving:
+            self.stop()
+        self.backend.resync_gate()
         self._q = self.backend.read_positions()
-        self.gate.reset(self._q, gripper=self.backend.read_gripper())
+
+    def set_torque(self, on: bool) -> None:
+        """Torque on (the gate restarts from the measured joints before any command: the arm may have been moved
+        or sagged meanwhile) or off (limp; braking to rest first if the arm was commanded to move)."""
+        if not on and self.gate.moving:
+            self.stop()
+        self.backend.set_torque(on)
+        if on:
+            self.backend.resync_gate(force=True)  # the backend did it already; this keeps a stub honest
+        self._q = self.backend.read_positions()
 
     # ------------------------------------------------------------------------------------------- ticks
 
@@ -112,6 +181,10 @@ class Controller:
         self.backend.command_positions(command)
         self.backend.wait(self.dt)
         self._q = self.backend.read_positions()
+        if self.backend.protective_stops != self._stops_seen:
+            self._stops_seen = self.backend.protective_stops
+            if self.on_notice is not None:
+                self.on_notice(self.backend.last_notice)
         if self.recorder is not None:
             if self._t0 is None:
                 self._t0 = self.backend.measured_at
@@ -128,7 +201,10 @@ class Controller:
         Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
         once (the backend sends nothing more after a fault).
         """
-        report = RunReport([], [], [])
+        report = RunReport(self.arm.n)
+        stops_before = self.backend.protective_stops
+        gc.collect()
+        gc.freeze()  # what exists now is never scanned again: collections during the stream stay short
         t0, duration, dt = trajectory.t[0], trajectory.duration, self.dt
         usage = limit_usage(self.plan_arm, trajectory) if len(trajectory) > 2 else 1.0
         fastest = min(MAX_CATCH_UP, 1.0 / usage) if usage > 0 else MAX_CATCH_UP
@@ -140,7 +216,7 @@ class Controller:
                 # the sample for plan time tau is due at origin + tau - dt (one tick ahead of the arm)
                 behind = (self.backend.now() - origin) - tau
                 if rate == 1.0:
-                    on_time = min(on_time, behind) if report.t else behind
+                    on_time = min(on_time, behind) if report.ticks else behind
                 # keep playing faster while more is left to make up than slowing back down will still gain
                 lag, surplus = behind - on_time, rate - 1.0
                 late = lag > 0.5 * dt and lag > (surplus * surplus / (2.0 * CATCH_UP_RAMP) + surplus) * dt
@@ -159,13 +235,12 @@ class Controller:
         except KeyboardInterrupt:
             self.stop()
             raise Interrupted(report) from None
+        finally:
+            report.resumed_stops = self.backend.protective_stops - stops_before
         return report
 
     def _log(self, report: RunReport, command: GatedCommand, t: float) -> None:
-        report.t.append(t)
-        report.commanded.append(command.q)
-        report.measured.append(self._q.copy())
-        report.limited_ticks += command.limited
+        report.log(t, command.q, self._q, command.limited)
 
     def _settle(self, q_final: NDArray[np.float64], report: RunReport, t: float, *, timeout: float = 2.0) -> None:
         """Hold the final command until every measured joint is within ``settle_tolerance`` rad of it (or
@@ -250,6 +325,37 @@ class Controller:
         self.move_joints(first, speed=APPROACH_SPEED * self.speed, gripper=g0)
         return self.follow(trajectory.scaled(1.0 / speed), progress=progress)
 
+    def move_gripper(self, target: float, *, speed: float | None = None) -> float | None:
+        """Move the gripper to ``target`` rad at ``speed`` (default the controller's) × its velocity limit, the
+        joints holding still; returns the measured gripper angle (rad) at the end, or None when the arm has no
+        gripper reading. It ticks until the gripper is within :data:`GRIPPER_TOLERANCE` of the target and still,
+        or the time the move needs plus :data:`GRIPPER_SETTLE` s has passed (a gripper closing on an object
+        stops short: the caller judges the result, see :meth:`gripper_reached`)."""
+        g = self.arm.gripper
+        if g is None:
+            raise ParameterError(f"{self.arm.name} has no gripper")
+        fraction = self.speed if speed is None else speed
+        start = self.backend.read_gripper()
+        distance = abs(target - (target if start is None else start))
+        duration = distance / (g.max_velocity * fraction) + GRIPPER_SETTLE
+        hold, measured = self.q, start
+        for _ in range(int(duration / self.dt) + 1):
+            self.tick(hold, gripper=target)
+            previous, measured = measured, self.backend.read_gripper()
+            if measured is None:
+                continue
+            near = abs(measured - target) <= GRIPPER_TOLERANCE
+            still = previous is not None and abs(measured - previous) <= 1e-4
+            if near and still and self.gate.gripper_at(target):
+                break
+        return measured
+
+    @staticmethod
+    def gripper_reached(measured: float | None, target: float) -> bool:
+        """Whether a measured gripper angle (rad, None: unknown) ended within :data:`GRIPPER_TOLERANCE` of
+        ``target`` rad: an unknown one did not."""
+        return measured is not None and abs(measured - target) <= GRIPPER_TOLERANCE
+
     def record(self, duration: float | None, *, progress: Progress | None = None) -> int:
         """Sample the measured joints every ``dt`` for ``duration`` s (None: until Ctrl-C) into the recorder,
         sending no commands (torque off for hand-guiding is the caller's choice). Returns the samples taken;
@@ -269,7 +375,7 @@ class Controller:
                 self.backend.wait(self.dt)
         except KeyboardInterrupt:
             pass
-        self.gate.reset(self._q, gripper=self.backend.read_gripper())
+        self.resync()
         return recorder.count - first
 
 

@@ -93,6 +93,7 @@ class MujocoBackend(Backend):
         """Build the twin and start settled at home (idempotent: a second call keeps the running state)."""
         if self._model is not None:
             return
+        self._drop_gate()
         model = load_model(self.arm, gravcomp=self.servo_loop is ServoLoop.TUNED)
         model.opt.timestep = self.timestep
         data = mujoco.MjData(model)
@@ -131,6 +132,7 @@ class MujocoBackend(Backend):
         """Drop the simulation (idempotent). A later :meth:`connect` starts afresh at home."""
         self._model = self._data = None
         self._torque = False
+        self._drop_gate()
 
     @property
     def connected(self) -> bool:
@@ -169,11 +171,13 @@ class MujocoBackend(Backend):
         return None if self._gripper_qadr is None else float(data.qpos[self._gripper_qadr])
 
     def command_positions(self, command: GatedCommand) -> None:
-        """Set the servo goals (rad) from a gated command; stored but not acted on while torque is off."""
-        q = self._check_command(command)
+        """Set the servo goals (rad) from a gated command of this backend's gate (checked again here, see
+        :class:`~armctl.motion.backend.Backend`); stored but not acted on while torque is off."""
         model, data = self._live()
-        if command.gripper is not None and self._gripper_cadr is not None:
-            data.ctrl[self._gripper_cadr] = command.gripper
+        q, gripper = self._accept(command)
+        self._sent()
+        if gripper is not None and self._gripper_cadr is not None:
+            data.ctrl[self._gripper_cadr] = gripper
         if self.servo_loop is ServoLoop.STOCK:
             data.ctrl[self._cadr + POS] = q
             return
@@ -203,6 +207,7 @@ class MujocoBackend(Backend):
             model.body_gravcomp[:] = self._gravcomp
             self._torque = True
             self._hold_here()
+            self.resync_gate(force=True)  # the servos hold where they are: so does the gate
         else:
             model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
             model.actuator_damping[:] = 0.0  # open windings: no back-EMF braking
@@ -300,3 +305,4 @@ class MujocoBackend(Backend):
             data.qpos[self._finger_qadr] = finger_opening(self.arm, g)
         data.qvel[:] = 0.0
         self._hold_here()
+        self.resync_gate(force=True)

@@ -19,7 +19,6 @@ import armctl
 from armctl.dynamixel.backend import DynamixelBackend
 from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
-from armctl.motion.gate import SafetyGate
 from tests.helpers import ROOT, assert_clean_error, command_line, load, readline
 from tests.helpers import run_armctl as run
 
@@ -79,8 +78,7 @@ def test_sim_bus_with_the_twin_drives_physics_through_the_backend(sim_bus):
     with DynamixelBackend(arm, port=port, calibration_file=False) as backend:
         q = backend.read_positions()  # powered up at home with torque off: it has sagged since
         assert q.shape == (arm.n,) and arm.within_limits(q, tol=0.05)
-        gate = SafetyGate(arm, 0.01)
-        gate.reset(q, backend.now(), backend.read_gripper())
+        gate = backend.safety_gate(0.01)
         for _ in range(120):
             backend.command_positions(gate(q, arm.gripper.closed))
             backend.wait(0.01)
@@ -155,8 +153,7 @@ def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fe
     arm = load("open_manipulator_x")
     port, process = sim_bus(OMX, "--physics", "profile")
     with DynamixelBackend(arm, port=port, calibration_file=False) as backend:
-        gate = SafetyGate(arm, 0.01)
-        gate.reset(backend.read_positions())
+        gate = backend.safety_gate(0.01)
         for _ in range(20):
             backend.command_positions(gate(arm.home))
             backend.wait(0.01)

@@ -30,7 +30,6 @@ from armctl.dynamixel.virtual_bus import VirtualBus
 from armctl.errors import BackendError, CommunicationError, PortLost
 from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
-from armctl.motion.gate import SafetyGate
 from tests.backend_contract import CONTROL_DT, BackendContract
 from tests.helpers import load
 
@@ -64,8 +63,7 @@ def rig():
 
 
 def drive(backend, target, seconds, gripper=None, dt=CONTROL_DT):
-    gate = SafetyGate(backend.arm, dt)
-    gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+    gate = backend.safety_gate(dt)
     for _ in range(int(round(seconds / dt))):
         backend.command_positions(gate(target, gripper))
         backend.wait(dt)
@@ -95,10 +93,8 @@ def replace_servo(arm, index, **changes):
 
 def assert_halted(backend, bus, t_fault):
     """After a fault: every call refuses and nothing at all reaches the bus, close() included."""
-    gate = SafetyGate(backend.arm, CONTROL_DT)
-    gate.reset(backend.arm.home)
     for call in (
-        lambda: backend.command_positions(gate(backend.arm.home)),
+        lambda: backend.command_positions((backend.gate or backend.safety_gate(CONTROL_DT))(backend.arm.home)),
         backend.read_positions,
         lambda: backend.set_torque(False),
         lambda: backend.wait(0.01),
@@ -160,7 +156,8 @@ def test_connect_sets_up_every_servo(rig):
             else (arm.gripper.max_velocity, 4 * arm.gripper.max_velocity)
         )
         assert (s.read("Profile Velocity"), s.read("Profile Acceleration")) == profile_units(*limits)
-        assert s.read("Bus Watchdog") == 5 and s.read("Torque Enable") == 1
+        # the Bus Watchdog is armed with the first command (planning after connect cannot starve it)
+        assert s.read("Bus Watchdog") == 0 and s.read("Torque Enable") == 1
         # joint servos get the feed-forward gains (non-zero), the gripper keeps the factory 0
         gains = (s.read("Feedforward 1st Gain"), s.read("Feedforward 2nd Gain"))
         assert gains == (backend.feedforward_gains()[c.servo_id] if c.index < arm.n else (0, 0))
@@ -208,8 +205,7 @@ def test_commanded_pose_arrives_in_ticks_as_the_servo_map_says(rig):
     np.testing.assert_allclose(backend.read_positions(), target, atol=1.5 / TICKS_PER_RAD)
     assert backend.read_gripper() == pytest.approx(grip, abs=1.5 / TICKS_PER_RAD)
     # one Sync Write of Goal Position per command, one Sync Read per read
-    gate = SafetyGate(arm, CONTROL_DT)
-    gate.reset(backend.read_positions())
+    gate = backend.safety_gate(CONTROL_DT)
     t = time.monotonic()  # after an answered read: everything sent before is in the log
     backend.command_positions(gate(target))
     backend.read_positions()
@@ -384,24 +380,28 @@ def test_a_servo_holding_in_another_mode_is_refused(rig):
 def test_wait_feeds_the_watchdog_and_a_silence_at_rest_is_rearmed(rig):
     arm = load("open_manipulator_x")
     bus, backend = rig(arm)
+    time.sleep(0.3)  # connected, not commanding yet (planning, say): not armed, so nothing fires
+    assert all(s.read("Bus Watchdog") == 0 for s in bus.servos)
+    drive(backend, arm.home, 0.2)  # the first command arms it; holding still
     backend.wait(0.4)
     assert all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert not backend.gate.moving
     time.sleep(0.3)  # armctl silent: every servo stops itself
     assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)
-    drive(backend, arm.home + 0.1, 0.3)  # the arm was at rest: armed again, and it moves
+    drive(backend, arm.home + 0.1, 0.3)  # the arm was commanded to hold still: armed again, and it moves
     assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert backend.protective_stops == 1 and "re-armed, continuing from where the arm is" in backend.last_notice
     assert bus.servo(11).read("Goal Position") > 2048
 
 
 def test_a_watchdog_stop_while_moving_is_a_fault(rig):
     arm = load("open_manipulator_x")
     bus, backend = rig(arm)
-    gate = SafetyGate(arm, 1.0)  # one long step: the servos need a while to get there
-    gate.reset(backend.read_positions())
+    gate = backend.safety_gate(1.0)  # one long step: the servos need a while to get there
     backend.command_positions(gate(arm.home + 0.8))
     time.sleep(0.25)
     assert bus.servo(11).read("Bus Watchdog") == -1
-    with pytest.raises(BackendError, match=r"stopped short of its goal by the Bus Watchdog"):
+    with pytest.raises(BackendError, match=r"stopped by the Bus Watchdog while moving"):
         backend.command_positions(gate(arm.home + 0.8))
     assert_halted(backend, bus, time.monotonic())
 
@@ -458,8 +458,7 @@ def test_torque_off_and_on_without_a_jump(rig):
     bus, backend = rig(arm)
     backend.set_torque(False)
     assert not backend.torque and all(s.read("Torque Enable") == 0 for s in bus.servos)
-    gate = SafetyGate(arm, CONTROL_DT)
-    gate.reset(backend.read_positions())
+    gate = backend.safety_gate(CONTROL_DT)
     for _ in range(10):
         backend.command_positions(gate(arm.home + 0.5))  # stored, not acted on
     bus.set_present_position_tick(12, 2300)  # moved by hand while limp
@@ -534,8 +533,7 @@ def test_full_feedback_reads_velocity_in_the_same_sync_read(rig):
     arm = load("open_manipulator_x")
     bus, backend = rig(arm, feedback=Feedback.FULL)
     t = time.monotonic()
-    gate = SafetyGate(arm, 1.0)  # one long step: the servos accelerate along their profiles
-    gate.reset(backend.read_positions())
+    gate = backend.safety_gate(1.0)  # one long step: the servos accelerate along their profiles
     backend.command_positions(gate(arm.home + 0.8))
     backend.wait(0.12)
     backend.read_positions()
@@ -606,3 +604,49 @@ def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
     drive(backend, arm.home + 0.1, 0.5)  # the first of these goals is refused; the backend re-arms and resends
     assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
     assert np.abs(backend.read_positions() - (arm.home + 0.1)).max() < math.radians(1.0)
+
+
+# ------------------------------------------------------------------------------- protective stops, busy host
+
+
+def test_a_stall_while_moving_is_a_protective_stop_reported_as_a_fault(rig):
+    """The loop held up mid-motion (a busy host; injected here): the servos stop themselves, and armctl says so
+    instead of restarting the motion — "at rest" is judged from the commanded velocity, not the distance to the
+    goal (a servo tracking a slow stream is always close to its goal)."""
+    from armctl.motion.controller import Controller
+    from armctl.motion.planning import joint_move
+
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    controller = Controller(backend)
+    goal = np.clip(arm.home + np.radians([30, 0, 0, 0]), arm.lower, arm.upper)
+    plan = joint_move(arm, controller.q, goal, dt=controller.dt, speed=0.1)  # slow: always near its last goal
+    stalled = []
+
+    def stall(fraction: float) -> None:
+        if fraction > 0.3 and not stalled:
+            stalled.append(fraction)
+            time.sleep(0.4)  # four watchdog periods without a word
+
+    with pytest.raises(BackendError, match="stopped by the Bus Watchdog while moving") as info:
+        controller.follow(plan, progress=stall)
+    assert info.value.exit_code == 1 and stalled
+    assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)  # stopped, and left stopped
+    assert_halted(backend, bus, time.monotonic())
+
+
+def test_a_stall_while_holding_still_resumes_from_where_the_arm_is_and_says_so(rig):
+    from armctl.motion.controller import Controller
+
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)
+    notices: list[str] = []
+    controller = Controller(backend, on_notice=notices.append)
+    for _ in range(20):
+        controller.tick(controller.q)  # holding still: armed and fed
+    time.sleep(0.3)  # the host held the loop up; the servos stopped themselves, at rest
+    goal = np.clip(arm.home + np.radians([10, 0, 0, 0]), arm.lower, arm.upper)
+    report = controller.move_joints(goal)
+    assert report.resumed_stops == 1 and backend.protective_stops == 1
+    assert len(notices) == 1 and "stopped the arm at rest" in notices[0] and "continuing" in notices[0]
+    assert np.abs(controller.q - goal).max() < math.radians(1.0)

@@ -1,5 +1,5 @@
-"""Tests of armctl.dynamixel.watchdog: the Bus Watchdog period in register units, and at rest or not after it
-fired. (Firing, re-arming and the fault, on the emulated bus, are tests/dynamixel/test_backend.py's.)"""
+"""Tests of armctl.dynamixel.watchdog: the Bus Watchdog period in register units, and whether a stop
+was a fault. (Firing, re-arming and the fault, on the emulated bus, are tests/dynamixel/test_backend.py's.)"""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import re
 import pytest
 
 from armctl.dynamixel.servo_map import ServoMap
-from armctl.dynamixel.watchdog import check_stopped_at_rest, watchdog_units
+from armctl.dynamixel.watchdog import check_watchdog_stop, watchdog_units
 from armctl.errors import BackendError
 from tests.helpers import load
 
@@ -21,12 +21,13 @@ def test_watchdog_units_are_20_ms_steps_within_the_register():
             watchdog_units(period)
 
 
-def test_a_servo_stopped_near_its_goal_was_at_rest_one_short_of_it_was_moving():
+def test_a_watchdog_stop_is_a_fault_only_while_the_arm_was_commanded_to_move():
     smap = ServoMap.from_arm(load("open_manipulator_x"))
     c = smap.channels[1]
-    goal = {c.servo_id: 2048}
-    check_stopped_at_rest(smap, [c.servo_id], {c.servo_id: 2048 + 22}, goal, 0.2, 0.1)  # 22 ticks: 1.9 degrees
-    with pytest.raises(BackendError, match=rf"{re.escape(c.label)} stopped short.*200 ms \(limit 100 ms\)") as info:
-        check_stopped_at_rest(smap, [c.servo_id], {c.servo_id: 2048 + 24}, goal, 0.2, 0.1)  # 2.1 degrees
+    check_watchdog_stop(smap, [c.servo_id], False, 0.2, 0.1)  # held still: re-armed by the caller
+    check_watchdog_stop(smap, [], True, 0.2, 0.1)  # nothing fired
+    with pytest.raises(
+        BackendError, match=rf"{re.escape(c.label)} stopped by the Bus Watchdog while moving.*200 ms \(limit 100 ms\)"
+    ) as info:
+        check_watchdog_stop(smap, [c.servo_id], True, 0.2, 0.1)
     assert info.value.servo_id == c.servo_id and info.value.joint == c.name
-    check_stopped_at_rest(smap, [c.servo_id], {c.servo_id: 3000}, {}, 0.2, 0.1)  # no goal taken yet: at rest

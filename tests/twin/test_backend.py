@@ -13,7 +13,6 @@ pytest.importorskip("mujoco")
 
 import armctl
 from armctl.errors import BackendError
-from armctl.motion.gate import SafetyGate
 from armctl.twin.backend import MujocoBackend, ServoLoop
 from tests.backend_contract import CONTROL_DT, BackendContract
 from tests.helpers import load
@@ -48,8 +47,7 @@ def test_clock_is_lockstep_and_drift_free() -> None:
 def _run(arm: armctl.Arm) -> np.ndarray:
     rng = np.random.default_rng(7)
     with MujocoBackend(arm) as backend:
-        gate = SafetyGate(arm, CONTROL_DT)
-        gate.reset(backend.read_positions(), backend.now())
+        gate = backend.safety_gate(CONTROL_DT)
         goal = arm.random_q(rng)
         for _ in range(100):
             backend.command_positions(gate(goal))
@@ -79,8 +77,7 @@ def test_torque_off_ignores_commands_until_torque_on() -> None:
     arm = load("planar_2link")  # horizontal: gravity does not move it, so only the servos could
     with MujocoBackend(arm, torque=False) as backend:
         assert not backend.torque
-        gate = SafetyGate(arm, CONTROL_DT)
-        gate.reset(backend.read_positions())
+        gate = backend.safety_gate(CONTROL_DT)
         for _ in range(100):
             backend.command_positions(gate(np.array([1.0, -1.0])))
             backend.wait(CONTROL_DT)
@@ -137,8 +134,7 @@ def test_rejects_a_bad_timestep_and_use_before_connect() -> None:
 def _track(arm: armctl.Arm, loop: ServoLoop) -> float:
     """Max joint error (rad) against the gated command while following a smooth 1.5 s joint move."""
     with MujocoBackend(arm, servo_loop=loop) as backend:
-        gate = SafetyGate(arm, CONTROL_DT)
-        gate.reset(backend.read_positions(), backend.now())
+        gate = backend.safety_gate(CONTROL_DT)
         q0 = arm.home.copy()
         q1 = np.clip(q0 + np.resize([0.4, 0.3, -0.3, 0.4], arm.n), arm.lower, arm.upper)
         worst = 0.0

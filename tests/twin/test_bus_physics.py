@@ -12,7 +12,6 @@ pytest.importorskip("mujoco")
 from armctl.dynamixel.backend import DynamixelBackend
 from armctl.dynamixel.servo_map import ServoMap
 from armctl.dynamixel.virtual_bus import VirtualBus
-from armctl.motion.gate import SafetyGate
 from armctl.twin.bus_physics import TwinPhysics
 from tests.helpers import load
 
@@ -46,8 +45,7 @@ def test_the_twin_behind_the_bus_answers_with_the_arm_as_it_is_now(monkeypatch):
     try:
         backend.connect()
         goal = arm.home + np.radians([20, 0, 0, 0])
-        gate = SafetyGate(arm, CONTROL_DT)
-        gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+        gate = backend.safety_gate(CONTROL_DT)
         for _ in range(int(round(1.5 / CONTROL_DT))):
             backend.command_positions(gate(goal))
             backend.wait(CONTROL_DT)
