@@ -130,7 +130,7 @@ def benchmark_bus(
         backend = DynamixelBackend(arm, port=port, baudrate=baudrate, calibration_file=False)
         with backend:
             smap = backend.servo_map
-            gate = backend.safety_gate(0.01)
+            gate = backend.safety_gate(0.001)  # cycles come ~1 ms apart, not waited: the gate must know
             amplitude = 0.2 * (arm.upper - arm.lower) / 2.0
             centre = (arm.upper + arm.lower) / 2.0
             g = arm.gripper
@@ -192,6 +192,10 @@ def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int
     replies = {i: ((2048).to_bytes(4, "little", signed=True), 0) for i in smap.ids}
     samples, gate = [], backend.gate
     assert gate is not None  # the cycles above went through it
+    while gate.moving:  # brought to rest first: the timed commands below then all hold one pose
+        backend.command_positions(gate(gate.stopping_point(), command.gripper))
+        backend.wait(gate.dt)
+    command = gate(gate.stopping_point(), command.gripper)
     for _ in range(cycles):
         command = gate(command.q, command.gripper)  # each command is taken once: a fresh one (not timed)
         t0 = time.perf_counter()

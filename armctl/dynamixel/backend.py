@@ -50,6 +50,7 @@ from armctl.dynamixel.link import DEFAULT_RETRIES, Link, describe_status, usb_la
 from armctl.dynamixel.preflight import (
     SetupOptions,
     apply_eeprom,
+    apply_protections,
     apply_ram,
     check_hardware_errors,
     feedforward_gains,
@@ -227,6 +228,7 @@ class DynamixelBackend(Backend):
             settings = read_settings(link, regs, smap)
             check_hardware_errors(smap, settings)
             self.eeprom_changes = apply_eeprom(link, regs, smap, settings, self._options)
+            self.eeprom_changes += apply_protections(link, smap, settings, self._options)
             apply_ram(link, regs, smap, settings, profile_limits(self.arm, smap), self.feedforward_gains())
             self._link = link
             self._prepare_cycle(link)

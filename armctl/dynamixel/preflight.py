@@ -10,6 +10,14 @@ torque is off and the backend may write EEPROM, and refused with a message other
 it would drop the arm). Then the RAM settings: Status Return Level 2, Bus Watchdog cleared, Profile Velocity and
 Profile Acceleration from the joint limits, Feedforward 1st/2nd Gain (see :mod:`armctl.dynamixel.units`).
 
+The servos' own protections (:func:`apply_protections`, EEPROM too, same write rules): Shutdown must latch at
+least overheating, electrical shock and overload (:data:`SHUTDOWN_REQUIRED`, the factory 0x34: without them an
+overload latches nothing and the servo keeps driving into the stall); Temperature Limit no higher, Max Voltage
+Limit no higher and Min Voltage Limit no lower than the e-Manual's factory default for the model. A servo outside
+them is set back (other Shutdown bits the user added are kept), or the connection refused: running with a
+servo's protection off is not a warning's worth. PWM Limit and Current Limit are the user's to lower (a gentle
+gripper) and cannot exceed their factory default, which is their range's top: they are not changed.
+
 Addresses, sizes and signedness come from :class:`armctl.dynamixel.control_table.Registers`.
 """
 
@@ -22,9 +30,10 @@ from typing import TYPE_CHECKING
 from armctl.dynamics.bodies import axis_inertia
 from armctl.dynamics.drives import drives
 from armctl.dynamixel import control_table_data as ctd
-from armctl.dynamixel.control_table import ControlMode, Item, Registers
+from armctl.dynamixel.control_table import ControlItem, ControlMode, Item, Registers, control_table
 from armctl.dynamixel.hints import Hint
 from armctl.dynamixel.link import Link, PingReply, describe_status
+from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.servo_map import Channel, ServoMap
 from armctl.dynamixel.units import feedforward_units, profile_units
 from armctl.errors import BackendError
@@ -43,9 +52,15 @@ __all__ = [
     "profile_limits",
     "feedforward_gains",
     "GRIPPER_ACCELERATION_FACTOR",
+    "SHUTDOWN_REQUIRED",
+    "apply_protections",
 ]
 
 GRIPPER_ACCELERATION_FACTOR = 4.0  # gripper profile acceleration = this × its max velocity per second
+SHUTDOWN_REQUIRED = int(HardwareError.OVERHEATING | HardwareError.ELECTRICAL_SHOCK | HardwareError.OVERLOAD)  # 0x34
+# item name -> whether a value above (+1) or below (-1) the factory default is unsafe
+_PROTECTION_LIMITS = {"Temperature Limit": +1, "Max Voltage Limit": +1, "Min Voltage Limit": -1}
+_PROTECTION_ITEMS = ("Shutdown", *_PROTECTION_LIMITS)
 
 _EEPROM_ITEMS = (
     Item.RETURN_DELAY_TIME,
@@ -257,3 +272,54 @@ def _checked_write(link: Link, regs: Registers, c: Channel, item: Item, value: i
 def _check(c: Channel, error: int, what: str) -> None:
     if error:
         raise BackendError(f"{c.label} refused {what}: {describe_status(error)}", servo_id=c.servo_id, joint=c.name)
+
+
+def apply_protections(
+    link: Link, servo_map: ServoMap, settings: Mapping[int, Mapping[Item, int]], options: SetupOptions
+) -> list[str]:
+    """Check (and with ``options.write_eeprom``, with torque off, set) each servo's Shutdown and temperature and
+    voltage limits (module docstring); refuse otherwise. One Sync Read covers the items. Returns the changes made."""
+    tables = {c.servo_id: control_table(c.model.name) for c in servo_map.channels}
+    addresses = [
+        (t[name].address, t[name].address + t[name].size) for t in tables.values() for name in _PROTECTION_ITEMS
+    ]
+    start, end = min(a for a, _ in addresses), max(b for _, b in addresses)
+    replies = link.sync_read(link.sync_reader(start, end - start, servo_map.ids), what="the servo protections")
+    changes: list[tuple[Channel, str, int, int]] = []
+    for c in servo_map.channels:
+        table, data = tables[c.servo_id], replies[c.servo_id][0]
+        shutdown = _item_in(table, data, start, "Shutdown")
+        if shutdown & SHUTDOWN_REQUIRED != SHUTDOWN_REQUIRED:
+            changes.append((c, "Shutdown", shutdown, shutdown | SHUTDOWN_REQUIRED))
+        for name, unsafe in _PROTECTION_LIMITS.items():
+            default, now = table[name].info.default, _item_in(table, data, start, name)
+            if default is not None and (now - default) * unsafe > 0:
+                changes.append((c, name, now, default))
+    if not changes:
+        return []
+    text = [f"{c.label}: {name} {old} -> {new}" for c, name, old, new in changes]
+    if not options.write_eeprom:
+        raise BackendError(
+            "servo protections are off or beyond the factory limits (and writing them was not allowed): "
+            + "; ".join(text),
+            servo_id=changes[0][0].servo_id,
+            joint=changes[0][0].name,
+        )
+    torqued = sorted({c.servo_id for c, *_ in changes if settings[c.servo_id][Item.TORQUE_ENABLE]})
+    if torqued:
+        raise BackendError(
+            "servo protections are off or beyond the factory limits and can only be set with torque off, which "
+            f"would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): " + "; ".join(text),
+            servo_id=torqued[0],
+            hint=Hint.TORQUE_OFF,
+        )
+    for c, name, _, new in changes:
+        it = tables[c.servo_id][name]
+        _check(c, link.write(c.servo_id, it.address, it.encode(new), what=name), f"{name} := {new}")
+    return text
+
+
+def _item_in(table: Mapping[str, ControlItem], data: bytes, start: int, name: str) -> int:
+    """Item ``name``'s value in ``data``, a block read from address ``start``."""
+    it = table[name]
+    return it.decode(data[it.address - start : it.address - start + it.size])

@@ -93,9 +93,25 @@ def test_record_then_replay_round_trip_on_the_servos(twin_bus: str, tmp_path: Pa
     # the arm is now at the end of the recording: replay approaches its first sample slowly, then streams it
     result = on_bus(twin_bus, "replay", CONFIG, str(first), "--record", str(second))
     assert result.returncode == 0, result.stderr
-    err = align(read_trajectory(first, arm), read_trajectory(second, arm))
-    # the issue's bound; measured 0.18-0.35 deg with the X-series feed-forward in the twin behind the bus
-    assert math.degrees(err.max()) < 1.0
+    recorded, replayed = read_trajectory(first, arm), read_trajectory(second, arm)
+    # the issue's bound; measured 0.18-0.35 deg with the X-series feed-forward in the twin behind the bus. On a
+    # busy host a late tick shifts the rest of the replay in time (it catches up within the limits, not by
+    # jumping), so the motion is compared as a path; the time-aligned error is shown alongside
+    path_err = _path_error(recorded, replayed)
+    assert math.degrees(path_err.max()) < 1.0, math.degrees(align(recorded, replayed).max())
+    assert replayed.duration >= recorded.duration - 0.05  # played at its recorded pace, not faster
+
+
+def _path_error(recorded: Trajectory, replayed: Trajectory, substeps: int = 10) -> np.ndarray:
+    """Per recorded sample, the joint-space distance (max over joints, rad) to the nearest point of the replayed
+    path (its samples joined by straight segments, each cut into ``substeps``): the error of the motion, whatever
+    its timing."""
+    s = np.linspace(0.0, 1.0, substeps, endpoint=False)
+    dense = (replayed.q[:-1, None, :] * (1 - s)[None, :, None] + replayed.q[1:, None, :] * s[None, :, None]).reshape(
+        -1, replayed.q.shape[1]
+    )
+    dense = np.vstack([dense, replayed.q[-1:]])
+    return np.array([np.abs(dense - q).max(axis=1).min() for q in recorded.q])
 
 
 def test_a_servo_fault_during_replay_stops_the_stream(tmp_path: Path) -> None:

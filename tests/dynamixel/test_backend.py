@@ -259,6 +259,48 @@ def test_eeprom_limits_that_disagree_are_refused_when_not_allowed_or_torque_is_o
     assert bus.writes_to("Torque Enable") == [] and bus.writes_to("Goal Position") == []
 
 
+def test_servo_protections_are_set_at_connect_and_then_latch(rig):
+    """Shutdown cleared (as another tool may leave it) and a temperature limit above the factory one: connect puts
+    them back (keeping extra Shutdown bits), lists it, and an overload then latches as it should."""
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm, connect=False)
+    bus.servo(12).write("Shutdown", 0x01)  # input voltage only
+    bus.servo(13).write("Temperature Limit", 99)
+    backend.connect()
+    assert bus.servo(12).read("Shutdown") == 0x35 and bus.servo(13).read("Temperature Limit") == 80
+    assert "servo 12 (joint2): Shutdown 1 -> 53" in backend.eeprom_changes
+    assert "servo 13 (joint3): Temperature Limit 99 -> 80" in backend.eeprom_changes
+    bus.raise_hardware_error(12, HardwareError.OVERLOAD)  # respects Shutdown, as a servo does
+    with pytest.raises(BackendError, match="overload"):
+        backend.read_positions()
+
+
+def test_servo_protections_off_are_refused_when_not_allowed_or_torque_is_on(rig):
+    arm = load("open_manipulator_x")
+    bus, backend = rig(arm)  # the rest of the EEPROM set up as the config says
+    backend.close()
+    for s in bus.servos:
+        s.write("Torque Enable", 0)
+    bus.servo(11).write("Shutdown", 0)
+    strict = DynamixelBackend(arm, port=bus.port, calibration_file=False, write_eeprom=False)
+    t = time.monotonic()
+    with pytest.raises(BackendError, match=r"protections.*not allowed.*servo 11 \(joint1\): Shutdown 0 -> 52"):
+        strict.connect()
+    assert bus.writes_to("Shutdown", since=t) == [] and bus.writes_to("Torque Enable", since=t) == []
+
+    bus.servo(11).write("Shutdown", 0x34)
+    bus.servo(14).write("Max Voltage Limit", 160)  # the factory value, then...
+    backend.connect()
+    backend.close()  # holding: torque on
+    bus.servo(14).write("Torque Enable", 0)
+    bus.servo(14).write("Max Voltage Limit", 150)  # lower than the factory limit is the user's choice
+    bus.servo(13).write("Temperature Limit", 90)  # hotter is not
+    bus.servo(14).write("Torque Enable", 1)
+    with pytest.raises(BackendError, match=r"torque off.*servo 13.*Temperature Limit 90 -> 80") as info:
+        backend.connect()
+    assert info.value.hint is Hint.TORQUE_OFF and bus.servo(13).read("Temperature Limit") == 90
+
+
 def test_operating_mode_position_unless_the_config_asks_for_extended(rig):
     arm = load("open_manipulator_x")
     bus, backend = rig(arm, connect=False)
