@@ -8,7 +8,8 @@ median and p99 µs of the whole tick and of each part. The goal is a p99 under 1
 Jitter: the period between successive commands (wall clock), p99 and max in ms, alone (``period_*_ms``) and again
 with a busy neighbour — one process spinning on a CPU beside the loop (``busy_period_*_ms``). On a real-time
 backend (the bus) that is the silence the Bus Watchdog sees; the watchdog period must stay well above the max.
-The loop runs as the controller's does: :func:`gc.freeze` after setup, buffers preallocated.
+The loop runs as the controller's does: :func:`gc.freeze` after setup, buffers preallocated; the garbage
+collections during the loop and the longest one (``gc_collections``, ``gc_max_ms``) are reported too.
 """
 
 from __future__ import annotations
@@ -81,6 +82,16 @@ def _run_loop(
         goal = centre.copy()
         gc.collect()
         gc.freeze()  # as the controller does: the setup is never scanned again
+        pauses: list[float] = []
+        started: list[float] = []
+
+        def timed(phase: str, info: dict[str, int]) -> None:  # how long each collection held the loop up
+            if phase == "start":
+                started.append(time.perf_counter())
+            elif started:
+                pauses.append(time.perf_counter() - started.pop())
+
+        gc.callbacks.append(timed)
         period = 2.0  # s per circle: slow enough for every arm's limits
         for k in range(ticks):
             t0 = time.perf_counter()
@@ -101,6 +112,7 @@ def _run_loop(
                 parts[key][k] = value * 1e6
             totals[k] = (t3 - t0 + t5 - t4) * 1e6
             sends[k] = t3
+        gc.callbacks.remove(timed)
         gc.unfreeze()
     periods = np.diff(sends) * 1e3 if ticks > 1 else np.zeros(1)
     report: dict[str, Any] = {
@@ -112,6 +124,8 @@ def _run_loop(
         "tick_p99_us": float(np.percentile(totals, 99)),
         "period_p99_ms": float(np.percentile(periods, 99)),
         "period_max_ms": float(np.max(periods)),
+        "gc_collections": len(pauses),
+        "gc_max_ms": 1e3 * max(pauses, default=0.0),
     }
     for key, values in parts.items():
         report[key] = float(np.median(values))
