@@ -143,6 +143,11 @@ def benchmark_bus(
                 backend.read_positions()
                 if k >= warmup:
                     times.append(time.perf_counter() - t0)
+                backend.wait(gate.dt)  # not timed: the gate's period between commands
+            while gate.moving:  # to rest, through the backend: the checks timed below then all hold one pose
+                command = gate(gate.stopping_point(), grip)
+                backend.command_positions(command)
+                backend.wait(gate.dt)
             # the same transactions through the bare SDK, on the same port
             link = backend.link
             ids, ticks = smap.goal_ticks(command.q, grip)
@@ -192,10 +197,6 @@ def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int
     replies = {i: ((2048).to_bytes(4, "little", signed=True), 0) for i in smap.ids}
     samples, gate = [], backend.gate
     assert gate is not None  # the cycles above went through it
-    while gate.moving:  # brought to rest first: the timed commands below then all hold one pose
-        backend.command_positions(gate(gate.stopping_point(), command.gripper))
-        backend.wait(gate.dt)
-    command = gate(gate.stopping_point(), command.gripper)
     for _ in range(cycles):
         command = gate(command.q, command.gripper)  # each command is taken once: a fresh one (not timed)
         t0 = time.perf_counter()
