@@ -151,6 +151,9 @@ def _on_virtual_bus(arm: Arm) -> Iterator[Backend]:
     from armctl.dynamixel.backend import DynamixelBackend
 
     with bus_in_subprocess(arm, arm.bus.baudrate) as port:
-        # calibration_file=False: a calibration of the physical arm next to the config is not for the emulation
-        with DynamixelBackend(arm, port=port, baudrate=arm.bus.baudrate, calibration_file=False) as backend:
+        # calibration_file=False: a calibration of the physical arm next to the config is not for the emulation;
+        # watchdog=None: the bench measures the silences the Bus Watchdog would see, it must not be stopped by them
+        with DynamixelBackend(
+            arm, port=port, baudrate=arm.bus.baudrate, calibration_file=False, watchdog=None
+        ) as backend:
             yield backend
