@@ -71,7 +71,14 @@ if TYPE_CHECKING:
 
     from armctl.model.arm import Arm
 
-__all__ = ["DynamixelBackend", "CloseAction", "Feedback", "LatencyTimerWarning"]
+__all__ = ["DynamixelBackend", "CloseAction", "Feedback", "LatencyTimerWarning", "DEFAULT_WATCHDOG"]
+
+# s: the Bus Watchdog period, sized from measured loop jitter (`armctl bench --loop`, virtual bus, 100 Hz): the
+# longest silence between two commands was 265 ms alone and 415 ms beside a busy neighbour on a 2-core host at
+# load 11. A gated stream's last goal is one tick ahead of the arm, so a servo left alone finishes that step and
+# holds; the watchdog's job is to call a silence long enough to matter a protective stop, not to fire on a
+# busy host's hiccup.
+DEFAULT_WATCHDOG = 1.0
 
 
 class CloseAction(Enum):
@@ -110,7 +117,7 @@ class DynamixelBackend(Backend):
         calibration: Calibration | None = None,
         calibration_file: bool = True,
         retries: int = DEFAULT_RETRIES,
-        watchdog: float | None = 0.1,
+        watchdog: float | None = DEFAULT_WATCHDOG,
         return_delay_us: int = 0,
         write_eeprom: bool = True,
         feedback: Feedback = Feedback.POSITION,

@@ -152,7 +152,7 @@ def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fe
     emulator must not fire the Bus Watchdog on a silence it did not see."""
     arm = load("open_manipulator_x")
     port, process = sim_bus(OMX, "--physics", "profile")
-    with DynamixelBackend(arm, port=port, calibration_file=False) as backend:
+    with DynamixelBackend(arm, port=port, calibration_file=False, watchdog=0.1) as backend:
         gate = backend.safety_gate(0.01)
         for _ in range(20):
             backend.command_positions(gate(arm.home))

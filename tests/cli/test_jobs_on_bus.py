@@ -193,7 +193,7 @@ def test_a_client_stopped_mid_motion_is_stopped_by_the_servos_and_says_so() -> N
                 time.sleep(0.01)
             os.kill(proc.pid, signal.SIGSTOP)
             try:
-                time.sleep(0.6)  # six watchdog periods
+                time.sleep(2.5)  # 2.5 Bus Watchdog periods (the default, 1 s)
                 fired = [s.read("Bus Watchdog") for s in bus.servos]
             finally:
                 os.kill(proc.pid, signal.SIGCONT)

@@ -47,6 +47,7 @@ def rig():
     def factory(arm, *, physics=None, connect=True, bus_arm=None, **options):
         bus = VirtualBus.from_arm(bus_arm or arm, physics=physics).start()
         options.setdefault("calibration_file", False)
+        options.setdefault("watchdog", 0.1)  # the watchdog tests below time 100 ms silences
         backend = DynamixelBackend(arm, port=bus.port, **options)
         made.append((bus, backend, physics))
         if connect:
