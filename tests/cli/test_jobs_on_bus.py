@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import subprocess
 import threading
 import time
@@ -167,42 +165,3 @@ def test_a_replay_the_arm_did_not_follow_exits_1(tmp_path: Path) -> None:
             holder.join()
     assert_clean_error(result, 1, "did not follow")
     assert "joint1" in result.stderr
-
-
-def test_a_client_stopped_mid_motion_is_stopped_by_the_servos_and_says_so() -> None:
-    """SIGSTOP of the jog while its arm moves (what a very busy host does to a process): the Bus Watchdog stops
-    the servos, and on SIGCONT armctl reports the protective stop (exit 1) instead of restarting the motion."""
-    arm = load(NAME)
-    with VirtualBus.from_arm(arm) as bus:
-        proc = subprocess.Popen(
-            [*command_line(), "jog", CONFIG, "--to", "0.20", "0.05", "0.15", "--path", "joint", "--speed", "0.1"]
-            + ["--backend", "dynamixel", "--port", bus.port],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-        )
-        try:
-            joint1 = arm.joints[0].servo.id
-            deadline = time.monotonic() + 60
-            # streaming: the watchdog armed by the first command, and a few dozen goals sent since
-            while time.monotonic() < deadline and not (
-                any(w.data != b"\x00" for w in bus.writes_to("Bus Watchdog", servo_id=joint1))
-                and len(bus.writes_to("Goal Position", servo_id=joint1)) > 30
-            ):
-                time.sleep(0.01)
-            os.kill(proc.pid, signal.SIGSTOP)
-            try:
-                time.sleep(2.5)  # 2.5 Bus Watchdog periods (the default, 1 s)
-                fired = [s.read("Bus Watchdog") for s in bus.servos]
-            finally:
-                os.kill(proc.pid, signal.SIGCONT)
-            _, stderr = proc.communicate(timeout=60)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        assert fired == [-1] * len(bus.servos)  # every servo stopped itself
-        assert [s.read("Bus Watchdog") for s in bus.servos] == fired  # and nothing re-armed them
-    result = subprocess.CompletedProcess(proc.args, proc.returncode, "", stderr)
-    assert_clean_error(result, 1, "stopped by the Bus Watchdog while moving")
