@@ -124,15 +124,13 @@ def benchmark_bus(
 
     from armctl.dynamixel.backend import DynamixelBackend
     from armctl.dynamixel.control_table import Item
-    from armctl.motion.gate import SafetyGate
 
     arm = arm or reference_arm()
     with bus_in_subprocess(arm, baudrate) as port:
         backend = DynamixelBackend(arm, port=port, baudrate=baudrate, calibration_file=False)
         with backend:
             smap = backend.servo_map
-            gate = SafetyGate(arm, 0.01)
-            gate.reset(backend.read_positions(), backend.now(), backend.read_gripper())
+            gate = backend.safety_gate(0.001)  # cycles come ~1 ms apart, not waited: the gate must know
             amplitude = 0.2 * (arm.upper - arm.lower) / 2.0
             centre = (arm.upper + arm.lower) / 2.0
             g = arm.gripper
@@ -145,6 +143,11 @@ def benchmark_bus(
                 backend.read_positions()
                 if k >= warmup:
                     times.append(time.perf_counter() - t0)
+                backend.wait(gate.dt)  # not timed: the gate's period between commands
+            while gate.moving:  # to rest, through the backend: the checks timed below then all hold one pose
+                command = gate(gate.stopping_point(), grip)
+                backend.command_positions(command)
+                backend.wait(gate.dt)
             # the same transactions through the bare SDK, on the same port
             link = backend.link
             ids, ticks = smap.goal_ticks(command.q, grip)
@@ -192,8 +195,10 @@ def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int
     """Median s per cycle of armctl's own work (no I/O): check, encode, decode, convert."""
     smap = backend.servo_map
     replies = {i: ((2048).to_bytes(4, "little", signed=True), 0) for i in smap.ids}
-    samples = []
+    samples, gate = [], backend.gate
+    assert gate is not None  # the cycles above went through it
     for _ in range(cycles):
+        command = gate(command.q, command.gripper)  # each command is taken once: a fresh one (not timed)
         t0 = time.perf_counter()
         q = backend._check_command(command)
         ids, ticks = smap.goal_ticks(q, command.gripper)
