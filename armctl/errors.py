@@ -17,6 +17,8 @@ UnreachableError       1     edited-path samples the arm cannot follow (a Planni
 BackendError           1     a backend failure (servo id and joint where known)
 CommunicationError     1     a servo did not answer after every retry (a BackendError)
 PortLost               1     the serial port failed under us (a BackendError)
+RemoteError            1     a served arm refused or failed a request; ``kind`` says why (a BackendError)
+ServerLost             1     a served arm stopped answering: its server or the network went away (a RemoteError)
 ProtocolError          1     bytes that are not a well-formed Protocol 2.0 packet (also a ValueError)
 CRCError               1     a packet whose CRC does not match (a ProtocolError)
 ServoError             1     an emulated servo refusing a write, as a real one would (status error code)
@@ -47,6 +49,8 @@ __all__ = [
     "PeerMismatchError",
     "PlanningError",
     "PortLost",
+    "RemoteError",
+    "ServerLost",
     "ProtocolError",
     "ServoError",
     "TrajectoryError",
@@ -136,6 +140,23 @@ class CommunicationError(BackendError):
 
 class PortLost(BackendError):
     """The serial port failed under us (adapter unplugged, pty hung up, port closed)."""
+
+
+class RemoteError(BackendError):
+    """A served arm (``armctl serve``) refused a request or could not carry it out. ``kind`` names the reason:
+    ``bad_request`` (malformed, out of bounds), ``lease`` (another client commands the arm, or the lease expired),
+    ``busy``, ``planning``, ``trajectory``, ``stopped`` (a stop or the dead-man ended the motion), ``backend``."""
+
+    def __init__(self, message: str, *, kind: str = "remote", hint: str | None = None) -> None:
+        super().__init__(message, hint=hint)
+        self.kind = kind
+
+
+class ServerLost(RemoteError):
+    """The served arm stopped answering (its server exited or the network went away) while a client used it."""
+
+    def __init__(self, message: str, *, hint: str | None = None) -> None:
+        super().__init__(message, kind="server_lost", hint=hint)
 
 
 class ProtocolError(ArmctlError, ValueError):
