@@ -118,7 +118,7 @@ def _options(args: argparse.Namespace, arm_name: str) -> ServeOptions:
 
 def run_serve(args: argparse.Namespace) -> int:
     from armctl.motion.backend import make_backend
-    from armctl.remote.server import ArmServer
+    from armctl.remote.server import ArmServer, prepare
 
     arm = arm_from(args)
     options = _options(args, arm.name)
@@ -141,6 +141,7 @@ def run_serve(args: argparse.Namespace) -> int:
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     server = None
     try:
+        prepare(arm)
         backend.connect()
         server = ArmServer(arm, backend, options)
         server.start()
@@ -169,11 +170,15 @@ def run_serve(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if server is not None:
-            server.close()
-        backend.close()
+        for sig in previous:  # a second signal must not cut the braking and the hand-over short
+            signal.signal(sig, signal.SIG_IGN)
+        try:
+            if server is not None:
+                server.close()
+            backend.close()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     fault = server.served.fault if server is not None and server.served is not None else None
     if fault is not None:
         raise fault

@@ -180,14 +180,18 @@ class ArmClient:
         if self.name is None:
             if len(names) != 1:
                 self.close()
-                found = ", ".join(names) if names else "none"
+                if not names:
+                    raise RemoteError(
+                        f"no arm is served at {where} (nothing answered within {self.timeout:g} s)", kind="not_found"
+                    )
                 raise RemoteError(
-                    f"{len(names)} served arms at {where} (found: {found}); name the one to use", kind="not_found"
+                    f"{len(names)} arms are served at {where} ({', '.join(names)}): name one", kind="not_found"
                 )
             self.name = names[0]
         elif self.name not in names:
             self.close()
-            raise RemoteError(f"no arm served as {self.name!r} at {where}", kind="not_found")
+            found = f" (served there: {', '.join(names)})" if names else ""
+            raise RemoteError(f"no arm is served as {self.name!r} at {where}{found}", kind="not_found")
         self.keys = keys.ArmKeys(self.name)
         zenoh = _zenoh()
         self._entities.append(

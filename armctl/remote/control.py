@@ -143,6 +143,7 @@ class ServedArm:
         self._hold = self.controller.q
         self._commanded = self.controller.q
         self._shutdown = threading.Event()
+        self.finished = threading.Event()  # run() has returned (a thread's join() is not trusted after a signal)
         self.fault: BackendError | None = None
         self.latest = self._sample(moving=False)
 
@@ -237,7 +238,8 @@ class ServedArm:
     # ---------------------------------------------------------------------------------- control thread
 
     def run(self) -> None:
-        """The control loop, until :meth:`shutdown` or a backend fault (kept in :attr:`fault`)."""
+        """The control loop, until :meth:`shutdown` or a backend fault (kept in :attr:`fault`); sets
+        :attr:`finished` when it returns."""
         try:
             while not self._shutdown.is_set():
                 self.step()
@@ -249,6 +251,8 @@ class ServedArm:
                 job, self._job = self._job, None
             if job is not None:
                 job.reply.finish("failed", {"kind": "backend", "reason": str(exc)})
+        finally:
+            self.finished.set()
 
     def step(self) -> None:
         """One turn of the control loop: a job (run to its end), or one tick of the stream or of holding."""

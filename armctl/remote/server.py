@@ -41,10 +41,11 @@ from armctl.remote.requests import (
 from armctl.remote.stream import DEFAULT_STREAM_DELAY
 from armctl.remote.transport import DEFAULT_ENDPOINT, open_session, zenoh_config
 
-__all__ = ["ArmServer", "ServeOptions", "VERBS"]
+__all__ = ["ArmServer", "ServeOptions", "VERBS", "prepare"]
 
 VERBS = ("status", "lease", "trajectory", "stream", "jog", "gripper", "torque", "stop")
 MAX_HEARTBEAT_BYTES = 128
+CLOSE_TIMEOUT = 15.0  # s for the control loop to bring the arm to rest and stop
 TRAJECTORY_QUEUE = 4  # trajectory requests waiting to be decoded (bounded: a flood blocks its own sender)
 
 
@@ -66,6 +67,12 @@ class ServeOptions:
     stream_delay: float = DEFAULT_STREAM_DELAY
     zenoh_config: str | None = None
     backend_kind: str = "sim"
+
+
+def prepare(arm: Arm) -> None:
+    """Load (or compile) the IK kernel now, before a backend connects: the first jog then plans at once, and
+    servos whose Bus Watchdog is armed are not left without commands while it loads."""
+    arm.ik(arm.fk(arm.home), q0=arm.home)
 
 
 class _QueryReplier:
@@ -126,8 +133,6 @@ class ArmServer:
 
     def start(self) -> ArmServer:
         options = self.options
-        arm = self.arm
-        arm.ik(arm.fk(arm.home), q0=arm.home)  # loads (or compiles) the IK kernel now, not in the first jog
         config = zenoh_config(listen=options.listen, connect=options.connect, config_file=options.zenoh_config)
         self._session = session = open_session(config, ", ".join(options.listen + options.connect) or "the network")
         zid = str(session.zid())
@@ -172,16 +177,15 @@ class ArmServer:
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the control loop ends (a backend fault or :meth:`close`); True if it has."""
-        assert self._thread is not None
-        self._thread.join(timeout)
-        return not self._thread.is_alive()
+        assert self.served is not None
+        return self.served.finished.wait(timeout)
 
     def close(self) -> None:
         """Brake and hold, stop the control loop, undeclare everything, close the session. Idempotent."""
-        if self.served is not None:
+        if self.served is not None and self._thread is not None:
             self.served.shutdown()
-        if self._thread is not None:
-            self._thread.join(10.0)
+            if not self.served.finished.wait(CLOSE_TIMEOUT):
+                self._log("armctl serve: the control loop did not stop in time")
         if self._worker is not None:
             self._trajectories.put(None)
             self._worker.join(2.0)

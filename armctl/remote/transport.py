@@ -8,13 +8,14 @@ TLS and access control) may be given as the base; the endpoints given here are s
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from armctl.errors import BackendError, MissingDependencyError, UsageError
 
-__all__ = ["DEFAULT_ENDPOINT", "open_session", "zenoh_config"]
+__all__ = ["DEFAULT_ENDPOINT", "open_session", "zenoh_config", "zenoh_message"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7448"  # one port above Zenoh's (and rmw_zenohd's) 7447
 
@@ -29,6 +30,12 @@ def _zenoh() -> Any:
     return zenoh
 
 
+def zenoh_message(exc: BaseException) -> str:
+    """A Zenoh error as one readable line (without the Rust source locations it carries)."""
+    text = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).replace("[", "").replace("]", "")
+    return " ".join(text.split()).strip(" .") or type(exc).__name__
+
+
 def zenoh_config(
     *,
     listen: Sequence[str] = (),
@@ -40,7 +47,7 @@ def zenoh_config(
     try:
         config = zenoh.Config.from_file(str(config_file)) if config_file is not None else zenoh.Config()
     except zenoh.ZError as exc:
-        raise UsageError(f"{config_file}: not a usable Zenoh configuration: {exc}") from None
+        raise UsageError(f"{config_file}: not a usable Zenoh configuration: {zenoh_message(exc)}") from None
     for endpoint in (*listen, *connect):
         if "/" not in endpoint or endpoint.split("/", 1)[1] == "":
             raise UsageError(f"{endpoint!r} is not a Zenoh endpoint (expected e.g. tcp/127.0.0.1:7448)")
@@ -53,7 +60,7 @@ def zenoh_config(
         if connect:
             config.insert_json5("connect/endpoints", json.dumps(list(connect)))
     except zenoh.ZError as exc:
-        raise UsageError(f"bad Zenoh setting: {exc}") from None
+        raise UsageError(f"bad Zenoh setting: {zenoh_message(exc)}") from None
     return config
 
 
@@ -63,4 +70,4 @@ def open_session(config: Any, what: str) -> Any:
     try:
         return zenoh.open(config)
     except zenoh.ZError as exc:
-        raise BackendError(f"cannot open a Zenoh session on {what}: {exc}") from None
+        raise BackendError(f"cannot open a Zenoh session on {what}: {zenoh_message(exc)}") from None

@@ -88,6 +88,23 @@ def serve(*extra: str, config: str = CONFIG) -> Served:
     return Served(process, endpoint, json.loads(line), stderr)
 
 
+def sim_bus(config: str = CONFIG) -> tuple[subprocess.Popen[str], str]:
+    """``armctl sim-bus`` (emulated servos on a pseudo-terminal, the twin behind them) and its port."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "armctl.cli", "sim-bus", config],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=_env(),
+        cwd=ROOT,
+    )
+    port = _readline(_lines(process), START_TIMEOUT).strip()
+    if not port:
+        process.kill()
+        raise RuntimeError("armctl sim-bus did not start")
+    return process, port
+
+
 def _lines(process: subprocess.Popen[str]) -> queue.Queue[str]:
     """A queue that a reader thread fills with the process's stdout lines ("" at the end)."""
     lines: queue.Queue[str] = queue.Queue()

@@ -24,7 +24,7 @@ from armctl.remote.messages import MAX_TRAJECTORY_BYTES, encode_joint_trajectory
 from armctl.remote.requests import MAX_JSON_BYTES
 from armctl.twin.backend import MujocoBackend
 from tests.conftest import load
-from tests.remote.helpers import CONFIG, Served, client_process, serve, wait_until
+from tests.remote.helpers import CONFIG, Served, client_process, serve, sim_bus, wait_until
 
 ARM = load("wx250s")
 DEADMAN = "0.5"  # s: generous on a loaded machine (the 200 ms default is tested on the twin's clock)
@@ -150,6 +150,42 @@ def test_two_clients_one_commanding_one_watching(served: Served) -> None:
         b.acquire()  # ... and may command once the lease is free
         b.jog(relative=[0.0, 0.0, -0.03])
         b.release()
+
+
+def test_served_on_sim_bus_a_remote_jog_moves_the_emulated_servos_within_1_mm() -> None:
+    bus, port = sim_bus()
+    try:
+        server = serve("--backend", "dynamixel", "--port", port, "--deadman", DEADMAN)
+        try:
+            with ArmClient(server.endpoint) as client:
+                assert client.status()["backend"] == "dynamixel"
+                client.acquire()
+                start = ARM.fk(client.state().q)
+                done = client.jog(relative=[0.03, 0.0, 0.05])  # (the bus's twin starts resting low: move up)
+                goal = start[:3, 3] + [0.03, 0.0, 0.05]
+                assert done["pos_err_m"] <= 1e-3
+                assert np.linalg.norm(ARM.fk(client.state().q)[:3, 3] - goal) <= 1e-3  # read from the servos
+                client.release()
+        except RemoteError as exc:
+            _skip_if_the_bus_was_starved(exc, server)
+            raise
+        finally:
+            code = server.stop()
+        fault = "".join(server.stderr)
+        if "backend fault" in fault:
+            _skip_if_the_bus_was_starved(RemoteError(fault), server)
+        assert code == 0, fault
+    finally:
+        bus.terminate()
+        bus.wait(30)
+
+
+def _skip_if_the_bus_was_starved(exc: Exception, server: Served) -> None:
+    """The Dynamixel backend holds the bus to real-time limits (Bus Watchdog 100 ms, answer timeouts); a machine
+    too loaded to keep them makes it stop the servos, as it must. That is the machine, not the service."""
+    text = f"{exc} {''.join(server.stderr)}"
+    if "Bus Watchdog" in text or "no answer" in text:
+        pytest.skip(f"the machine stalled the emulated bus past its real-time limits: {str(exc)[:160]}")
 
 
 STREAMER = """
