@@ -10,6 +10,7 @@ byte count first, then the encapsulation header, counts, name lengths, finite nu
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -28,7 +29,9 @@ __all__ = [
     "MAX_TRAJECTORY_BYTES",
     "MAX_TRAJECTORY_DURATION",
     "JointStateMsg",
+    "JointStateTemplate",
     "JointTrajectoryMsg",
+    "PoseStampedTemplate",
     "decode_joint_state",
     "decode_joint_trajectory",
     "decode_pose_stamped",
@@ -69,9 +72,7 @@ def _types() -> Any:
 
 
 def _stamp(ns: int) -> Any:
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
-    if not -(2**31) <= sec < 2**31:
-        raise ValueError(f"time stamp {ns} ns does not fit ROS time (int32 seconds)")
+    sec, nanosec = _stamp_fields(ns)
     return _types()["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
 
@@ -161,6 +162,51 @@ def decode_joint_state(data: bytes) -> JointStateMsg:
         if array.size not in (0, len(names)):
             raise _bad(f"joint state {what}: {array.size} values for {len(names)} names")
     return JointStateMsg(_stamp_ns(message.header.stamp), names, position, velocity, effort)
+
+
+class JointStateTemplate:
+    """The JointState a publisher sends every tick, with fixed joint names and positions only: rosbags
+    serialises it once; each message patches the stamp and the positions into a copy, byte for byte what
+    :func:`encode_joint_state` gives (tested), in a few µs instead of tens."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = "") -> None:
+        self.names = tuple(names)
+        self._template = encode_joint_state(0, self.names, np.zeros(len(self.names)), frame_id=frame_id)
+        # the position doubles end just before the (empty) velocity and effort sequences' two uint32 counts
+        self._positions_at = len(self._template) - 8 - 8 * len(self.names)
+        self._doubles = struct.Struct(f"<{len(self.names)}d")
+
+    def encode(self, stamp_ns: int, position: ArrayLike) -> bytes:
+        data = bytearray(self._template)
+        _STAMP.pack_into(data, 4, *_stamp_fields(stamp_ns))
+        self._doubles.pack_into(data, self._positions_at, *np.asarray(position, dtype=float))
+        return bytes(data)
+
+
+class PoseStampedTemplate:
+    """The PoseStamped a publisher sends every tick, in one frame: the stamp and the seven pose doubles
+    (position, quaternion) patched into a copy of rosbags' bytes, as :func:`encode_pose_stamped` gives them."""
+
+    def __init__(self, frame_id: str) -> None:
+        self._template = encode_pose_stamped(0, frame_id, np.eye(4))
+
+    def encode(self, stamp_ns: int, T: ArrayLike) -> bytes:
+        T = np.asarray(T, dtype=float)
+        data = bytearray(self._template)
+        _STAMP.pack_into(data, 4, *_stamp_fields(stamp_ns))
+        _POSE.pack_into(data, len(data) - _POSE.size, *T[:3, 3], *quaternion_from_matrix(T[:3, :3]))
+        return bytes(data)
+
+
+_STAMP = struct.Struct("<iI")
+_POSE = struct.Struct("<7d")
+
+
+def _stamp_fields(ns: int) -> tuple[int, int]:
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    if not -(2**31) <= sec < 2**31:
+        raise ValueError(f"time stamp {ns} ns does not fit ROS time (int32 seconds)")
+    return sec, nanosec
 
 
 # ------------------------------------------------------------------------------------------ PoseStamped

@@ -28,7 +28,7 @@ from armctl.remote import keys
 from armctl.remote.attachment import Attachment, gid_for
 from armctl.remote.control import Job, ServedArm, StateSample
 from armctl.remote.lease import DEFAULT_DEADMAN, Lease
-from armctl.remote.messages import MAX_TRAJECTORY_BYTES, encode_joint_state, encode_pose_stamped
+from armctl.remote.messages import MAX_TRAJECTORY_BYTES, JointStateTemplate, PoseStampedTemplate
 from armctl.remote.requests import (
     MAX_JSON_BYTES,
     parse_gripper,
@@ -119,7 +119,10 @@ class ArmServer:
         self.joint_states_key = keys.topic_key(options.domain, self.joint_states_topic, keys.JOINT_STATE)
         self.tool_pose_key = keys.topic_key(options.domain, self.tool_pose_topic, keys.POSE_STAMPED)
         self._log = log or (lambda line: print(line, file=sys.stderr))
-        self._names = list(arm.joint_names) + ([arm.gripper.name] if arm.gripper is not None else [])
+        names = list(arm.joint_names) + ([arm.gripper.name] if arm.gripper is not None else [])
+        self._state_template = JointStateTemplate(names)
+        self._joints_template = JointStateTemplate(arm.joint_names)
+        self._pose_template = PoseStampedTemplate("world")
         self.lease = Lease(options.deadman)
         self.served: ServedArm | None = None
         self._session: Any = None
@@ -209,14 +212,11 @@ class ArmServer:
 
     def _publish(self, sample: StateSample) -> None:
         self._sequence += 1
-        names, position = self._names, list(sample.q)
-        if self.arm.gripper is not None:
-            if sample.gripper is None:  # not read this tick: the joints alone
-                names = names[:-1]
-            else:
-                position.append(sample.gripper)
-        state = encode_joint_state(sample.stamp_ns, names, position)
-        pose = encode_pose_stamped(sample.stamp_ns, "world", sample.pose)
+        if self.arm.gripper is not None and sample.gripper is not None:
+            state = self._state_template.encode(sample.stamp_ns, [*sample.q, sample.gripper])
+        else:  # no gripper, or not read this tick: the joints alone
+            state = self._joints_template.encode(sample.stamp_ns, sample.q)
+        pose = self._pose_template.encode(sample.stamp_ns, sample.pose)
         for publisher, payload, gid in (
             (self._state_pub, state, self._state_gid),
             (self._pose_pub, pose, self._pose_gid),

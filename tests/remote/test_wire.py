@@ -24,6 +24,8 @@ from armctl.remote.attachment import ATTACHMENT_SIZE, Attachment, gid_for
 from armctl.remote.messages import (
     MAX_JOINTS,
     MAX_POINTS,
+    JointStateTemplate,
+    PoseStampedTemplate,
     decode_joint_state,
     decode_joint_trajectory,
     decode_pose_stamped,
@@ -244,6 +246,18 @@ def test_rosbags_reads_what_is_published() -> None:
     message = JAZZY.deserialize_cdr(payload, "sensor_msgs/msg/JointState")
     assert message.name == ["a", "b", "c"] and message.velocity.tolist() == [0.1, 0.2, 0.3]
     assert message.header.stamp.sec == 0 and message.header.stamp.nanosec == 12_345
+
+
+@pytest.mark.parametrize("names", [["waist"], ["waist", "shoulder", "elbow"], [f"joint_{i}" for i in range(7)]])
+def test_the_publishers_templates_give_rosbags_bytes(names: list[str]) -> None:
+    rng = np.random.default_rng(len(names))
+    state, pose_template = JointStateTemplate(names), PoseStampedTemplate("world")
+    for _ in range(50):
+        stamp = int(rng.integers(0, 2**31 * 10**9))
+        q = rng.normal(size=len(names))
+        assert state.encode(stamp, q) == encode_joint_state(stamp, names, q)
+        T = pose(rng.normal(size=3), rng.uniform(-math.pi, math.pi, size=3))
+        assert pose_template.encode(stamp, T) == encode_pose_stamped(stamp, "world", T)
 
 
 @pytest.mark.parametrize("seed", range(5))
