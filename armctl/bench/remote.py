@@ -63,6 +63,7 @@ def benchmark_remote(config: str | Path, *, targets: int = 1000, rate_hz: float 
     """Serve ``config``'s twin in a child process and measure it from here (see the module docstring); returns
     a JSON-serialisable dict."""
     from armctl.remote.client import ArmClient
+    from armctl.remote.transport import callback
 
     context = multiprocessing.get_context("spawn")
     ready, stop, results = context.Event(), context.Event(), context.Queue()
@@ -76,7 +77,7 @@ def benchmark_remote(config: str | Path, *, targets: int = 1000, rate_hz: float 
         with ArmClient(endpoint, client_name="bench") as client:
             assert client.info is not None
             subscriber = client._session.declare_subscriber(
-                client.info.joint_states_key, lambda _sample: arrivals.append(time.perf_counter())
+                client.info.joint_states_key, callback(lambda _sample: arrivals.append(time.perf_counter()))
             )
             client.acquire()
             q = client.state().q

@@ -14,7 +14,7 @@ import json
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +25,7 @@ from armctl.errors import RemoteError, ServerLost
 from armctl.motion.trajectory import Trajectory
 from armctl.remote import keys
 from armctl.remote.messages import MAX_TRAJECTORY_DURATION, decode_joint_state, encode_joint_trajectory
-from armctl.remote.transport import open_session, zenoh_config
+from armctl.remote.transport import callback, open_session, zenoh_config
 
 __all__ = ["ArmClient", "ArmState", "ServedArmInfo", "list_served_arms"]
 
@@ -154,6 +154,7 @@ class ArmClient:
         self.stale_after = stale_after
         self.config_file = config_file
         self.info: ServedArmInfo | None = None
+        self.keys = keys.ArmKeys(name) if name is not None else None
         self._session: Any = None
         self._entities: list[Any] = []
         self._state: ArmState | None = None
@@ -169,43 +170,45 @@ class ArmClient:
     # ------------------------------------------------------------------------------------- connection
 
     def connect(self) -> ArmClient:
+        """Find the served arm, read its description, start watching its state. Closes again on any failure."""
         where = ", ".join(self.endpoints)
         self._session = session = open_session(
             zenoh_config(connect=self.endpoints, config_file=self.config_file), where
         )
+        try:
+            self.name = self._find(session, where)
+            self.keys = keys.ArmKeys(self.name)
+            self._entities.append(session.liveliness().declare_subscriber(self.keys.alive, callback(self._on_alive)))
+            self.info = _info(self._request("status", b"", lease=False))
+            self._entities.append(session.declare_subscriber(self.info.joint_states_key, callback(self._on_state)))
+            self._heartbeat_pub = session.declare_publisher(self.keys.heartbeat)
+            if not self._state_event.wait(self.timeout):
+                raise ServerLost(f"the arm served as {self.name!r} publishes no joint state")
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _find(self, session: Any, where: str) -> str:
+        """The served arm's name: ``self.name`` if served there, else the only one served there."""
         deadline = time.monotonic() + self.timeout
         names: list[str] = []
         while time.monotonic() < deadline and (not names or (self.name is not None and self.name not in names)):
             names = _served_names(session, 0.5)
-        if self.name is None:
-            if len(names) != 1:
-                self.close()
-                if not names:
-                    raise RemoteError(
-                        f"no arm is served at {where} (nothing answered within {self.timeout:g} s)", kind="not_found"
-                    )
-                raise RemoteError(
-                    f"{len(names)} arms are served at {where} ({', '.join(names)}): name one", kind="not_found"
-                )
-            self.name = names[0]
-        elif self.name not in names:
-            self.close()
-            found = f" (served there: {', '.join(names)})" if names else ""
-            raise RemoteError(f"no arm is served as {self.name!r} at {where}{found}", kind="not_found")
-        self.keys = keys.ArmKeys(self.name)
-        zenoh = _zenoh()
-        self._entities.append(
-            session.liveliness().declare_subscriber(self.keys.alive, zenoh.handlers.Callback(self._on_alive))
-        )
-        self.info = _info(self._request("status", b"", lease=False))
-        self._entities.append(
-            session.declare_subscriber(self.info.joint_states_key, zenoh.handlers.Callback(self._on_state))
-        )
-        self._heartbeat_pub = session.declare_publisher(self.keys.heartbeat)
-        if not self._state_event.wait(self.timeout):
-            self.close()
-            raise ServerLost(f"the arm served as {self.name!r} publishes no joint state")
-        return self
+        if self.name is not None:
+            if self.name not in names:
+                found = f" (served there: {', '.join(names)})" if names else ""
+                raise RemoteError(f"no arm is served as {self.name!r} at {where}{found}", kind="not_found")
+            return self.name
+        if not names:
+            raise RemoteError(
+                f"no arm is served at {where} (nothing answered within {self.timeout:g} s)", kind="not_found"
+            )
+        if len(names) > 1:
+            raise RemoteError(
+                f"{len(names)} arms are served at {where} ({', '.join(names)}): name one", kind="not_found"
+            )
+        return names[0]
 
     def close(self) -> None:
         """Release the lease (if held) and close the session. Idempotent."""
@@ -373,6 +376,7 @@ class ArmClient:
             self._request("stream", payload)
             return
         self.check()
+        assert self.keys is not None
         with self._lock:
             if self._outstanding > 64:  # the server stopped answering streamed targets
                 raise ServerLost(f"the arm served as {self.name!r} stopped answering streamed targets")
@@ -380,7 +384,7 @@ class ArmClient:
         zenoh = _zenoh()
         self._session.get(
             zenoh.Selector(self.keys.command("stream"), {"lease": self._lease or ""}),
-            zenoh.handlers.Callback(self._on_stream_reply, self._on_stream_done),
+            callback(self._on_stream_reply, self._on_stream_done),
             payload=payload,
             encoding="application/json",
             consolidation=zenoh.ConsolidationMode.NONE,
@@ -432,7 +436,6 @@ class ArmClient:
         lease: bool = True,
         token: str | None = None,
         timeout: float | None = None,
-        on_accepted: Callable[[dict[str, Any]], None] | None = None,
     ) -> dict[str, Any]:
         """Send one request and wait for its final reply, watching the server's liveness meanwhile."""
         if self._session is None:
@@ -440,13 +443,15 @@ class ArmClient:
         if self._lost is not None:
             raise ServerLost(self._lost)
         zenoh = _zenoh()
-        key = self.keys.command(verb) if hasattr(self, "keys") else keys.ArmKeys(str(self.name)).command(verb)
+        if self.keys is None:
+            raise RemoteError("the client is not connected", kind="not_connected")
+        key = self.keys.command(verb)
         token = token if token is not None else (self._lease if lease else None)
         selector = zenoh.Selector(key, {"lease": token}) if token else key
         replies: queue.Queue[Any] = queue.Queue()
         self._session.get(
             selector,
-            zenoh.handlers.Callback(replies.put, lambda: replies.put(_END)),
+            callback(replies.put, lambda: replies.put(_END)),
             payload=payload,
             encoding=encoding,
             consolidation=zenoh.ConsolidationMode.NONE,
@@ -466,9 +471,7 @@ class ArmClient:
                 break
             body = _decode_reply(item)
             if body.get("status") == "accepted" and verb != "stream":
-                if on_accepted is not None:
-                    on_accepted(body)
-                continue
+                continue  # a motion started; its final reply follows
             final = body
         if final is None:
             if self._lost is not None or verb == "status":

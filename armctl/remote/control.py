@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import BackendError, PlanningError, RemoteError
 from armctl.kinematics.ik import pose_error
+from armctl.motion.backend import Backend
 from armctl.motion.controller import Controller
 from armctl.motion.gate import GatedCommand
 from armctl.motion.planning import joint_move, relative_goal
@@ -113,7 +114,7 @@ class ServedArm:
 
     def __init__(
         self,
-        backend: Any,
+        backend: Backend,
         lease: Lease,
         publish: Callable[[StateSample], None],
         *,

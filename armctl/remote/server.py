@@ -24,6 +24,7 @@ from typing import Any
 
 from armctl.errors import RemoteError
 from armctl.model.arm import Arm
+from armctl.motion.backend import Backend
 from armctl.remote import keys
 from armctl.remote.attachment import Attachment, gid_for
 from armctl.remote.control import Job, ServedArm, StateSample
@@ -39,7 +40,7 @@ from armctl.remote.requests import (
     parse_trajectory,
 )
 from armctl.remote.stream import DEFAULT_STREAM_DELAY
-from armctl.remote.transport import DEFAULT_ENDPOINT, open_session, zenoh_config
+from armctl.remote.transport import DEFAULT_ENDPOINT, callback, open_session, zenoh_config
 
 __all__ = ["ArmServer", "ServeOptions", "VERBS", "prepare"]
 
@@ -110,7 +111,9 @@ class ArmServer:
     """Serves the connected ``backend`` of ``arm`` as ``options`` say. :meth:`start`, then :meth:`close`
     (also a context manager). ``log`` receives one-line messages (default: stderr)."""
 
-    def __init__(self, arm: Arm, backend: Any, options: ServeOptions, log: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self, arm: Arm, backend: Backend, options: ServeOptions, log: Callable[[str], None] | None = None
+    ) -> None:
         self.arm, self.backend, self.options = arm, backend, options
         self.name = keys.check_arm_name(options.name or arm.name)
         self.keys = keys.ArmKeys(self.name)
@@ -168,10 +171,10 @@ class ArmServer:
             stream_delay=options.stream_delay,
             log=self._log,
         )
-        self._entities.append(session.declare_subscriber(self.keys.heartbeat, self._on_heartbeat))
+        self._entities.append(session.declare_subscriber(self.keys.heartbeat, callback(self._on_heartbeat)))
         for verb in VERBS:
             handler = self._enqueue_trajectory if verb == "trajectory" else self._handler(verb)
-            self._entities.append(session.declare_queryable(self.keys.command(verb), handler))
+            self._entities.append(session.declare_queryable(self.keys.command(verb), callback(handler)))
         self._worker = threading.Thread(target=self._decode_trajectories, name="armctl-trajectories", daemon=True)
         self._worker.start()
         self._thread = threading.Thread(target=self.served.run, name="armctl-control", daemon=True)
@@ -238,7 +241,7 @@ class ArmServer:
 
     def _enqueue_trajectory(self, query: Any) -> None:
         try:
-            self._trajectories.put(query, timeout=1.0)  # full: the sender waits (backpressure), bounded
+            self._trajectories.put_nowait(query)  # decoded on a worker thread, never on Zenoh's
         except queue.Full:
             _QueryReplier(query, self.keys.command("trajectory")).finish(
                 "refused", {"kind": "busy", "reason": "too many trajectory requests at once"}

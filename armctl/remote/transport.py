@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from armctl.errors import BackendError, MissingDependencyError, UsageError
 
-__all__ = ["DEFAULT_ENDPOINT", "open_session", "zenoh_config", "zenoh_message"]
+__all__ = ["DEFAULT_ENDPOINT", "callback", "open_session", "zenoh_config", "zenoh_message"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7448"  # one port above Zenoh's (and rmw_zenohd's) 7447
 
@@ -28,6 +28,17 @@ def _zenoh() -> Any:
             "serving an arm needs eclipse-zenoh (the 'remote' extra is not installed)"
         ) from None
     return zenoh
+
+
+def callback(function: Callable[[Any], Any], drop: Callable[[], Any] | None = None) -> Any:
+    """A Zenoh callback handler run on Zenoh's own thread. (The default runs each handler in a Python thread
+    of its own, which keeps the interpreter from exiting while a session is left open.) Callbacks here are
+    short and never block."""
+    zenoh = _zenoh()
+    try:
+        return zenoh.handlers.Callback(function, drop, indirect=False)
+    except TypeError:  # pragma: no cover - a Zenoh without the (unstable) indirect switch
+        return zenoh.handlers.Callback(function, drop)
 
 
 def zenoh_message(exc: BaseException) -> str:

@@ -56,6 +56,21 @@ def test_served_arms_are_listed_by_their_liveliness_tokens(served: Served) -> No
     assert served.info["joint_states_key"].startswith("0/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_")
 
 
+def test_a_script_that_forgets_to_close_its_client_still_exits(served: Served) -> None:
+    script = client_process(
+        "from armctl.remote.client import ArmClient\n"
+        "client = ArmClient(sys.argv[1]).connect()\n"
+        "client.acquire()\n"
+        "print('connected', flush=True)\n",
+        served.endpoint,
+    )
+    script.wait_for("connected")
+    code, stderr = script.finish(30.0)
+    assert code == 0, stderr
+    with ArmClient(served.endpoint) as watcher:  # the lease it left behind goes with the dead-man
+        assert wait_until(lambda: watcher.status()["commanded_by"] is None, 30.0)
+
+
 def test_the_state_is_published_on_the_ros_key_with_rmw_zenoh_attachments(served: Served) -> None:
     from armctl.remote.attachment import Attachment
     from armctl.remote.messages import decode_joint_state
