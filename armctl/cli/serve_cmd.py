@@ -38,7 +38,8 @@ def add_serve_arguments(p: argparse.ArgumentParser) -> None:
         "--listen",
         action="append",
         metavar="ENDPOINT",
-        help=f"Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7448 (repeatable; default {DEFAULT_ENDPOINT})",
+        help=f"Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7448 (repeatable; default {DEFAULT_ENDPOINT}, or the "
+        "--zenoh-config file's)",
     )
     p.add_argument(
         "--connect",
@@ -102,7 +103,7 @@ def _options(args: argparse.Namespace, arm_name: str) -> ServeOptions:
         raise UsageError(str(exc)) from None
     return ServeOptions(
         name=args.name,
-        listen=tuple(args.listen or [DEFAULT_ENDPOINT]),
+        listen=tuple(args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])),
         connect=tuple(args.connect),
         domain=args.domain,
         namespace=args.namespace,
@@ -145,7 +146,7 @@ def run_serve(args: argparse.Namespace) -> int:
         backend.connect()
         server = ArmServer(arm, backend, options)
         server.start()
-        endpoints = ", ".join(server.options.listen + server.options.connect)
+        endpoints = ", ".join(server.options.listen + server.options.connect) or f"the endpoints in {args.zenoh_config}"
         if args.json:
             print_json(
                 {

@@ -476,7 +476,10 @@ class ArmClient:
         if final is None:
             if self._lost is not None or verb == "status":
                 raise ServerLost(self._lost or f"no arm served as {self.name!r} answers")
-            raise ServerLost(f"the arm served as {self.name!r} did not answer the {verb} request")
+            raise ServerLost(
+                f"no reply from the arm served as {self.name!r} to the {verb} request (gone, or access control "
+                "denies the request)"
+            )
         status = final.get("status")
         if status in ("done", "accepted"):
             return final
