@@ -1,4 +1,5 @@
-"""A client of a served arm: watch its state, take the lease, and command it; and :func:`list_served_arms`.
+"""A client of a served arm: watch its state, take the lease, and command it (finding arms:
+:mod:`armctl.remote.discovery`).
 
 Any number of clients may watch (:meth:`ArmClient.state` is the latest ``/joint_states`` sample); one at a time
 commands, after :meth:`ArmClient.acquire` — the client then sends heartbeats so the server's dead-man stays
@@ -24,10 +25,11 @@ from numpy.typing import ArrayLike, NDArray
 from armctl.errors import RemoteError, ServerLost
 from armctl.motion.trajectory import Trajectory
 from armctl.remote import keys
+from armctl.remote.discovery import ServedArmInfo, decode_reply, endpoints_of, info_from_status, served_names
 from armctl.remote.messages import MAX_TRAJECTORY_DURATION, decode_joint_state, encode_joint_trajectory
-from armctl.remote.transport import callback, open_session, zenoh_config
+from armctl.remote.transport import callback, open_session, zenoh_config, zenoh_module
 
-__all__ = ["ArmClient", "ArmState", "ServedArmInfo", "list_served_arms"]
+__all__ = ["ArmClient", "ArmState"]
 
 MOTION_TIMEOUT = MAX_TRAJECTORY_DURATION + 120.0  # s a motion request may take, approach included
 QUICK_TIMEOUT = 5.0  # s for requests that answer at once
@@ -43,91 +45,6 @@ class ArmState:
     gripper: float | None
     stamp_ns: int
     received_at: float
-
-
-@dataclass(frozen=True)
-class ServedArmInfo:
-    """One served arm as its status reply describes it."""
-
-    name: str
-    arm: str
-    joints: tuple[str, ...]
-    gripper: str | None
-    backend: str
-    rate_hz: float
-    commanded_by: str | None
-    joint_states_key: str
-
-
-def _zenoh() -> Any:
-    import zenoh
-
-    return zenoh
-
-
-def _endpoints(endpoint: str | Sequence[str]) -> tuple[str, ...]:
-    return (endpoint,) if isinstance(endpoint, str) else tuple(endpoint)
-
-
-def _served_names(session: Any, timeout: float) -> list[str]:
-    names = []
-    for reply in session.liveliness().get(f"{keys.SERVED_PREFIX}/*", timeout=timeout):
-        if reply.ok is not None:
-            names.append(str(reply.ok.key_expr).rsplit("/", 1)[-1])
-    return sorted(set(names))
-
-
-def _info(status: dict[str, Any]) -> ServedArmInfo:
-    return ServedArmInfo(
-        name=str(status["name"]),
-        arm=str(status["arm"]),
-        joints=tuple(status["joints"]),
-        gripper=status.get("gripper"),
-        backend=str(status.get("backend", "?")),
-        rate_hz=float(status.get("rate_hz", 0.0)),
-        commanded_by=status.get("commanded_by"),
-        joint_states_key=str(status["joint_states_key"]),
-    )
-
-
-def list_served_arms(
-    endpoint: str | Sequence[str], *, timeout: float = 2.0, config_file: str | None = None
-) -> list[ServedArmInfo]:
-    """The arms served at (or reachable through) ``endpoint``, found by their liveliness tokens."""
-    session = open_session(zenoh_config(connect=_endpoints(endpoint), config_file=config_file), str(endpoint))
-    try:
-        deadline = time.monotonic() + timeout
-        names: list[str] = []
-        while not names and time.monotonic() < deadline:  # the link may take a moment to come up
-            names = _served_names(session, min(0.5, timeout))
-        found = []
-        for name in names:
-            replies = _collect(session, keys.ArmKeys(name).command("status"), b"", None, timeout)
-            if replies and replies[-1].get("status") == "done":
-                found.append(_info(replies[-1]))
-        return found
-    finally:
-        session.close()
-
-
-def _decode_reply(reply: Any) -> dict[str, Any]:
-    sample = reply.ok if reply.ok is not None else reply.err
-    try:
-        body = json.loads(sample.payload.to_bytes())
-    except ValueError:
-        return {"status": "failed", "kind": "bad_reply", "reason": "the server sent a reply that is not JSON"}
-    return body if isinstance(body, dict) else {"status": "failed", "kind": "bad_reply", "reason": "not an object"}
-
-
-def _collect(session: Any, key: str, payload: bytes, encoding: str | None, timeout: float) -> list[dict[str, Any]]:
-    """Every reply to one query, in order (blocking until it is finalised or ``timeout`` s)."""
-    zenoh = _zenoh()
-    return [
-        _decode_reply(r)
-        for r in session.get(
-            key, payload=payload, encoding=encoding, consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout
-        )
-    ]
 
 
 class ArmClient:
@@ -147,7 +64,7 @@ class ArmClient:
         stale_after: float = 2.0,
         config_file: str | None = None,
     ) -> None:
-        self.endpoints = _endpoints(endpoint)
+        self.endpoints = endpoints_of(endpoint)
         self.name = name
         self.client_name = client_name
         self.timeout = timeout
@@ -179,7 +96,7 @@ class ArmClient:
             self.name = self._find(session, where)
             self.keys = keys.ArmKeys(self.name)
             self._entities.append(session.liveliness().declare_subscriber(self.keys.alive, callback(self._on_alive)))
-            self.info = _info(self._request("status", b"", lease=False))
+            self.info = info_from_status(self._request("status", b"", lease=False))
             self._entities.append(session.declare_subscriber(self.info.joint_states_key, callback(self._on_state)))
             self._heartbeat_pub = session.declare_publisher(self.keys.heartbeat)
             if not self._state_event.wait(self.timeout):
@@ -194,7 +111,7 @@ class ArmClient:
         deadline = time.monotonic() + self.timeout
         names: list[str] = []
         while time.monotonic() < deadline and (not names or (self.name is not None and self.name not in names)):
-            names = _served_names(session, 0.5)
+            names = served_names(session, 0.5)
         if self.name is not None:
             if self.name not in names:
                 found = f" (served there: {', '.join(names)})" if names else ""
@@ -236,7 +153,7 @@ class ArmClient:
         self.close()
 
     def _on_alive(self, sample: Any) -> None:
-        if sample.kind == _zenoh().SampleKind.DELETE:
+        if sample.kind == zenoh_module().SampleKind.DELETE:
             self._lost = f"the server of {self.name!r} went away"
 
     def _on_state(self, sample: Any) -> None:
@@ -381,7 +298,7 @@ class ArmClient:
             if self._outstanding > 64:  # the server stopped answering streamed targets
                 raise ServerLost(f"the arm served as {self.name!r} stopped answering streamed targets")
             self._outstanding += 1
-        zenoh = _zenoh()
+        zenoh = zenoh_module()
         self._session.get(
             zenoh.Selector(self.keys.command("stream"), {"lease": self._lease or ""}),
             callback(self._on_stream_reply, self._on_stream_done),
@@ -392,7 +309,7 @@ class ArmClient:
         )
 
     def _on_stream_reply(self, reply: Any) -> None:
-        body = _decode_reply(reply)
+        body = decode_reply(reply)
         if body.get("status") != "accepted":
             with self._lock:
                 if self._pending_error is None:
@@ -442,7 +359,7 @@ class ArmClient:
             raise RemoteError("the client is not connected", kind="not_connected")
         if self._lost is not None:
             raise ServerLost(self._lost)
-        zenoh = _zenoh()
+        zenoh = zenoh_module()
         if self.keys is None:
             raise RemoteError("the client is not connected", kind="not_connected")
         key = self.keys.command(verb)
@@ -469,7 +386,7 @@ class ArmClient:
                 continue
             if item is _END:
                 break
-            body = _decode_reply(item)
+            body = decode_reply(item)
             if body.get("status") == "accepted" and verb != "stream":
                 continue  # a motion started; its final reply follows
             final = body

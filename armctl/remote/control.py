@@ -23,14 +23,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import BackendError, PlanningError, RemoteError
-from armctl.kinematics.ik import pose_error
 from armctl.motion.backend import Backend
 from armctl.motion.controller import Controller
 from armctl.motion.gate import GatedCommand
-from armctl.motion.planning import joint_move, relative_goal
-from armctl.motion.trajectory import Trajectory
+from armctl.remote.jobs import RUNNERS
 from armctl.remote.lease import Lease
-from armctl.remote.requests import GripperRequest, JogRequest, StreamTarget, TorqueRequest
+from armctl.remote.requests import StreamTarget
 from armctl.remote.stream import DEFAULT_STREAM_DELAY, TargetStream
 from armctl.transforms import rpy_from_matrix
 
@@ -140,8 +138,8 @@ class ServedArm:
         self._abort: str | None = None  # why the running job must end
         self._brake = False  # a stream must brake to rest
         self._braking = False
-        self._limp = False
-        self._hold = self.controller.q
+        self.limp = False  # torque off: the loop reads and publishes, commands nothing
+        self.hold = self.controller.q  # the joints (n,) rad held between motions
         self._commanded = self.controller.q
         self._shutdown = threading.Event()
         self.finished = threading.Event()  # run() has returned (a thread's join() is not trusted after a signal)
@@ -156,7 +154,7 @@ class ServedArm:
             self._check_serving()
             if self._job is not None:
                 raise RemoteError(f"busy: a {self._job.kind} is running; stop it or wait", kind="busy")
-            elif self._limp and job.kind != "torque":
+            elif self.limp and job.kind != "torque":
                 raise RemoteError("torque is off: turn it on before moving the arm", kind="busy")
             self._job = job
 
@@ -166,7 +164,7 @@ class ServedArm:
             self._check_serving()
             if self._job is not None:
                 raise RemoteError(f"busy: a {self._job.kind} is running; stop it or wait", kind="busy")
-            if self._limp:
+            if self.limp:
                 raise RemoteError("torque is off: turn it on before streaming", kind="busy")
             stream = self._stream
             if target.end:
@@ -210,7 +208,7 @@ class ServedArm:
         with self._lock:
             job = self._job.kind if self._job is not None else None
             streaming = self._stream is not None and not self._stream.played_out
-            limp = self._limp
+            limp = self.limp
         lease = self.lease.state()
         return {
             "busy": job,
@@ -271,7 +269,7 @@ class ServedArm:
         if job is not None:
             self._run_job(job)
             return
-        if self._limp:
+        if self.limp:
             self._limp_tick()
             return
         if brake:
@@ -279,7 +277,7 @@ class ServedArm:
             return
         target = stream.next(self.controller.backend.now()) if stream is not None else None
         if target is None:
-            self.controller.tick(self._hold)
+            self.controller.tick(self.hold)
             return
         q, gripper = target
         self.controller.tick(q, gripper)
@@ -287,7 +285,7 @@ class ServedArm:
             with self._lock:
                 if self._stream is stream:
                     self._stream = None
-            self._hold = q
+            self.hold = q
 
     def _after_tick(self, command: GatedCommand) -> None:
         started = time.perf_counter()
@@ -329,7 +327,7 @@ class ServedArm:
         finally:
             self._braking = False
         last = self.controller.gate.last
-        self._hold = self.controller.q if last is None else last
+        self.hold = self.controller.q if last is None else last
 
     def _measured(self) -> dict[str, Any]:
         sample = self.latest
@@ -346,7 +344,7 @@ class ServedArm:
         status, body = "failed", {"kind": "internal", "reason": "the job did not finish"}
         try:
             self._come_to_rest()
-            body = _RUNNERS[job.kind](self, job)
+            body = RUNNERS[job.kind](self, job)
             status = "done"
         except _Aborted as stop:
             self._come_to_rest()
@@ -365,98 +363,5 @@ class ServedArm:
             with self._lock:
                 self._running, self._abort, self._job = False, None, None
             if self.fault is None:
-                self._hold = self.controller.gate.last if self.controller.gate.last is not None else self._hold
+                self.hold = self.controller.gate.last if self.controller.gate.last is not None else self.hold
             job.reply.finish(status, {**body, **self._measured()})
-
-    # ----------------------------------------------------------------------------------------- jobs
-
-    def _jog(self, job: Job) -> dict[str, Any]:
-        request: JogRequest = job.request
-        controller, arm = self.controller, self.arm
-        q0 = controller.q
-        if request.named is not None:
-            named = request.named
-            goal, mask = arm.fk(named), np.ones(6)
-
-            def plan_it() -> Trajectory:
-                return joint_move(
-                    controller.plan_arm, q0, named, dt=controller.dt, speed=controller.speed, duration=request.duration
-                )
-        else:
-            if request.relative is not None:
-                xyz, rpy, frame = request.relative
-                goal, mask = relative_goal(arm, arm.fk(q0), xyz, rpy, frame)
-            else:
-                assert request.goal is not None and request.mask is not None
-                goal, mask = request.goal, request.mask
-
-            def plan_it() -> Trajectory:
-                return controller.plan_move(goal, path=request.path, duration=request.duration, mask=mask)
-
-        plan = self._while_holding(plan_it)
-        job.reply.accepted({"duration_s": plan.duration})
-        controller.follow(plan)
-        e = pose_error(goal, arm.fk(controller.q)) * (mask > 0)
-        return {
-            "pos_err_m": float(np.linalg.norm(e[:3])),
-            "rot_err_rad": float(np.linalg.norm(e[3:])),
-            "duration_s": plan.duration,
-        }
-
-    def _while_holding(self, work: Callable[[], Trajectory]) -> Trajectory:
-        """Run ``work`` (planning: IK can take a while) in a helper thread while the arm holds and its state is
-        published at the control rate; its result or its exception."""
-        outcome: list[Any] = []
-
-        def run() -> None:
-            try:
-                outcome.append(work())
-            except BaseException as exc:
-                outcome.append(exc)
-
-        helper = threading.Thread(target=run, name="armctl-planning", daemon=True)
-        helper.start()
-        while helper.is_alive():
-            self.controller.tick(self._hold)
-        if isinstance(outcome[0], BaseException):
-            raise outcome[0]
-        return outcome[0]
-
-    def _trajectory(self, job: Job) -> dict[str, Any]:
-        trajectory: Trajectory = job.request
-        controller = self.controller
-        job.reply.accepted({"duration_s": trajectory.duration, "samples": len(trajectory)})
-        # replay approaches the first sample at APPROACH_SPEED of the limits, then streams it at its own timing
-        controller.replay(trajectory, source="trajectory request")
-        miss = np.abs(controller.q - trajectory.q[-1])
-        return {"end_error_rad": float(miss.max())}
-
-    def _gripper(self, job: Job) -> dict[str, Any]:
-        request: GripperRequest = job.request
-        controller, g = self.controller, self.arm.gripper
-        assert g is not None
-        now = controller.backend.read_gripper()
-        duration = abs(request.target - (request.target if now is None else now)) / g.max_velocity + 0.5
-        job.reply.accepted({"duration_s": duration})
-        hold = controller.q if controller.gate.last is None else controller.gate.last
-        for _ in range(int(duration / controller.dt) + 1):
-            controller.tick(hold, gripper=request.target)
-        return {"target": request.target}
-
-    def _torque(self, job: Job) -> dict[str, Any]:
-        request: TorqueRequest = job.request
-        job.reply.accepted({})
-        backend = self.controller.backend
-        backend.set_torque(request.on)
-        self.controller.resync()
-        self._limp = not request.on
-        self._hold = self.controller.q
-        return {"torque": request.on}
-
-
-_RUNNERS: dict[str, Callable[[ServedArm, Job], dict[str, Any]]] = {
-    "jog": ServedArm._jog,
-    "trajectory": ServedArm._trajectory,
-    "gripper": ServedArm._gripper,
-    "torque": ServedArm._torque,
-}

@@ -15,12 +15,13 @@ from typing import Any
 
 from armctl.errors import BackendError, MissingDependencyError, UsageError
 
-__all__ = ["DEFAULT_ENDPOINT", "callback", "open_session", "zenoh_config", "zenoh_message"]
+__all__ = ["DEFAULT_ENDPOINT", "callback", "open_session", "zenoh_config", "zenoh_message", "zenoh_module"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7448"  # one port above Zenoh's (and rmw_zenohd's) 7447
 
 
-def _zenoh() -> Any:
+def zenoh_module() -> Any:
+    """The ``zenoh`` module (MissingDependencyError without the 'remote' extra)."""
     try:
         import zenoh
     except ImportError:  # pragma: no cover - the remote extra brings it
@@ -34,7 +35,7 @@ def callback(function: Callable[[Any], Any], drop: Callable[[], Any] | None = No
     """A Zenoh callback handler run on Zenoh's own thread. (The default runs each handler in a Python thread
     of its own, which keeps the interpreter from exiting while a session is left open.) Callbacks here are
     short and never block."""
-    zenoh = _zenoh()
+    zenoh = zenoh_module()
     try:
         return zenoh.handlers.Callback(function, drop, indirect=False)
     except TypeError:  # pragma: no cover - a Zenoh without the (unstable) indirect switch
@@ -54,7 +55,7 @@ def zenoh_config(
     config_file: str | Path | None = None,
 ) -> Any:
     """A ``zenoh.Config``: peer mode, multicast scouting off, these endpoints (over ``config_file`` if given)."""
-    zenoh = _zenoh()
+    zenoh = zenoh_module()
     try:
         config = zenoh.Config.from_file(str(config_file)) if config_file is not None else zenoh.Config()
     except zenoh.ZError as exc:
@@ -77,7 +78,7 @@ def zenoh_config(
 
 def open_session(config: Any, what: str) -> Any:
     """Open a Zenoh session; BackendError naming ``what`` (e.g. the endpoint) if it cannot be."""
-    zenoh = _zenoh()
+    zenoh = zenoh_module()
     try:
         return zenoh.open(config)
     except zenoh.ZError as exc:

@@ -19,7 +19,8 @@ from armctl.motion.controller import Controller
 from armctl.motion.planning import relative_goal
 from armctl.motion.trajectory import Trajectory
 from armctl.remote.backend import RemoteBackend
-from armctl.remote.client import ArmClient, list_served_arms
+from armctl.remote.client import ArmClient
+from armctl.remote.discovery import list_served_arms
 from armctl.remote.messages import MAX_TRAJECTORY_BYTES, encode_joint_trajectory
 from armctl.remote.requests import MAX_JSON_BYTES
 from armctl.twin.backend import MujocoBackend
@@ -179,7 +180,11 @@ def test_served_on_sim_bus_a_remote_jog_moves_the_emulated_servos_within_1_mm() 
                 done = client.jog(relative=[0.03, 0.0, 0.05])  # (the bus's twin starts resting low: move up)
                 goal = start[:3, 3] + [0.03, 0.0, 0.05]
                 assert done["pos_err_m"] <= 1e-3
-                assert np.linalg.norm(ARM.fk(client.state().q)[:3, 3] - goal) <= 1e-3  # read from the servos
+
+                def miss() -> float:  # read from the servos (the latest sample may be a few ticks old)
+                    return float(np.linalg.norm(ARM.fk(client.state().q)[:3, 3] - goal))
+
+                assert wait_until(lambda: miss() <= 1e-3, 10.0), f"{miss() * 1000:.2f} mm from the goal"
                 client.release()
         except RemoteError as exc:
             _skip_if_the_bus_was_starved(exc, server)
