@@ -7,8 +7,10 @@ multicast scouting off, ``tcp/127.0.0.1`` on a free port); this process is the c
   with bounds, checked the lease and queued it for the next tick), p50 and p99 in ms, over targets sent at the
   control rate;
 * the state publish rate a subscriber sees (Hz), and its p99 gap between samples (ms);
-* the cost publishing adds to each control tick on the server — the CDR encoding of JointState and PoseStamped
-  and two Zenoh puts with their attachments — p50 and p99 in µs, and as a share of the control period.
+* the cost publishing adds to each control tick on the server — sampling the state (FK for the tool pose), the
+  CDR encoding of JointState and PoseStamped and two Zenoh puts with their attachments — p50 and p99 in µs of
+  the control thread's CPU time (what it costs) and of wall-clock time (what a busy machine makes of it), and
+  the CPU p50 as a share of the control period.
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ def _serve(config: str, endpoint: str, rate_hz: float, ready: Any, stop: Any, re
         ready.set()
         stop.wait(600)
         assert server.served is not None
-        results.put({"publish_s": list(server.served.stats.samples)})
+        stats = server.served.stats
+        results.put({"publish_s": list(stats.wall), "publish_cpu_s": list(stats.cpu)})
     finally:
         server.close()
         backend.close()
@@ -95,7 +98,7 @@ def benchmark_remote(config: str | Path, *, targets: int = 1000, rate_hz: float 
             subscriber.undeclare()
             arm_name = client.info.arm
         stop.set()
-        publish = results.get(timeout=60)["publish_s"]
+        costs = results.get(timeout=60)
     finally:
         stop.set()
         child.join(30)
@@ -104,7 +107,8 @@ def benchmark_remote(config: str | Path, *, targets: int = 1000, rate_hz: float 
     inside = [t for t in arrivals if start <= t <= start + window]
     gaps = np.diff(inside) if len(inside) > 1 else np.zeros(1)
     rtt_p50, rtt_p99 = _percentiles(rtt, 1e3)
-    pub_p50, pub_p99 = _percentiles(publish, 1e6)
+    pub_p50, pub_p99 = _percentiles(costs["publish_s"], 1e6)
+    cpu_p50, cpu_p99 = _percentiles(costs["publish_cpu_s"], 1e6)
     return {
         "arm": arm_name,
         "endpoint": endpoint,
@@ -116,14 +120,16 @@ def benchmark_remote(config: str | Path, *, targets: int = 1000, rate_hz: float 
         "publish_gap_p99_ms": float(np.percentile(gaps, 99) * 1e3),
         "publish_cost_p50_us": pub_p50,
         "publish_cost_p99_us": pub_p99,
-        "publish_share_of_tick": pub_p50 * 1e-6 * rate_hz,
+        "publish_cpu_p50_us": cpu_p50,
+        "publish_cpu_p99_us": cpu_p99,
+        "publish_cpu_share_of_tick": cpu_p50 * 1e-6 * rate_hz,
     }
 
 
 def format_remote(rows: list[dict[str, Any]]) -> str:
     return (
         "remote (Zenoh over loopback, server and client in two processes): streamed-target round trip, state "
-        "publish rate, and what publishing costs each control tick\n"
+        "publish rate, and what publishing costs each control tick (CPU; wall clock)\n"
         + table(
             [
                 "arm",
@@ -132,9 +138,11 @@ def format_remote(rows: list[dict[str, Any]]) -> str:
                 "p99 [ms]",
                 "state [Hz]",
                 "gap p99 [ms]",
-                "publish p50 [us]",
+                "publish CPU p50 [us]",
                 "p99 [us]",
                 "share of tick",
+                "wall p50 [us]",
+                "p99 [us]",
             ],
             [
                 [
@@ -144,9 +152,11 @@ def format_remote(rows: list[dict[str, Any]]) -> str:
                     f"{r['stream_rtt_p99_ms']:.2f}",
                     f"{r['publish_rate_hz']:.1f}",
                     f"{r['publish_gap_p99_ms']:.1f}",
+                    f"{r['publish_cpu_p50_us']:.0f}",
+                    f"{r['publish_cpu_p99_us']:.0f}",
+                    f"{100 * r['publish_cpu_share_of_tick']:.2f}%",
                     f"{r['publish_cost_p50_us']:.0f}",
                     f"{r['publish_cost_p99_us']:.0f}",
-                    f"{100 * r['publish_share_of_tick']:.1f}%",
                 ]
                 for r in rows
             ],

@@ -71,19 +71,16 @@ class Job:
 
 @dataclass
 class TickStats:
-    """Per-tick cost of publishing the state (s): count, sum, and the largest."""
+    """What sampling and publishing the state adds to each tick (s): wall-clock time (which a busy machine
+    inflates) and the control thread's own CPU time; the first 100 000 ticks are kept."""
 
-    count: int = 0
-    total: float = 0.0
-    largest: float = 0.0
-    samples: list[float] = field(default_factory=list)
+    wall: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
 
-    def add(self, seconds: float) -> None:
-        self.count += 1
-        self.total += seconds
-        self.largest = max(self.largest, seconds)
-        if len(self.samples) < 100_000:
-            self.samples.append(seconds)
+    def add(self, wall: float, cpu: float) -> None:
+        if len(self.wall) < 100_000:
+            self.wall.append(wall)
+            self.cpu.append(cpu)
 
 
 class _Aborted(Exception):
@@ -288,11 +285,11 @@ class ServedArm:
             self.hold = q
 
     def _after_tick(self, command: GatedCommand) -> None:
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.thread_time()
         self._commanded = command.q
         self.latest = self._sample(moving=bool(np.any(self.controller.gate.velocity != 0.0)))
         self._publish(self.latest)
-        self.stats.add(time.perf_counter() - started)
+        self.stats.add(time.perf_counter() - started, time.thread_time() - cpu)
         self._check_deadman()
         if self._running and not self._braking and self._abort is not None:
             raise _Aborted(self._abort)
