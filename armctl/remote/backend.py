@@ -2,7 +2,7 @@
 
 The local Controller plans and gates as it would for a local arm; each gated command becomes a streamed target
 (:meth:`ArmClient.stream`, stamped with the gate's clock) which the server plays through *its* gate — nothing
-on the network side bypasses the server's limits. Reads are the latest ``/joint_states`` sample; time is this
+on the network side bypasses the server's limits. Each read is a new ``/joint_states`` sample; time is this
 machine's monotonic clock and :meth:`wait` paces the loop in real time, as for servos. Connecting takes the
 lease (RemoteError kind ``lease`` if another client commands); a server that goes away mid-motion raises
 :class:`~armctl.errors.ServerLost` (a BackendError: the CLI exits 1).
@@ -20,7 +20,7 @@ from armctl.errors import BackendError, RemoteError
 from armctl.model.arm import Arm
 from armctl.motion.backend import Backend
 from armctl.motion.gate import GatedCommand
-from armctl.remote.client import ArmClient
+from armctl.remote.client import ArmClient, ArmState
 
 __all__ = ["RemoteBackend"]
 
@@ -50,6 +50,7 @@ class RemoteBackend(Backend):
         self._stamp_base = 0.0
         self._last_command_t = -1.0
         self._last_stamp = 0.0
+        self._read: ArmState | None = None
 
     def connect(self) -> None:
         """Find the served arm, check it is this arm, take the lease. Idempotent."""
@@ -93,14 +94,19 @@ class RemoteBackend(Backend):
         return self.client
 
     def read_positions(self) -> NDArray[np.float64]:
-        state = self._live().state()
-        self._measured_at = state.received_at - self._origin
-        return state.q.copy()
+        """The joints (n,) rad of the first state sample newer than the last one read (waiting for it, as a
+        servo read waits for its answer), so that every read is a new measurement; :attr:`measured_at` is when
+        it arrived."""
+        self._read = self._live().next_state(self._read)
+        self._measured_at = self._read.received_at - self._origin
+        return self._read.q.copy()
 
     def read_gripper(self) -> float | None:
+        """The gripper angle (rad) of the sample the last :meth:`read_positions` returned."""
         if self.arm.gripper is None:
             return None
-        return self._live().state().gripper
+        state = self._read if self._read is not None else self._live().state()
+        return state.gripper
 
     def command_positions(self, command: GatedCommand) -> None:
         """Stream the gated joints (and gripper), stamped on the gate's clock (restarted after a gate reset)."""

@@ -76,6 +76,7 @@ class ArmClient:
         self._entities: list[Any] = []
         self._state: ArmState | None = None
         self._state_event = threading.Event()
+        self._new_state = threading.Condition()
         self._lost: str | None = None
         self._lease: str | None = None
         self._heartbeat: threading.Thread | None = None
@@ -169,7 +170,9 @@ class ArmClient:
             return
         q = message.position[[index[j] for j in info.joints]]
         gripper = float(message.position[index[info.gripper]]) if info.gripper in index else None
-        self._state = ArmState(q, gripper, message.stamp_ns, time.monotonic())
+        with self._new_state:
+            self._state = ArmState(q, gripper, message.stamp_ns, time.monotonic())
+            self._new_state.notify_all()
         self._state_event.set()
 
     def check(self) -> None:
@@ -194,6 +197,19 @@ class ArmClient:
         self.check()
         assert self._state is not None
         return self._state
+
+    def next_state(self, after: ArmState | None) -> ArmState:
+        """The first state sample newer than ``after`` (None: the latest), waiting for it as a servo read waits
+        for its answer; ServerLost if none comes within ``stale_after`` s."""
+        deadline = time.monotonic() + self.stale_after
+        with self._new_state:
+            while after is not None and self._state is after:
+                self.check()
+                if not self._new_state.wait(min(0.05, max(0.0, deadline - time.monotonic()))):
+                    if time.monotonic() >= deadline:
+                        self._lost = f"no state from the arm served as {self.name!r} for {self.stale_after:g} s"
+                        raise ServerLost(self._lost)
+        return self.state()
 
     def status(self) -> dict[str, Any]:
         return self._request("status", b"", lease=False)

@@ -60,7 +60,7 @@ def info_from_status(status: dict[str, Any]) -> ServedArmInfo:
 
 
 def list_served_arms(
-    endpoint: str | Sequence[str], *, timeout: float = 2.0, config_file: str | None = None
+    endpoint: str | Sequence[str], *, timeout: float = 5.0, config_file: str | None = None
 ) -> list[ServedArmInfo]:
     """The arms served at (or reachable through) ``endpoint``, found by their liveliness tokens."""
     session = open_session(zenoh_config(connect=endpoints_of(endpoint), config_file=config_file), str(endpoint))

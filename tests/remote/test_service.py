@@ -130,6 +130,11 @@ def test_remote_backend_lets_a_local_controller_drive_the_served_arm(served: Ser
     with RemoteBackend(ARM, served.endpoint, client_name="remote-backend") as backend:
         controller = Controller(backend)
         assert client.status()["commanded_by"] == "remote-backend"
+        stamps = []
+        for _ in range(5):  # every read is a new measurement, as from servos (a recorder needs that)
+            backend.read_positions()
+            stamps.append(backend.measured_at)
+        assert np.all(np.diff(stamps) > 0)
         goal, mask = relative_goal(ARM, controller.pose(), [-0.03, 0.0, 0.02], np.zeros(3))
         controller.move_to(goal, mask=mask)
         error = np.linalg.norm(ARM.fk(controller.q)[:3, 3] - goal[:3, 3])
