@@ -151,16 +151,6 @@ class ArmServer:
             options.domain, zid, 0, 2, node, self.tool_pose_topic, keys.POSE_STAMPED, namespace=namespace
         )
         self._state_gid, self._pose_gid = gid_for(state_token), gid_for(pose_token)
-        self._state_pub = session.declare_publisher(self.joint_states_key, encoding="application/cdr")
-        self._pose_pub = session.declare_publisher(self.tool_pose_key, encoding="application/cdr")
-        liveliness = session.liveliness()
-        for token in (
-            keys.node_token(options.domain, zid, 0, node, namespace=namespace),
-            state_token,
-            pose_token,
-            self.keys.alive,
-        ):
-            self._entities.append(liveliness.declare_token(token))
         self.served = ServedArm(
             self.backend,
             self.lease,
@@ -171,6 +161,11 @@ class ArmServer:
             stream_delay=options.stream_delay,
             log=self._log,
         )
+        self._state_pub = session.declare_publisher(self.joint_states_key, encoding="application/cdr")
+        self._pose_pub = session.declare_publisher(self.tool_pose_key, encoding="application/cdr")
+        liveliness = session.liveliness()
+        for token in (keys.node_token(options.domain, zid, 0, node, namespace=namespace), state_token, pose_token):
+            self._entities.append(liveliness.declare_token(token))
         self._entities.append(session.declare_subscriber(self.keys.heartbeat, callback(self._on_heartbeat)))
         for verb in VERBS:
             handler = self._enqueue_trajectory if verb == "trajectory" else self._handler(verb)
@@ -179,6 +174,8 @@ class ArmServer:
         self._worker.start()
         self._thread = threading.Thread(target=self.served.run, name="armctl-control", daemon=True)
         self._thread.start()
+        # announced last: a client that finds the arm finds it answering
+        self._entities.append(liveliness.declare_token(self.keys.alive))
         return self
 
     def wait(self, timeout: float | None = None) -> bool:
@@ -193,7 +190,12 @@ class ArmServer:
             if not self.served.finished.wait(CLOSE_TIMEOUT):
                 self._log("armctl serve: the control loop did not stop in time")
         if self._worker is not None:
-            self._trajectories.put(None)
+            while True:  # make room for the worker's stop signal: requests still waiting are dropped
+                try:
+                    self._trajectories.put_nowait(None)
+                    break
+                except queue.Full:
+                    self._trajectories.get_nowait()
             self._worker.join(2.0)
         for entity in reversed(self._entities):
             try:

@@ -180,6 +180,7 @@ def test_served_on_sim_bus_a_remote_jog_moves_the_emulated_servos_within_1_mm() 
         try:
             with ArmClient(server.endpoint) as client:
                 assert client.status()["backend"] == "dynamixel"
+                assert wait_until(lambda: _at_rest(client), 30.0)  # the bus's twin may still be settling
                 client.acquire()
                 start = ARM.fk(client.state().q)
                 done = client.jog(relative=[0.03, 0.0, 0.05])  # (the bus's twin starts resting low: move up)
@@ -203,6 +204,12 @@ def test_served_on_sim_bus_a_remote_jog_moves_the_emulated_servos_within_1_mm() 
     finally:
         bus.terminate()
         bus.wait(30)
+
+
+def _at_rest(client: ArmClient) -> bool:
+    before = client.state().q
+    time.sleep(0.3)
+    return bool(np.max(np.abs(client.state().q - before)) < math.radians(0.01))
 
 
 def _skip_if_the_bus_was_starved(exc: Exception, server: Served) -> None:
@@ -243,12 +250,7 @@ def test_a_commanding_client_killed_mid_stream_makes_the_arm_brake_and_hold(serv
     waist_at_kill = client.state().q[0]
     assert wait_until(lambda: client.status()["commanded_by"] is None, 30.0)  # the dead-man dropped it
 
-    def at_rest() -> bool:
-        before = client.state().q
-        time.sleep(0.3)
-        return bool(np.max(np.abs(client.state().q - before)) < math.radians(0.01))
-
-    assert wait_until(at_rest, 30.0, interval=0.0)
+    assert wait_until(lambda: _at_rest(client), 30.0, interval=0.0)
     held = client.state().q
     time.sleep(0.5)
     assert np.max(np.abs(client.state().q - held)) < math.radians(0.01)  # holds
