@@ -20,14 +20,24 @@ from typing import Any, NoReturn
 import numpy as np
 
 from armctl._version import __version__
-from armctl.cli import bench_cmd, bus_cmds, deform_cmds, kinematics_cmds, motion_cmds, plot_cmd, teleop_cmd, twin_cmds
+from armctl.cli import (
+    bench_cmd,
+    bus_cmds,
+    deform_cmds,
+    kinematics_cmds,
+    motion_cmds,
+    plot_cmd,
+    serve_cmd,
+    teleop_cmd,
+    twin_cmds,
+)
 from armctl.cli.common import json_printed, print_json, reset_json_printed
 from armctl.cli.messages import error_line, error_message, failure_object, render_hint
 from armctl.cli.stop_signals import stop_signals, stopped
 from armctl.errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, ArmctlError, Interrupted
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
-_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, bench_cmd)
+_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, serve_cmd, bench_cmd)
 
 
 class BadArguments(SystemExit):

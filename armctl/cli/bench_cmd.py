@@ -23,6 +23,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--sim", action="store_true", help="the twin: real-time factor and tick cost")
     p.add_argument("--bus", action="store_true", help="the Dynamixel backend on the virtual bus at 1 Mbps")
     p.add_argument("--loop", action="store_true", help="controller tick cost on the twin and the virtual bus")
+    p.add_argument("--timing", action="store_true", help="plans against the time-optimal timing; re-timing of edits")
+    p.add_argument("--remote", action="store_true", help="armctl serve over Zenoh on loopback: round trip, rates")
     p.add_argument("--kinematics", action="store_true", help="FK/IK (the default when no section is named)")
     p.add_argument(
         "--targets",
@@ -51,7 +53,7 @@ def run_bench(args: argparse.Namespace) -> int:
 
     configs = _configs(args)
     arms = [load_arm(c) for c in configs]  # every config is validated before anything is timed
-    kinematics = args.kinematics or not (args.sim or args.bus or args.loop)
+    kinematics = args.kinematics or not (args.sim or args.bus or args.loop or args.timing or args.remote)
     report: dict[str, object] = {}
     text: list[str] = []
     if kinematics:
@@ -61,6 +63,18 @@ def run_bench(args: argparse.Namespace) -> int:
             [str(c) for c in configs], n_targets=args.targets, seed=args.seed, peer=not args.no_peer
         )
         text.append(format_report(report["kinematics"]))  # type: ignore[arg-type]
+    if args.timing:
+        from armctl.bench.timing import benchmark_timing, format_timing
+
+        timing_rows = [benchmark_timing(arm, 60, args.seed) for arm in arms]
+        report["timing"] = timing_rows
+        text.append(format_timing(timing_rows))
+    if args.remote:
+        from armctl.bench.remote import benchmark_remote, format_remote
+
+        remote_rows = [benchmark_remote(str(c)) for c in configs]
+        report["remote"] = remote_rows
+        text.append(format_remote(remote_rows))
     if args.sim:
         from armctl.bench.twin import benchmark_sim
 

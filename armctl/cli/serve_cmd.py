@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl.cli.common import add_config_argument, arm_from, print_json
+from armctl.cli.numbers import BAUD, MARGIN, RATE, SPEED, Integer, Real
 from armctl.errors import EXIT_INTERRUPTED, EXIT_OK, ArmctlError, UsageError
 
 if TYPE_CHECKING:
@@ -49,7 +50,9 @@ def add_serve_arguments(p: argparse.ArgumentParser) -> None:
         help="Zenoh endpoint to connect to, e.g. a ROS 2 rmw_zenohd router at tcp/127.0.0.1:7447 (repeatable)",
     )
     p.add_argument("--name", help="the name clients use for this arm (default: the config's arm name)")
-    p.add_argument("--domain", type=int, default=0, metavar="N", help="ROS domain id of the topics (default 0)")
+    p.add_argument(
+        "--domain", type=Integer(0, 232), default=0, metavar="N", help="ROS domain id of the topics (default 0)"
+    )
     p.add_argument("--namespace", default="", metavar="NS", help="ROS namespace of the topics (default none)")
     p.add_argument(
         "--backend",
@@ -58,20 +61,20 @@ def add_serve_arguments(p: argparse.ArgumentParser) -> None:
         help="sim (default): the MuJoCo twin in real time; dynamixel: servos (or sim-bus) on --port",
     )
     p.add_argument("--port", metavar="PORT", help="serial port of the servos (default: the config's [bus] port)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control and publish rate, Hz (default 100)")
-    p.add_argument("--margin", type=float, default=0.0, metavar="DEG", help="keep commands this far inside the limits")
-    p.add_argument("--speed", type=float, default=1.0, metavar="K", help="fraction of the speed limits, (0, 1]")
+    p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"baud rate: {BAUD.describe()} (default: the config's)")
+    p.add_argument("--rate", type=RATE, default=100.0, metavar="HZ", help="control and publish rate, Hz (default 100)")
+    p.add_argument("--margin", type=MARGIN, default=0.0, metavar="DEG", help="keep commands this far inside the limits")
+    p.add_argument("--speed", type=SPEED, default=1.0, metavar="K", help="fraction of the speed limits, (0, 1]")
     p.add_argument(
         "--deadman",
-        type=float,
+        type=Real(0, 60, "s", lo_open=True),
         default=DEFAULT_DEADMAN,
         metavar="S",
         help=f"a commanding client silent this long loses the lease and the arm brakes (default {DEFAULT_DEADMAN:g})",
     )
     p.add_argument(
         "--stream-delay",
-        type=float,
+        type=Real(0, 60, "s", lo_open=True),
         default=DEFAULT_STREAM_DELAY,
         metavar="S",
         help=f"streamed targets play this far behind their stamps, absorbing jitter (default {DEFAULT_STREAM_DELAY:g})",

@@ -52,9 +52,14 @@ def add_motion_options(
     and meaning of ``--speed`` (a fraction of the limits; replay's is a playback factor)."""
     p.add_argument(
         "--backend",
-        choices=("sim", "dynamixel"),
+        choices=("sim", "dynamixel", "remote"),
         default="sim",
-        help="sim (default): the MuJoCo twin; dynamixel: servos on --port",
+        help="sim (default): the MuJoCo twin; dynamixel: servos on --port; remote: an arm `armctl serve` serves at --connect",
+    )
+    p.add_argument("--connect", metavar="ENDPOINT", help="remote: the Zenoh endpoint `armctl serve` listens on")
+    p.add_argument("--served-name", metavar="NAME", help="remote: the served arm's name (default: the config's)")
+    p.add_argument(
+        "--zenoh-config", metavar="FILE", help="remote: a Zenoh configuration file (JSON5): TLS, access control"
     )
     p.add_argument("--port", metavar="PORT", help="serial port of the servos (default: the config's [bus] port)")
     p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"baud rate: {BAUD.describe()} (default: the config's)")
@@ -100,6 +105,20 @@ def _backend(args: argparse.Namespace, arm: Arm) -> Backend:
     """The backend the flags name, not yet connected."""
     from armctl.motion.backend import make_backend
 
+    if args.backend == "remote":
+        if args.port or args.realtime:
+            raise UsageError("--port and --realtime are for --backend sim|dynamixel (a served arm runs in real time)")
+        if not args.connect and not args.zenoh_config:
+            raise UsageError("--backend remote needs --connect ENDPOINT (where `armctl serve` listens)")
+        from armctl.remote.backend import RemoteBackend
+
+        return RemoteBackend(
+            arm,
+            [args.connect] if args.connect else [],
+            name=args.served_name,
+            client_name=f"armctl {args.command}",
+            config_file=args.zenoh_config,
+        )
     if args.backend == "sim":
         if args.port:
             raise UsageError("--port is for --backend dynamixel (the sim backend runs the twin in-process)")

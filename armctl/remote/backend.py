@@ -116,6 +116,7 @@ class RemoteBackend(Backend):
         self._last_command_t = command.t
         self._last_stamp = self._stamp_base + command.t
         self._live().stream(q, command.gripper, t=self._last_stamp, wait=False)
+        self._sent()  # the step budget of the next command counts from this one
 
     def set_torque(self, on: bool) -> None:
         self._live().torque(on)

@@ -18,7 +18,7 @@ from armctl.remote.control import STREAM_START_TOLERANCE, Job, ServedArm, StateS
 from armctl.remote.lease import Lease
 from armctl.remote.requests import GripperRequest, JogRequest, StreamTarget, TorqueRequest
 from armctl.twin.backend import MujocoBackend
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 DT = 0.01
@@ -66,7 +66,8 @@ def test_a_served_jog_is_the_local_jog(served) -> None:
         goal, mask = relative_goal(ARM, local.pose(), [0.03, 0.0, 0.0], np.zeros(3))
         local.move_to(goal, mask=mask)
         assert np.allclose(body["q"], local.q, atol=math.radians(0.01))
-        assert np.allclose(body["xyz"], local.pose()[:3, 3], atol=1e-5)
+        # 0.01 deg at the joints is up to ~0.1 mm at the tool of a 0.46 m arm: the same result, measured twice
+        assert np.allclose(body["xyz"], local.pose()[:3, 3], atol=1e-4)
     # the state went out at every tick, and the published pose is the FK of the published joints
     assert len(samples) > 20 and all(np.allclose(s.pose, ARM.fk(s.q)) for s in samples[::10])
 

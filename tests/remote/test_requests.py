@@ -20,7 +20,7 @@ from armctl.remote.requests import (
     parse_torque,
     parse_trajectory,
 )
-from tests.conftest import load
+from tests.helpers import load
 
 ARM = load("wx250s")
 

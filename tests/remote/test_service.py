@@ -24,7 +24,7 @@ from armctl.remote.discovery import list_served_arms
 from armctl.remote.messages import MAX_TRAJECTORY_BYTES, encode_joint_trajectory
 from armctl.remote.requests import MAX_JSON_BYTES
 from armctl.twin.backend import MujocoBackend
-from tests.conftest import load
+from tests.helpers import load
 from tests.remote.helpers import CONFIG, Served, client_process, serve, sim_bus, wait_until
 
 ARM = load("wx250s")

@@ -15,7 +15,7 @@ from armctl.errors import RemoteError, ServerLost
 from armctl.remote.client import ArmClient
 from armctl.remote.server import ArmServer, ServeOptions, prepare
 from armctl.twin.backend import MujocoBackend
-from tests.conftest import load
+from tests.helpers import load
 from tests.remote.helpers import free_port
 
 ARM = load("wx250s")
