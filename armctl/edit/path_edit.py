@@ -57,7 +57,7 @@ from armctl.errors import DeformError, PlanningError, TrajectoryError, Unreachab
 from armctl.kinematics.ik import default_mask
 from armctl.motion.conditioning import AUTO_RETIME, MEASURED_USAGE
 from armctl.motion.gate import SafetyGate
-from armctl.motion.retiming import retime_measured
+from armctl.motion.retiming import measurement_tolerance, retime_measured
 from armctl.motion.tracking import TrackFailure, track_poses
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, limit_usage
 from armctl.text import fmt_xyz_mm
@@ -241,11 +241,13 @@ def control_period(trajectory: Trajectory) -> float:
     return float(np.median(np.diff(trajectory.t))) if len(trajectory) > 1 else 0.01
 
 
-def gate_dry_run(arm: Arm, trajectory: Trajectory, *, dt: float | None = None, source: str = "trajectory") -> None:
+def gate_dry_run(
+    arm: Arm, trajectory: Trajectory, *, dt: float | None = None, source: str = "trajectory", tolerance: float = 0.0
+) -> None:
     """Stream ``trajectory`` through a fresh :class:`SafetyGate` at period ``dt`` s (default
     :func:`control_period`) from rest at its first sample, exactly as a replay does (and hold its last sample,
     as the replay's settling does); PlanningError naming the first time and joint where the gate would change
-    the command (so the arm would leave the path), with :data:`~armctl.motion.trajectory.RETIME_HINT`."""
+    the command by more than ``tolerance`` rad (default: only rounding) (so the arm would leave the path), with :data:`~armctl.motion.trajectory.RETIME_HINT`."""
     period = control_period(trajectory) if dt is None else float(dt)
     gate = SafetyGate(arm, period)
     gate.reset(trajectory.q[0])
@@ -257,7 +259,7 @@ def gate_dry_run(arm: Arm, trajectory: Trajectory, *, dt: float | None = None, s
         q, _ = trajectory.sample(t0 + k * period)
         sent = gate(q).q
         off = np.abs(sent - q)
-        if off.max() > _GATE_TOLERANCE:
+        if off.max() > max(_GATE_TOLERANCE, tolerance):
             j = int(np.argmax(off))
             t = t0 + k * period
             i = int(np.argmin(np.abs(trajectory.t - t)))
@@ -337,6 +339,11 @@ def edit_trajectory(
     # replay judges it: an edit that keeps it within that overshoot keeps its timing
     measured = not _replays_unchanged(arm, trajectory, period, source)
     as_measured = measured and len(result) > 2 and limit_usage(arm, result) <= MEASURED_USAGE
+    if as_measured:  # ... and the gate changes it by no more than measurement noise (two encoder ticks)
+        try:
+            gate_dry_run(arm, result, dt=period, source=source, tolerance=2.0 * float(measurement_tolerance(arm).max()))
+        except PlanningError:
+            as_measured = False
     if not as_measured and not _replays_unchanged(arm, result, period, source):
         result, summary, new_time = _retimed(arm, result, period, source)
         factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
