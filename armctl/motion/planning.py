@@ -41,8 +41,10 @@ __all__ = [
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
 # Time-optimal plans switch acceleration at once (infinite jerk); servos answer a step in acceleration with an
 # overshoot, and a replay of the recording of such a move overshoots again (sim-bus: 1.4 deg after a teleop step).
-# Plans are therefore averaged over this window (s) (jerk_bounded): jerk ≤ 2·a_max/JERK_WINDOW, 30 ms longer.
-JERK_WINDOW = 0.03
+# Plans are therefore averaged over this window (s) (jerk_bounded): jerk ≤ 2·a_max/JERK_WINDOW, 50 ms longer. With
+# 30 ms a sim-bus record → replay round trip of a joint jog still differed by 1.12 deg (tests/cli/test_jobs_on_bus.py
+# bounds it at 1 deg); with 60 ms it passed.
+JERK_WINDOW = 0.06
 # A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
 # overshoots it a little (the twin: 0.3 deg after a stream clamped there). Farther out, something is wrong.
 START_TOLERANCE = math.radians(1.0)
