@@ -23,6 +23,7 @@ from armctl.cli.common import add_config_argument, arm_from, print_json
 from armctl.cli.session import ProgressBar, add_motion_options, check_speed, describe_pose, motion_session, pose_json
 from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
+from armctl.motion.trajectory import Trajectory
 from armctl.transforms import pose
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
@@ -235,11 +236,9 @@ def run_replay(args: argparse.Namespace) -> int:
         print(f"{args.file}: {conditioned.summary()}")
     with motion_session(args, arm, record_to=args.record) as controller:
         try:
-            g0 = None if trajectory.gripper is None else float(trajectory.gripper[0])
+            approach = _approach(arm, controller.q, trajectory, APPROACH_SPEED * controller.speed, controller.dt)
             with ProgressBar("approach") as bar:  # slowly to the first sample, from wherever the arm is
-                controller.move_joints(
-                    trajectory.q[0], speed=APPROACH_SPEED * controller.speed, gripper=g0, progress=bar
-                )
+                controller.follow(approach, progress=bar)
             with ProgressBar("replay") as bar:
                 report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
         except Interrupted as stop:  # the partial report on stdout; the one-line "interrupted" is main()'s
@@ -279,6 +278,20 @@ def run_replay(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _approach(arm: Arm, q: NDArray[np.float64], trajectory: Trajectory, speed: float, dt: float) -> Trajectory:
+    """A gentle (minimum-jerk quintic) joint move from ``q`` (n,) rad to the first sample of ``trajectory`` at
+    ``speed`` × the limits, sampled every ``dt`` s: a slow approach whose stop, if interrupted, is soft."""
+    from armctl.motion.planning import MIN_DURATION, quintic, start_within_limits
+
+    q0 = start_within_limits(arm, q)
+    d = np.abs(trajectory.q[0] - q0)
+    v, a = arm.max_velocity * speed, arm.max_acceleration * speed * speed
+    T = max(MIN_DURATION, float(np.max(15.0 / 8.0 * d / v)), float(np.max(np.sqrt(10.0 / math.sqrt(3.0) * d / a))))
+    t = np.arange(int(math.ceil(T / dt - 1e-9)) + 1) * dt
+    t = np.arange(int(math.ceil(T / dt - 1e-9)) + 1, dtype=np.float64) * dt
+    return Trajectory(t, q0 + quintic(t / t[-1])[:, None] * (trajectory.q[0] - q0), g)
 
 
 def run_gripper(args: argparse.Namespace) -> int:

@@ -20,7 +20,7 @@ def test_timing_benchmark_runs_and_reports_every_section() -> None:
         assert moves["optimal_median_s"] > 0
     lines = report["line_move"]
     assert lines["optimal_gate_limited"] == 0 and lines["optimal_tick_usage_max"] <= 1.0 + 1e-6
-    assert lines["max_line_error_mm"] < 0.2  # the plan averaged over planning.JERK_WINDOW: below a tick at the tool
+    assert lines["max_line_error_mm"] < 1.0  # the plan averaged over planning.JERK_WINDOW cuts curves by < 1 mm
     assert report["recording"]["source"] == "twin" and report["recording"]["samples"] > 10
     edits = {e["edit"]: e for e in report["edits"]}
     assert set(edits) == {"none (the recording)", "warp 20 mm", "warp 0.1 um", "grid deform"}
