@@ -289,8 +289,8 @@ def _approach(arm: Arm, q: NDArray[np.float64], trajectory: Trajectory, speed: f
     d = np.abs(trajectory.q[0] - q0)
     v, a = arm.max_velocity * speed, arm.max_acceleration * speed * speed
     T = max(MIN_DURATION, float(np.max(15.0 / 8.0 * d / v)), float(np.max(np.sqrt(10.0 / math.sqrt(3.0) * d / a))))
-    t = np.arange(int(math.ceil(T / dt - 1e-9)) + 1) * dt
     t = np.arange(int(math.ceil(T / dt - 1e-9)) + 1, dtype=np.float64) * dt
+    g = None if trajectory.gripper is None else np.full(len(t), float(trajectory.gripper[0]))
     return Trajectory(t, q0 + quintic(t / t[-1])[:, None] * (trajectory.q[0] - q0), g)
 
 
