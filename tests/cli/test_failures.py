@@ -146,10 +146,8 @@ def test_a_stop_is_a_json_object_too(monkeypatch: pytest.MonkeyPatch, capsys: py
     [
         (["--duration", "1e-9"], ["--duration 1e-09 s is shorter than the", "s the limits allow"]),
         (["--path", "joint", "--duration", "0.01"], ["--duration 0.01 s is shorter than the"]),
-        (["--rate", "5"], ["--rate 5 Hz samples the straight line too coarsely", "100 Hz"]),
-        (["--rate", "1"], ["--rate 1 Hz samples the straight line too coarsely"]),
     ],
-    ids=["line-duration", "joint-duration", "rate-5", "rate-1"],
+    ids=["line-duration", "joint-duration"],
 )
 def test_a_plan_refused_for_a_flag_names_the_flag(
     flags: list[str], words: list[str], capsys: pytest.CaptureFixture[str]
@@ -159,6 +157,15 @@ def test_a_plan_refused_for_a_flag_names_the_flag(
     assert "singularity" not in line, line
     for word in words:
         assert word in line, line
+
+
+@pytest.mark.parametrize("rate", ["5", "1"])
+def test_a_low_rate_plans_the_same_line(rate: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """The line is sampled finely and timed whatever the control rate (issue 12: a coarse --rate was once blamed
+    on a singularity); the gate then streams it at that rate."""
+    assert cli.main(["jog", config("wx250s"), *GOAL, "--rate", rate, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert data["pos_err_m"] < 1e-3 and data["line_deviation_mm"] <= 1.0, data
 
 
 def test_a_truly_unreachable_goal_keeps_the_planners_reason(capsys: pytest.CaptureFixture[str]) -> None:

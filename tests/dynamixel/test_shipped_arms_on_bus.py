@@ -12,7 +12,6 @@ import pytest
 import armctl
 from armctl.dynamixel.backend import DynamixelBackend
 from armctl.dynamixel.virtual_bus import VirtualBus
-from armctl.motion.gate import SafetyGate
 from tests.helpers import CONFIGS
 
 SERVO_ARMS = [p for p in CONFIGS if all(j.servo is not None for j in armctl.load_arm(p).joints)]
@@ -23,10 +22,9 @@ def test_connects_and_reaches_a_commanded_pose(path) -> None:
     arm = armctl.load_arm(path)
     target = np.clip(arm.home + math.radians(5.0), arm.lower, arm.upper)
     with VirtualBus.from_arm(arm) as bus, DynamixelBackend(arm, port=bus.port, calibration_file=False) as backend:
-        gate = SafetyGate(arm, 0.01)
+        gate = backend.safety_gate(0.01)  # the connection's one gate, started from the measured joints
         g0 = backend.read_gripper()
         g1 = g0 + math.copysign(math.radians(5.0), arm.gripper.open - g0)
-        gate.reset(backend.read_positions(), backend.now(), g0)
         for _ in range(50):
             backend.command_positions(gate(target, g1))
             backend.wait(0.01)
