@@ -1,0 +1,182 @@
+"""The rig file (TOML): fixed frames, arms (each an arm description by path) and leader → follower pairs.
+
+    name = "aloha"
+    [[frame]]                     # a fixed frame: table, mount, camera
+    name = "table"
+    parent = "world"              # default "world"; else a frame, or ARM/base, ARM/JOINT, ARM/tool
+    xyz = [0.0, 0.0, 0.75]        # m, pose in the parent (default 0)
+    rpy = [0.0, 0.0, 0.0]         # deg, roll-pitch-yaw (default 0)
+    [[arm]]
+    name = "left"
+    file = "../wx250s.toml"       # relative to the rig file
+    parent = "table"
+    xyz = [...]                   # the arm's mount pose in its parent
+    rpy = [...]
+    [[pair]]                      # optional: leader → follower
+    leader = "left_leader"
+    follower = "left"
+
+Every error is a :class:`~armctl.errors.ConfigError` naming the rig file and the key (``arm[1].parent``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from armctl.errors import ConfigError
+from armctl.files import quoted
+from armctl.model.arm_file import check_name, load_arm
+from armctl.model.toml_table import TomlTable, read_toml, type_name
+from armctl.rig.tree import SEPARATOR, WORLD, Frame, Pair, Rig, RigArm
+from armctl.transforms import pose
+
+__all__ = ["load_rig", "parse_rig", "MAX_NODES", "MAX_MOUNT_DISTANCE"]
+
+MAX_NODES = 64  # frames and arms in one rig
+MAX_MOUNT_DISTANCE = 100.0  # m: |xyz| of any mount pose; a rig is a room, not a map
+
+
+class _Table(TomlTable):
+    def string(self, name: str, default: str | None = None) -> str:
+        value = self.get(name, required=default is None)
+        if value is None:
+            assert default is not None  # absent and not required: there is a default
+            return default
+        if not isinstance(value, str):
+            raise self.error(name, f"must be a string, got {type_name(value)}")
+        return value
+
+    def identifier(self, name: str) -> str:
+        value = self.string(name)
+        why = check_name(value)
+        if why is not None:
+            raise self.error(name, f"{quoted(value)} {why}")
+        if value == WORLD:
+            raise self.error(name, f"{quoted(WORLD)} is the rig's root; choose another name")
+        return value
+
+    def mount(self) -> Any:
+        """The pose (4, 4) given by ``xyz`` (m) and ``rpy`` (deg), each 3 finite numbers, default 0."""
+        xyz = self.get("xyz", required=False)
+        rpy = self.get("rpy", required=False)
+        xyz = [0.0, 0.0, 0.0] if xyz is None else self.numbers(xyz, "xyz", (3,))
+        rpy = [0.0, 0.0, 0.0] if rpy is None else self.numbers(rpy, "rpy", (3,))
+        if sum(v * v for v in xyz) > MAX_MOUNT_DISTANCE**2:
+            raise self.error("xyz", f"is farther than {MAX_MOUNT_DISTANCE:g} m from its parent")
+        if any(abs(v) > 360.0 for v in rpy):
+            raise self.error("rpy", "must be in [-360, 360] deg (roll, pitch, yaw in degrees)")
+        return pose(xyz, [math.radians(v) for v in rpy])
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Read and validate the rig file at ``path`` and the arm descriptions it names."""
+    return parse_rig(read_toml(path), path)
+
+
+def parse_rig(data: dict[str, Any], path: str | Path = "<rig>") -> Rig:
+    """Validate parsed TOML ``data`` (from the file at ``path``: messages name it, arm files are relative to it)."""
+    path = Path(path)
+    top = _Table(data, path, "")
+    name = top.identifier("name")
+    description = top.string("description", "")
+    frame_tables, arm_tables, pair_tables = top.tables("frame"), top.tables("arm"), top.tables("pair")
+    top.finish()
+    if not arm_tables:
+        raise top.error("arm", "a rig needs at least one [[arm]]")
+    if len(frame_tables) + len(arm_tables) > MAX_NODES:
+        raise top.error(None, f"more than {MAX_NODES} frames and arms")
+    seen: dict[str, str] = {}  # name → the key that defined it
+
+    def named(table: _Table) -> str:
+        node = table.identifier("name")
+        if node in seen:
+            raise table.error("name", f"{quoted(node)} is already the name of {seen[node]}")
+        seen[node] = table.key
+        return node
+
+    frames, arms, keys = [], [], {}
+    for t in frame_tables:
+        frame = Frame(named(t), t.string("parent", WORLD), t.mount())
+        t.finish()
+        frames.append(frame)
+        keys[frame.name] = t
+    for t in arm_tables:
+        arm_name, file = named(t), t.string("file")
+        arm_path = path.parent / file
+        if not arm_path.is_file():
+            raise t.error("file", f"no arm description at {quoted(str(arm_path))}")
+        try:
+            arm = load_arm(arm_path)
+        except ConfigError as exc:
+            raise t.error("file", f"invalid arm description: {exc}") from None
+        rig_arm = RigArm(arm_name, arm, t.string("parent", WORLD), t.mount(), arm_path)
+        t.finish()
+        arms.append(rig_arm)
+        keys[arm_name] = t
+    _check_parents(frames, arms, keys)
+    pairs = _pairs(pair_tables, {a.name for a in arms})
+    return Rig(name, tuple(frames), tuple(arms), pairs, description, path)
+
+
+def _parent_node(parent: str, t: _Table, frames: set[str], arms: dict[str, RigArm]) -> str | None:
+    """The node (frame or arm) whose frame ``parent`` names; None for the world. Errors name ``t``'s parent key."""
+    if parent == WORLD:
+        return None
+    if SEPARATOR in parent:
+        arm_name, link = parent.split(SEPARATOR, 1)
+        if arm_name not in arms:
+            raise t.error("parent", f"{quoted(parent)}: no arm named {quoted(arm_name)}")
+        links = ("base", *arms[arm_name].arm.joint_names, "tool")
+        if link not in links:
+            raise t.error(
+                "parent",
+                f"{quoted(parent)}: arm {quoted(arm_name)} has no frame {quoted(link)} "
+                f"(its frames: {', '.join(links)})",
+            )
+        return arm_name
+    if parent in arms:
+        raise t.error(
+            "parent",
+            f"{quoted(parent)} is an arm: name one of its frames, {parent}/base, {parent}/tool or {parent}/JOINT",
+        )
+    if parent not in frames:
+        known = ", ".join([WORLD, *sorted(frames)])
+        raise t.error("parent", f"unknown parent {quoted(parent)} (frames: {known})")
+    return parent
+
+
+def _check_parents(frames: list[Frame], arms: list[RigArm], keys: dict[str, _Table]) -> None:
+    """Every parent exists, and following parents from any node reaches the world (no cycle)."""
+    frame_names, by_name = {f.name for f in frames}, {a.name: a for a in arms}
+    nodes: list[Frame | RigArm] = [*frames, *arms]
+    up: dict[str, str | None] = {
+        node.name: _parent_node(node.parent, keys[node.name], frame_names, by_name) for node in nodes
+    }
+    for start in up:
+        trail: list[str] = []
+        node: str | None = start
+        while node is not None:
+            if node in trail:
+                cycle = " → ".join([*trail[trail.index(node) :], node])
+                raise keys[node].error("parent", f"the parents form a cycle: {cycle}")
+            trail.append(node)
+            node = up[node]
+
+
+def _pairs(tables: list[_Table], arm_names: set[str]) -> tuple[Pair, ...]:
+    pairs, followers = [], set()
+    for t in tables:
+        leader, follower = t.string("leader"), t.string("follower")
+        t.finish()
+        for key, value in (("leader", leader), ("follower", follower)):
+            if value not in arm_names:
+                raise t.error(key, f"{quoted(value)} is not an arm of the rig (arms: {', '.join(sorted(arm_names))})")
+        if leader == follower:
+            raise t.error("follower", "an arm cannot follow itself")
+        if follower in followers:
+            raise t.error("follower", f"{quoted(follower)} already follows another leader")
+        followers.add(follower)
+        pairs.append(Pair(leader, follower))
+    return tuple(pairs)
