@@ -32,7 +32,7 @@ from armctl.model.toml_table import TomlTable, read_toml, type_name
 from armctl.rig.tree import SEPARATOR, WORLD, Frame, Pair, Rig, RigArm
 from armctl.transforms import pose
 
-__all__ = ["load_rig", "parse_rig", "MAX_NODES", "MAX_MOUNT_DISTANCE"]
+__all__ = ["load_rig", "parse_rig", "is_rig_file", "MAX_NODES", "MAX_MOUNT_DISTANCE"]
 
 MAX_NODES = 64  # frames and arms in one rig
 MAX_MOUNT_DISTANCE = 100.0  # m: |xyz| of any mount pose; a rig is a room, not a map
@@ -73,6 +73,13 @@ class _Table(TomlTable):
 def load_rig(path: str | Path) -> Rig:
     """Read and validate the rig file at ``path`` and the arm descriptions it names."""
     return parse_rig(read_toml(path), path)
+
+
+def is_rig_file(path: str | Path) -> bool:
+    """Whether the TOML file at ``path`` is a rig (it has ``[[arm]]`` tables and no ``[[joints]]``), not an arm
+    description; :class:`ConfigError` if it cannot be read as TOML at all."""
+    data = read_toml(path)
+    return "arm" in data and "joints" not in data
 
 
 def parse_rig(data: dict[str, Any], path: str | Path = "<rig>") -> Rig:

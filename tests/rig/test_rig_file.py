@@ -135,3 +135,10 @@ def test_malformed_pairs(tmp_path: Path, pair: dict[str, str], key: str, words: 
 def test_a_missing_rig_file_names_it(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="missing.toml"):
         load_rig(tmp_path / "missing.toml")
+
+
+def test_a_rig_file_is_told_from_an_arm_description() -> None:
+    from armctl.rig.rig_file import is_rig_file
+
+    assert all(is_rig_file(p) for p in EXAMPLE_RIGS)
+    assert not is_rig_file(CONFIGS / "wx250s.toml")
