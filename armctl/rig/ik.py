@@ -10,8 +10,9 @@ shared by several paths (an arm carrying another) are solved jointly. Each itera
 
 and projects ``q + Δq`` onto the limits; a joint pressed against a limit and pushed beyond it is dropped from that
 step. λ adapts (Levenberg–Marquardt): it shrinks after a step that lowers ``‖W e‖²`` and grows after one that does
-not (that step is rejected). Joints on no goal's path keep their start values. Searches that stall restart from
-random in-limit values of the joints on the goals' paths (deterministic for a given ``seed``). Unreachable goals
+not (that step is rejected). Joints on no goal's path keep their start values. A search that stalls restarts
+from the best point so far with the joints on the unreached goals' paths drawn uniformly in their limits
+(deterministic for a given ``seed``), so goals on separate joints are won one by one. Unreachable goals
 are a result (``success`` False), never an exception.
 """
 
@@ -130,11 +131,10 @@ def _search(
                 break
             free &= ~blocked
         q_new = np.clip(q + dq, lo, hi)
-        e_new, _ = _evaluate(rig, tasks, q_new, False)
+        e_new, J_new = _evaluate(rig, tasks, q_new, True)  # one traversal gives both: kept if the step is taken
         cost_new = float(e_new @ e_new)
         if cost_new < cost:
-            q, cost = q_new, cost_new
-            e, J = _evaluate(rig, tasks, q, True)
+            q, cost, e, J = q_new, cost_new, e_new, J_new
             lam = max(lam / 10.0, _LAMBDA_MIN)
         else:
             lam *= 10.0
@@ -170,20 +170,28 @@ def solve_rig(
         raise ValueError("q0 must be finite")
     if max_iterations < 1 or max_searches < 1 or not (math.isfinite(damping) and damping > 0):
         raise ValueError("max_iterations and max_searches must be ≥ 1 and damping > 0")
-    poses = traverse(rig, start)
-    on_path = np.zeros(rig.n, dtype=bool)
-    on_path[[j for f in tasks.frames for j in poses.paths[f]]] = True
+    paths = traverse(rig, start).paths
+    on_path = np.zeros((len(tasks.names), rig.n), dtype=bool)  # (k, N_total): the joints on each goal's path
+    for i, f in enumerate(tasks.frames):
+        on_path[i, list(paths[f])] = True
     rng = np.random.default_rng(seed)
     best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
     iterations = 0
-    for search in range(1, max_searches + 1):
-        q_start = start if search == 1 else np.where(on_path, rng.uniform(rig.lower, rig.upper), start)
+    q_start, searches = start, 0
+    for _ in range(max_searches):
+        searches += 1
         q, e, its, converged = _search(rig, tasks, q_start, pos_tol, rot_tol, max_iterations, damping)
         iterations += its
         if best is None or float(e @ e) < best[0]:
             best = (float(e @ e), q, e)
         if converged:
             break
+        # Restart from the best point so far with only the unreached goals' joints drawn anew, so goals already
+        # reached (another arm's, on separate joints) stay reached and each goal needs only its own luck.
+        pos, rot = _errors(tasks, best[2])
+        missed = (pos > pos_tol) | (rot > rot_tol)
+        redraw = np.any(on_path[missed], axis=0)
+        q_start = np.where(redraw, rng.uniform(rig.lower, rig.upper), best[1])
     assert best is not None  # at least one search ran
     _, q, e = best
     pos, rot = _errors(tasks, e)
@@ -192,7 +200,7 @@ def solve_rig(
         q,
         success,
         iterations,
-        search,
+        searches,
         {n: float(p) for n, p in zip(tasks.names, pos)},
         {n: float(r) for n, r in zip(tasks.names, rot)},
     )

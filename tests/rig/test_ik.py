@@ -42,7 +42,7 @@ def test_two_follower_goals_on_the_aloha_rig(seed: int) -> None:
     _assert_round_trip(rig, ["left_follower", "right_follower"], seed)
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", range(6))
 def test_all_four_goals_on_the_aloha_rig(seed: int) -> None:
     rig = load_rig(next(p for p in EXAMPLE_RIGS if p.stem == "aloha_bimanual"))
     _assert_round_trip(rig, list(rig.arm_names), seed)
