@@ -9,6 +9,7 @@ import numpy as np
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_angles_deg, print_json
 from armctl.cli.numbers import ANGLE, JOINT_ANGLE, POSITION, SEED
+from armctl.cli.rig_cmds import is_rig_file, run_rig_fk, run_rig_ik, run_rig_info
 from armctl.errors import UsageError
 from armctl.text import fmt_deg, table
 from armctl.transforms import pose, rpy_from_matrix
@@ -38,7 +39,6 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--xyz",
         nargs=3,
         type=POSITION,
-        required=True,
         metavar=("X", "Y", "Z"),
         help=f"position: m, or with a unit (300mm, 30cm, 0.3m); {POSITION.describe()}",
     )
@@ -56,12 +56,21 @@ def register(commands: argparse._SubParsersAction) -> None:
         metavar="DEG",
         help=f"start angles, {JOINT_ANGLE.describe()} (default: home)",
     )
+    p.add_argument(
+        "--goal",
+        nargs="+",
+        action="append",
+        metavar="ARM X Y Z [R P Y]",
+        help="a rig's goal for one arm's tool (m, deg; without R P Y position only); repeat for each arm",
+    )
     p.add_argument("--seed", type=SEED, default=0, help=f"seed of the random restarts, {SEED.describe()} (default 0)")
     add_json_flag(p)
     p.set_defaults(run=run_ik)
 
 
 def run_info(args: argparse.Namespace) -> int:
+    if is_rig_file(args.config):
+        return run_rig_info(args)
     arm = arm_from(args)
     if args.json:
         print_json(
@@ -141,6 +150,8 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_fk(args: argparse.Namespace) -> int:
+    if is_rig_file(args.config):
+        return run_rig_fk(args)
     arm = arm_from(args)
     q = joint_angles_deg(arm, args.q, "--q")
     T = arm.fk(q)
@@ -156,6 +167,10 @@ def run_fk(args: argparse.Namespace) -> int:
 
 
 def run_ik(args: argparse.Namespace) -> int:
+    if is_rig_file(args.config):
+        return run_rig_ik(args)
+    if args.xyz is None or args.goal:
+        raise UsageError("an arm needs --xyz X Y Z (--goal is for rigs)")
     arm = arm_from(args)
     q0 = joint_angles_deg(arm, args.q0, "--q0")
     rpy = np.radians(args.rpy) if args.rpy is not None else np.zeros(3)

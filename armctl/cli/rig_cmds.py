@@ -1,0 +1,144 @@
+"""``armctl info|fk|ik RIG``: a rig file's frames and arms, every frame's pose, IK for several tool goals."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from armctl.cli.common import print_json
+from armctl.cli.numbers import ANGLE, POSITION
+from armctl.errors import UsageError
+from armctl.rig.ik import solve_rig
+from armctl.rig.kinematics import fk_frames
+from armctl.rig.rig_file import is_rig_file, load_rig
+from armctl.rig.tree import Rig
+from armctl.text import fmt_deg, table
+from armctl.transforms import pose, rpy_from_matrix
+
+__all__ = ["is_rig_file", "run_rig_info", "run_rig_fk", "run_rig_ik"]
+
+
+def _xyz_rpy(T: np.ndarray) -> tuple[list[float], list[float]]:
+    return T[:3, 3].tolist(), np.degrees(rpy_from_matrix(T[:3, :3])).tolist()
+
+
+def run_rig_info(args: argparse.Namespace) -> int:
+    rig = load_rig(args.config)
+    nodes = [("frame", f.name, "-", f.parent, f.mount) for f in rig.frames]
+    nodes += [("arm", a.name, a.arm.name, a.parent, a.mount) for a in rig.arms]
+    if args.json:
+        print_json(
+            {
+                "name": rig.name,
+                "n": rig.n,
+                "joints": list(rig.joint_names),
+                "frames": [
+                    {"name": f.name, "parent": f.parent, "xyz_m": _xyz_rpy(f.mount)[0], "rpy_deg": _xyz_rpy(f.mount)[1]}
+                    for f in rig.frames
+                ],
+                "arms": [
+                    {
+                        "name": a.name,
+                        "arm": a.arm.name,
+                        "file": str(a.file),
+                        "n": a.arm.n,
+                        "parent": a.parent,
+                        "xyz_m": _xyz_rpy(a.mount)[0],
+                        "rpy_deg": _xyz_rpy(a.mount)[1],
+                    }
+                    for a in rig.arms
+                ],
+                "pairs": [{"leader": p.leader, "follower": p.follower} for p in rig.pairs],
+            }
+        )
+        return 0
+    print(f"{rig.name}: {rig.description}" if rig.description else rig.name)
+    print(f"{len(rig.frames)} frames, {len(rig.arms)} arms, {rig.n} joints")
+    rows = [
+        [kind, name, what, parent, " ".join(f"{v:.3f}" for v in T[:3, 3]), fmt_deg(rpy_from_matrix(T[:3, :3]))]
+        for kind, name, what, parent, T in nodes
+    ]
+    print(table(["kind", "name", "arm", "parent", "xyz [m]", "rpy [deg]"], rows, align="llllrr"))
+    for p in rig.pairs:
+        print(f"pair: {p.leader} → {p.follower}")
+    return 0
+
+
+def _rig_q(rig: Rig, values: list[float] | None, flag: str) -> np.ndarray:
+    if values is None:
+        return np.array(rig.home)
+    if len(values) != rig.n:
+        raise UsageError(f"{flag} needs {rig.n} angles in degrees ({', '.join(rig.joint_names)}), got {len(values)}")
+    q = np.radians(np.asarray(values, dtype=float))
+    if not np.all(np.isfinite(q)):
+        raise UsageError(f"{flag}: angles must be finite numbers")
+    return q
+
+
+def run_rig_fk(args: argparse.Namespace) -> int:
+    rig = load_rig(args.config)
+    q = _rig_q(rig, args.q, "--q")
+    frames = fk_frames(rig, q)
+    if args.json:
+        print_json(
+            {
+                name: {"xyz": _xyz_rpy(T)[0], "rpy_deg": _xyz_rpy(T)[1], "matrix": T.tolist()}
+                for name, T in frames.items()
+            }
+        )
+        return 0
+    rows = [
+        [name, " ".join(f"{v:.6f}" for v in T[:3, 3]), fmt_deg(rpy_from_matrix(T[:3, :3]), 3)]
+        for name, T in frames.items()
+    ]
+    print(table(["frame", "xyz [m]", "rpy [deg]"], rows, align="lrr"))
+    return 0
+
+
+def _goals(rig: Rig, specs: list[list[str]]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """``--goal ARM X Y Z [R P Y]`` (repeatable) → tool goals and task weights by arm name."""
+    goals, weights = {}, {}
+    for spec in specs:
+        if len(spec) not in (4, 7) or spec[0] not in rig.arm_names:
+            raise UsageError(
+                f"--goal needs ARM X Y Z [R P Y] with ARM one of {', '.join(rig.arm_names)}; got {' '.join(spec)}"
+            )
+        xyz = [POSITION(v) for v in spec[1:4]]
+        rpy = [math.radians(ANGLE(v)) for v in spec[4:7]] or [0.0, 0.0, 0.0]
+        goals[spec[0]] = pose(xyz, rpy)
+        weights[spec[0]] = np.ones(6) if len(spec) == 7 else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    return goals, weights
+
+
+def run_rig_ik(args: argparse.Namespace) -> int:
+    rig = load_rig(args.config)
+    if not args.goal:
+        raise UsageError("a rig needs --goal ARM X Y Z [R P Y] (repeat it for each arm)")
+    goals, weights = _goals(rig, args.goal)
+    r = solve_rig(rig, goals, q0=_rig_q(rig, args.q0, "--q0"), weights=weights, seed=args.seed)
+    if args.json:
+        print_json(
+            {
+                "success": r.success,
+                "q_deg": np.degrees(r.q).tolist(),
+                "joints": list(rig.joint_names),
+                "pos_err_m": r.pos_err,
+                "rot_err_deg": {k: math.degrees(v) for k, v in r.rot_err.items()},
+                "iterations": r.iterations,
+                "searches": r.searches,
+            }
+        )
+    else:
+        print(f"{'converged' if r.success else 'not reached'} after {r.iterations} iterations, {r.searches} search(es)")
+        for rig_arm in rig.arms:
+            print(f"{rig_arm.name} q [deg]: {fmt_deg(r.q[rig.slices[rig_arm.name]], 3)}")
+        for name in goals:
+            print(f"{name} error: {r.pos_err[name] * 1000:.4f} mm, {math.degrees(r.rot_err[name]):.4f} deg")
+    if not r.success:
+        worst = max(goals, key=lambda n: r.pos_err[n])
+        print(f"armctl ik: goal not reached: {worst} is {r.pos_err[worst] * 1000:.1f} mm away", file=sys.stderr)
+        return 1
+    return 0
