@@ -26,6 +26,8 @@ from armctl.errors import (
     PlanningError,
     PortLost,
     ProtocolError,
+    RemoteError,
+    ServerLost,
     ServoError,
     TrajectoryError,
     UnreachableError,
@@ -39,6 +41,7 @@ from armctl.motion.controller import Controller, RunReport
 from armctl.motion.gate import GatedCommand, SafetyGate
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import read_trajectory, write_trajectory
+from armctl.rig.rig_file import load_rig
 from armctl.transforms import pose, rpy_from_matrix, rpy_to_matrix
 
 __all__ = [
@@ -52,6 +55,7 @@ __all__ = [
     "Servo",
     "load_arm",
     "parse_arm",
+    "load_rig",
     # kinematics
     "IKResult",
     "IKStatus",
@@ -79,6 +83,8 @@ __all__ = [
     "CommunicationError",
     "PortLost",
     "ProtocolError",
+    "RemoteError",
+    "ServerLost",
     "CRCError",
     "ServoError",
     "PeerMismatchError",
