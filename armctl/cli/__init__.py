@@ -14,12 +14,34 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from armctl._version import __version__
-from armctl.cli import bench_cmd, bus_cmds, deform_cmds, kinematics_cmds, motion_cmds, plot_cmd, teleop_cmd, twin_cmds
+from armctl.cli import (
+    bench_cmd,
+    bus_cmds,
+    deform_cmds,
+    go_cmd,
+    kinematics_cmds,
+    motion_cmds,
+    plot_cmd,
+    teleop_cmd,
+    torque_cmd,
+    twin_cmds,
+)
 from armctl.cli.messages import error_line
 from armctl.errors import EXIT_OK, EXIT_USAGE, ArmctlError, Interrupted
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
-_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, bench_cmd)
+_GROUPS = (
+    kinematics_cmds,
+    motion_cmds,
+    go_cmd,
+    torque_cmd,
+    deform_cmds,
+    teleop_cmd,
+    plot_cmd,
+    twin_cmds,
+    bus_cmds,
+    bench_cmd,
+)
 
 
 class _Parser(argparse.ArgumentParser):

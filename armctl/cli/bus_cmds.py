@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -65,6 +66,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--gripper", action="store_true", help="also record the gripper servo (posed at its 0 deg angle)")
     p.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm is already posed)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="record even a zero more than 20 deg from a servo's nominal zero tick (default: refuse)",
+    )
     p.set_defaults(run=run_calibrate)
 
     p = commands.add_parser("sim-bus", help="serve a virtual Dynamixel bus with the arm's servos until Ctrl-C")
@@ -209,7 +215,13 @@ def _answers_again(link: Link, servo_id: int, timeout: float = 3.0) -> bool:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from armctl.dynamixel.calibration import Calibration, calibration_path
+    from armctl.dynamixel.calibration import (
+        MAX_ZERO_OFFSET,
+        Calibration,
+        calibration_path,
+        offset_problems,
+        zero_offsets,
+    )
     from armctl.dynamixel.control_table import Item, Registers
     from armctl.dynamixel.link import Link
     from armctl.dynamixel.preflight import identify
@@ -238,16 +250,24 @@ def run_calibrate(args: argparse.Namespace) -> int:
         replies = link.sync_read(reader, what="Present Position")
     ticks = {i: regs.decode(data, start, Item.PRESENT_POSITION) for i, (data, _) in replies.items()}
     identities = {i: (r.model_number, r.firmware) for i, r in pings.items()}
-    calibration = Calibration.record(arm, smap, ticks, identities, port)
-    path = calibration.save(calibration_path(arm.path or args.config, args.name))
-    rows = []
-    for c in channels:
-        delta = (ticks[c.servo_id] - c.zero_tick) * 360.0 / c.model.ticks_per_rev
-        rows.append([c.servo_id, c.name, c.role.value, c.zero_tick, ticks[c.servo_id], delta])
+    offsets = zero_offsets(smap, ticks)
+    rows = [
+        [c.servo_id, c.name, c.role.value, c.zero_tick, ticks[c.servo_id], math.degrees(offsets[c.servo_id])]
+        for c in channels
+    ]
     print(table(["id", "joint", "role", "config zero tick", "calibrated", "offset [deg]"], rows, align="rllrrr"))
-    problems = ServoMap.from_arm(arm, calibration.zero_ticks).range_problems()
+    # a zero far from the nominal one is an arm not at its zero pose (slumped, mis-posed): refuse it
+    problems = offset_problems(smap, ticks, MAX_ZERO_OFFSET)
+    problems += ServoMap.from_arm(arm, ticks).range_problems()
+    if problems and not args.force:
+        raise UsageError(
+            "not recording a calibration: " + "; ".join(problems) + ". Is the arm at its zero pose (every joint at "
+            "0 deg)? Pose it and calibrate again, or record it anyway with --force"
+        )
     for problem in problems:
         print(f"armctl calibrate: warning: {problem}", file=sys.stderr)
+    calibration = Calibration.record(arm, smap, ticks, identities, port)
+    path = calibration.save(calibration_path(arm.path or args.config, args.name))
     print(f"wrote {path} (torque is off)")
     return 0
 

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any
 
 import numpy as np
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_angles_deg, print_json
 from armctl.errors import UsageError
+from armctl.model.arm import Arm
+from armctl.model.poses import named_pose, pose_names
 from armctl.text import fmt_deg, table
 from armctl.transforms import pose, rpy_from_matrix
 
@@ -41,8 +44,39 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_ik)
 
 
+def _calibration_info(arm: Arm) -> dict[str, Any] | None:
+    """The calibration file next to the config (what a Dynamixel connect loads) and its offsets from the config's
+    zero ticks, in degrees at the servo shaft; None when there is none."""
+    from armctl.dynamixel.calibration import load_calibration, zero_offsets
+    from armctl.dynamixel.servo_map import ServoMap
+
+    found = load_calibration(arm)
+    if found is None:
+        return None
+    calibration, path = found
+    try:
+        nominal = ServoMap.from_arm(arm)
+    except ValueError:  # an arm without servos: nothing to compare with
+        nominal = None
+    offsets = zero_offsets(nominal, calibration.zero_ticks) if nominal is not None else {}
+    servos = [
+        {
+            "id": s.id,
+            "joint": s.joint,
+            "role": s.role,
+            "config_zero_tick": nominal.channel(s.id).zero_tick if nominal is not None and s.id in nominal else None,
+            "zero_tick": s.zero_tick,
+            "offset_deg": math.degrees(offsets[s.id]) if s.id in offsets else None,
+        }
+        for s in calibration.servos
+    ]
+    return {"file": str(path), "recorded": calibration.recorded, "servos": servos}
+
+
 def run_info(args: argparse.Namespace) -> int:
     arm = arm_from(args)
+    calibration = _calibration_info(arm)
+    poses = {name: np.degrees(named_pose(arm, name)).tolist() for name in pose_names(arm)}
     if args.json:
         print_json(
             {
@@ -63,6 +97,8 @@ def run_info(args: argparse.Namespace) -> int:
                     }
                     for j in arm.joints
                 ],
+                "poses_deg": poses,
+                "calibration": calibration,
             }
         )
         return 0
@@ -114,6 +150,22 @@ def run_info(args: argparse.Namespace) -> int:
         print(
             f"gripper: {g.name}, open {math.degrees(g.open):.2f} deg, closed {math.degrees(g.closed):.2f} deg"
             + ("" if g.servo is None else f", servo {g.servo.id} {g.servo.model.name}")
+        )
+    for name in poses:
+        print(f"pose {name} [deg]: {fmt_deg(named_pose(arm, name))}")
+    if calibration is None:
+        print("calibration: none (the config's zero ticks)")
+    else:
+        print(f"calibration: {calibration['file']} (recorded {calibration['recorded'] or 'at an unknown time'})")
+        print(
+            table(
+                ["id", "joint", "role", "config zero tick", "calibrated", "offset [deg]"],
+                [
+                    [s["id"], s["joint"], s["role"], s["config_zero_tick"], s["zero_tick"], s["offset_deg"]]
+                    for s in calibration["servos"]
+                ],
+                align="rllrrr",
+            )
         )
     if arm.source:
         print(f"source: {arm.source}")

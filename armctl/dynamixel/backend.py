@@ -122,6 +122,14 @@ class DynamixelBackend(Backend):
         except ValueError as exc:
             raise BackendError(f"arm {arm.name}: {exc}") from None
         problems = self.servo_map.range_problems()
+        if problems and calibration is not None and not ServoMap.from_arm(arm).range_problems():
+            # the config's own zero ticks fit: the calibration's offsets push the limits out
+            where = self.calibration_path or "the calibration"
+            raise BackendError(
+                f"the zero ticks of {where} put joint limits beyond Position mode's range (was the arm at its "
+                "zero pose when calibrated?): " + "; ".join(problems),
+                hint=Hint.RECALIBRATE,
+            )
         if problems:
             raise BackendError(
                 "joint limits beyond Position mode's range (use operating_mode = "

@@ -20,6 +20,7 @@ Malformed files raise :class:`~armctl.errors.ConfigError` naming the file and th
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
@@ -32,10 +33,27 @@ from armctl.errors import ConfigError
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["ServoRecord", "Calibration", "calibration_path", "load_calibration", "FORMAT", "VERSION"]
+__all__ = [
+    "ServoRecord",
+    "Calibration",
+    "calibration_path",
+    "load_calibration",
+    "zero_offsets",
+    "offset_problems",
+    "FORMAT",
+    "VERSION",
+    "MAX_ZERO_OFFSET",
+]
 
 FORMAT, VERSION = "armctl-calibration", 1
 SUFFIX = ".calibration.json"
+#: The farthest (rad) a recorded zero may sit from the config's nominal zero tick before recording refuses it.
+#: The nominal zero ticks are the vendors' assembly zeros (horns keyed to the shaft), so a built arm posed at its
+#: zero pose reads within a few degrees of them: posing by eye errs by a few degrees, and that is what a
+#: calibration corrects. 20 deg is several times that, yet far below what a slumped or mis-posed arm reads (the
+#: issue's 55 and 113 deg), and 20 deg on a 0.25 m link already moves the tool by 87 mm: not a correction but the
+#: wrong pose (or a horn mounted on the wrong spline tooth, which is a build fault to fix, not to calibrate away).
+MAX_ZERO_OFFSET = math.radians(20.0)
 
 
 @dataclass(frozen=True)
@@ -187,6 +205,30 @@ class Calibration:
             seen.add(record.id)
             records.append(record)
         return cls(arm, tuple(records), str(data.get("recorded", "")), str(data.get("port", "")))
+
+
+def zero_offsets(servo_map: ServoMap, zero_ticks: Mapping[int, int]) -> dict[int, float]:
+    """``{servo id: offset}``: how far (rad, at the servo shaft) each recorded zero tick is from ``servo_map``'s
+    own (the config's nominal) zero tick; servos not in ``zero_ticks`` are left out."""
+    return {
+        c.servo_id: (zero_ticks[c.servo_id] - c.zero_tick) * 2.0 * math.pi / c.model.ticks_per_rev
+        for c in servo_map.channels
+        if c.servo_id in zero_ticks
+    }
+
+
+def offset_problems(servo_map: ServoMap, zero_ticks: Mapping[int, int], limit: float = MAX_ZERO_OFFSET) -> list[str]:
+    """Why the recorded ``zero_ticks`` ({id: tick}) do not look like the arm at its zero pose: each servo more
+    than ``limit`` rad from ``servo_map``'s nominal zero tick (empty list: none is)."""
+    problems = []
+    for servo_id, offset in zero_offsets(servo_map, zero_ticks).items():
+        if abs(offset) > limit:
+            c = servo_map.channel(servo_id)
+            problems.append(
+                f"{c.label} reads {zero_ticks[servo_id]}, {math.degrees(offset):+.1f} deg from its nominal zero "
+                f"tick {c.zero_tick} (more than {math.degrees(limit):g} deg)"
+            )
+    return problems
 
 
 def _field(obj: dict[str, Any], name: str, kind: type, path: str | Path, key: str) -> Any:

@@ -7,6 +7,7 @@ when first asked (the data does not depend on the kinematics: the layers point t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import cache, cached_property
@@ -138,6 +139,8 @@ class Arm:
     description: str = ""
     source: str = ""
     path: Path | None = None
+    # named joint poses of [poses], name -> (n,) rad (armctl.model.poses; "home" is ``home``, not in here)
+    poses: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tool", _frozen(self.tool))

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from armctl.errors import ConfigError
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
+from armctl.model.poses import parse_poses
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
 from armctl.transforms import pose
@@ -190,6 +191,9 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
     gripper_table = top.table("gripper")
     gripper = _parse_gripper(gripper_table) if gripper_table is not None else None
     bus = _parse_bus(top.table("bus"))
+    # --- [poses]: named joint poses (armctl.model.poses) ---
+    poses = parse_poses(top.table("poses"), joints)
+    # --- end [poses] ---
     top.finish()
 
     seen_names: dict[str, int] = {}
@@ -228,4 +232,5 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
         description=description,
         source=source,
         path=path,
+        poses=poses,
     )
