@@ -127,7 +127,7 @@ def test_calibrate_records_zero_ticks_next_to_the_config(tmp_path, omx_bus):
     config = tmp_path / "omx.toml"
     shutil.copy(OMX, config)
     omx_bus.set_present_position_tick(11, 2010)  # joint1 spans ±180°: only zero tick 2048 keeps all of it
-    result = run("calibrate", str(config), "--port", omx_bus.port, "--yes")
+    result = run("calibrate", str(config), "--port", omx_bus.port, "--yes", "--force")  # refused without
     assert result.returncode == 0 and "warning: servo 11 (joint1)" in result.stderr and "0 ~ 4095" in result.stderr
     posed = {11: 2048, 12: 2100, 13: 1990, 14: 2060}
     for servo_id, tick in posed.items():
