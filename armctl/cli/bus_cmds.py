@@ -6,8 +6,10 @@
   (and turns their torque off: a servo holding the arm is refused without ``--force``).
 * ``calibrate CONFIG``: torque off, the user poses the arm at its zero pose, each servo's position is recorded as its
   zero tick in the calibration file next to the config (:mod:`armctl.dynamixel.calibration`).
-* ``sim-bus CONFIG [--physics twin|profile]``: a virtual bus with the arm's servos; prints its port (the first
-  line of stdout, to use with ``--port``) and serves until Ctrl-C (or SIGTERM), then exits 0.
+* ``sim-bus CONFIG [--physics twin|profile] [--start home|limp]``: a virtual bus with the arm's servos, holding
+  the home pose with torque on (``home``, as a real arm after its first torque-on) or limp; it answers only at
+  its baud rate. Prints its port (the first line of stdout, to use with ``--port``) and serves until Ctrl-C (or
+  SIGTERM), then exits 0.
 """
 
 from __future__ import annotations
@@ -81,7 +83,19 @@ def register(commands: argparse._SubParsersAction) -> None:
         default=SimPhysics.TWIN.value,
         help="twin (default): the MuJoCo twin moves the servos; profile: velocity profiles, no load",
     )
-    p.add_argument("--baud", type=int, metavar="BPS", help="nominal baud rate (default: the config's)")
+    p.add_argument(
+        "--start",
+        choices=("home", "limp"),
+        default="home",
+        help="home (default): the servos hold the home pose, torque on, as after a first torque-on; "
+        "limp: torque off, the arm falls where gravity takes it",
+    )
+    p.add_argument(
+        "--baud",
+        type=int,
+        metavar="BPS",
+        help="the bus's baud rate, the only one it answers at (default: the config's)",
+    )
     p.add_argument("--byte-timing", action="store_true", help="delay replies by their wire time at the baud rate")
     p.set_defaults(run=run_sim_bus)
 
@@ -293,7 +307,11 @@ def run_sim_bus(args: argparse.Namespace) -> int:
 
         physics = TwinPhysics(arm)
     bus = VirtualBus.from_arm(
-        arm, physics=physics, emulate_byte_timing=args.byte_timing, baudrate=args.baud or arm.bus.baudrate
+        arm,
+        physics=physics,
+        powered=args.start == "home",
+        emulate_byte_timing=args.byte_timing,
+        baudrate=args.baud or arm.bus.baudrate,
     )
     if not bus.ids:
         bus.stop()
@@ -309,8 +327,9 @@ def run_sim_bus(args: argparse.Namespace) -> int:
         bus.start()
         print(bus.port, flush=True)
         print(
-            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}) at a nominal "
-            f"{bus.baudrate} bps; use --port {bus.port}; Ctrl-C to stop",
+            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}, "
+            f"{'holding the home pose, torque on' if args.start == 'home' else 'limp, torque off'}) answering at "
+            f"{bus.baudrate} bps only; use --port {bus.port}; Ctrl-C to stop",
             file=sys.stderr,
             flush=True,
         )

@@ -94,7 +94,7 @@ def make_bus():
     def factory(specs, **kwargs):
         bus = VirtualBus(specs, **kwargs).start()
         port = PatientPort(bus.port)
-        assert port.openPort()
+        assert port.openPort() and port.setBaudRate(bus.baudrate)  # the bus answers only at its own rate
         made.append((bus, port))
         return bus, port, PacketHandler(2.0)
 

@@ -34,7 +34,11 @@ of Status Return Level is answered (or not) under the new level; Action is answe
 silent (the answer stops short of its length field); a write is checked completely before any byte is applied;
 Reboot answers before rebooting (alert bit still set).
 
-Not emulated: baud-rate mismatch (a pty carries no baud rate; Baud Rate is only stored), current/PWM dynamics
+Baud rate: the bus answers only a client whose port is set to the bus's rate (a pty carries no bit rate, but the
+rate a client sets on it can be read back: :mod:`~armctl.dynamixel.virtual_bus.line_speed`); writing the Baud
+Rate register does not change it (it is only stored).
+
+Not emulated: current/PWM dynamics
 (Present Current/Load read 0, Present PWM is proportional to speed), the e-Manual's 1.5 ms inter-byte timeout.
 
 Fault injection (thread-safe): :meth:`VirtualBus.drop_replies`, :meth:`~VirtualBus.corrupt_replies`,

@@ -16,12 +16,16 @@ from collections import deque
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.control_table import ControlMode
 from armctl.dynamixel.packet_stream import CorruptPacket, PacketStreamParser, RawPacket
 from armctl.dynamixel.protocol2 import Instruction
 from armctl.dynamixel.servo_map import ServoMap
 from armctl.dynamixel.virtual_bus.instructions import Reply, answer, answer_corrupt
+from armctl.dynamixel.virtual_bus.line_speed import line_speed, set_line_speed
 from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord, write_spans
 from armctl.dynamixel.virtual_bus.profile import PhysicsHook
 from armctl.dynamixel.virtual_bus.registry import ServoRegistry
@@ -39,8 +43,11 @@ class VirtualBus:
     ``servos`` is a list of :class:`VirtualServoSpec`. The pty is created at construction (:attr:`port` is known
     at once); :meth:`start` launches the answering thread (done by ``with VirtualBus(...) as bus``).
     ``emulate_byte_timing`` delays each reply by its wire time, 10 bits per byte at ``baudrate``, and the
-    processing of each instruction by the instruction's wire time. ``physics`` replaces the kinematic profile
-    model (see :class:`PhysicsHook`). The packet log keeps the last ``max_log`` instructions.
+    processing of each instruction by the instruction's wire time. ``emulate_baud_rate``: bytes sent while the
+    client's port is set to another rate than ``baudrate`` are ignored, as servos at another rate cannot read
+    them (:mod:`~armctl.dynamixel.virtual_bus.line_speed`; the pty starts at ``baudrate``). ``physics`` replaces
+    the kinematic profile model (see :class:`PhysicsHook`). The packet log keeps the last ``max_log``
+    instructions.
     """
 
     def __init__(
@@ -49,11 +56,14 @@ class VirtualBus:
         *,
         baudrate: int = 1_000_000,
         emulate_byte_timing: bool = False,
+        emulate_baud_rate: bool = True,
         physics: PhysicsHook | None = None,
         max_log: int = 200_000,
     ):
         self.baudrate = baudrate
         self.emulate_byte_timing = emulate_byte_timing
+        self.emulate_baud_rate = emulate_baud_rate
+        self.ignored_bytes = 0  # bytes sent at another rate than the bus's (emulate_baud_rate), never read
         self._lock = threading.RLock()
         # While an instruction is processed: the time up to which the answering thread saw the port silent
         # (see PortSilence); the servos read it.
@@ -68,6 +78,8 @@ class VirtualBus:
             overrides.setdefault("ID", spec.id)
             if baud_index is not None:
                 overrides.setdefault("Baud Rate", baud_index)
+            if "Torque Enable" in overrides:  # last: after the EEPROM items, which torque on locks
+                overrides["Torque Enable"] = overrides.pop("Torque Enable")
             full = VirtualServoSpec(spec.id, spec.model_name, spec.initial_position_tick, overrides)
             self._registry.add(VirtualServo(full, now, lock=self._lock, physics=physics, silence=self._silence))
         self._log: deque[LoggedPacket] = deque(maxlen=max_log)
@@ -78,6 +90,7 @@ class VirtualBus:
         self._master_fd, self._slave_fd = os.openpty()
         tty.setraw(self._master_fd)
         tty.setraw(self._slave_fd)
+        set_line_speed(self._slave_fd, baudrate)  # a client that sets no rate talks at the bus's
         self.port: str = os.ttyname(self._slave_fd)
         self._wake_r, self._wake_w = os.pipe()
         self._thread: threading.Thread | None = None
@@ -89,30 +102,39 @@ class VirtualBus:
     # ----- construction from an arm description
 
     @classmethod
-    def from_servo_map(cls, servo_map: ServoMap, **kwargs: Any) -> VirtualBus:
+    def from_servo_map(cls, servo_map: ServoMap, *, powered_at: ArrayLike | None = None, **kwargs: Any) -> VirtualBus:
         """A bus holding every servo of ``servo_map``, each at its zero tick (the arm powers up at q = 0); a
         servo in Extended Position mode starts in Operating Mode 4. The direction of each servo is the
-        controller's business, not the servo's. Keyword arguments go to the constructor."""
-        specs = [
-            VirtualServoSpec(
-                c.servo_id,
-                c.model.name,
-                c.zero_tick,
-                {"Operating Mode": ControlMode.EXTENDED_POSITION} if c.extended else {},
-            )
-            for c in servo_map.channels
-        ]
+        controller's business, not the servo's. Keyword arguments go to the constructor.
+
+        ``powered_at`` (joints (n,) rad, the gripper at 0): the servos stand there, set up as a controller's first
+        connect leaves them (Position Limits = the joint limits' ticks, Return Delay Time 0), with torque on and
+        Goal Position = Present Position, holding: an arm after its first torque-on."""
+        specs = []
+        for c in servo_map.channels:
+            overrides: dict[str, int] = {"Operating Mode": ControlMode.EXTENDED_POSITION} if c.extended else {}
+            tick = c.zero_tick
+            if powered_at is not None:
+                q = np.asarray(powered_at, dtype=float)
+                tick = c.to_tick(float(q[c.index]) if c.index < q.size else 0.0)
+                if not c.extended:
+                    overrides["Min Position Limit"], overrides["Max Position Limit"] = c.tick_range
+                    tick = min(max(tick, c.tick_range[0]), c.tick_range[1])
+                overrides["Return Delay Time"] = 0
+                overrides["Torque Enable"] = 1
+            specs.append(VirtualServoSpec(c.servo_id, c.model.name, tick, overrides))
         return cls(specs, **kwargs)
 
     @classmethod
-    def from_arm(cls, arm: Arm, **kwargs: Any) -> VirtualBus:
+    def from_arm(cls, arm: Arm, *, powered: bool = False, **kwargs: Any) -> VirtualBus:
         """A bus holding every servo of ``arm``, from its servo map as configured (:meth:`from_servo_map`; a
         calibration file does not apply: the emulated servos *are* the configured ones), at the config's baud rate
-        unless ``baudrate`` is given. An arm whose joints have no servos (a textbook chain) gives an empty bus."""
+        unless ``baudrate`` is given. An arm whose joints have no servos (a textbook chain) gives an empty bus.
+        ``powered``: the servos hold the home pose with torque on (``from_servo_map``'s ``powered_at``)."""
         kwargs.setdefault("baudrate", arm.bus.baudrate)
         if all(joint.servo is None for joint in arm.joints):
             return cls([], **kwargs)
-        return cls.from_servo_map(ServoMap.from_arm(arm), **kwargs)
+        return cls.from_servo_map(ServoMap.from_arm(arm), powered_at=arm.home if powered else None, **kwargs)
 
     # ----- lifecycle
 
@@ -269,6 +291,10 @@ class VirtualBus:
                         time.sleep(0.005)
                         continue
                     t_rx = time.monotonic()
+                    if self._wrong_rate():
+                        self.ignored_bytes += len(chunk)
+                        self._parser = PacketStreamParser()  # what came before is cut short: garbage too
+                        continue
                     for packet in self._parser.feed(chunk):
                         self._silence.seen_until = looked
                         try:
@@ -307,6 +333,13 @@ class VirtualBus:
         with self._lock:
             for s in due:
                 s.update(now)
+
+    def _wrong_rate(self) -> bool:
+        """Whether the client's port is set to another rate than the bus's (only with ``emulate_baud_rate``)."""
+        if not self.emulate_baud_rate:
+            return False
+        speed = line_speed(self._slave_fd)
+        return speed is not None and speed != self.baudrate
 
     def _input_pending(self) -> bool:
         try:
