@@ -11,14 +11,21 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg, print_json
-from armctl.cli.session import ProgressBar, add_motion_options, check_speed, describe_pose, motion_session, pose_json
-from armctl.errors import UsageError
+from armctl.cli.numbers import JOG_DURATION, JOINT_ANGLE
+from armctl.cli.session import ProgressBar, add_motion_options, describe_pose, motion_session, pose_json
+from armctl.errors import PlanningError, UsageError
 from armctl.model.arm import Arm
 from armctl.model.poses import named_pose, pose_names
+
+if TYPE_CHECKING:
+    from armctl.motion.controller import Controller
+    from armctl.motion.trajectory import Trajectory
 
 __all__ = ["register", "run_go", "REACHED_JOINTS"]
 
@@ -29,13 +36,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("go", help="move in joint space to a named pose (home, sleep, ready...) or to --q angles")
     add_config_argument(p)
     p.add_argument("pose", nargs="?", metavar="POSE", help="a pose name: home or one of the config's [poses]")
-    p.add_argument("--q", nargs="+", type=float, metavar="DEG", help="joint angles instead of a pose name, deg")
-    p.add_argument("--duration", type=float, metavar="S", help="move duration, s (default: from the limits)")
+    p.add_argument("--q", nargs="+", type=JOINT_ANGLE, metavar="DEG", help="joint angles instead of a pose name, deg")
+    p.add_argument(
+        "--duration",
+        type=JOG_DURATION,
+        metavar="S",
+        help=f"move duration, {JOG_DURATION.describe()} (default: from the limits)",
+    )
     add_motion_options(p)
     p.set_defaults(run=run_go)
 
 
-def _goal(args: argparse.Namespace, arm: Arm) -> tuple[str, np.ndarray]:
+def _goal(args: argparse.Namespace, arm: Arm) -> tuple[str, NDArray[np.float64]]:
     """The goal's label (the pose name, or "joints") and its joints (n,) rad, checked against the limits."""
     if args.pose is not None and args.q is not None:
         raise UsageError("give a pose name or --q DEG..., not both")
@@ -54,19 +66,34 @@ def _goal(args: argparse.Namespace, arm: Arm) -> tuple[str, np.ndarray]:
     return "joints", q
 
 
-def run_go(args: argparse.Namespace) -> int:
+def _plan(controller: Controller, q_goal: NDArray[np.float64], duration: float | None) -> Trajectory:
+    """The joint move from the measured joints; a ``--duration`` shorter than the limits allow is a UsageError
+    naming the flag."""
     from armctl.motion.planning import joint_move
 
+    def plan(seconds: float | None) -> Trajectory:
+        arm, q = controller.plan_arm, controller.q
+        return joint_move(arm, q, q_goal, dt=controller.dt, speed=controller.speed, duration=seconds)
+
+    try:
+        return plan(duration)
+    except PlanningError as failed:
+        if duration is not None:
+            shortest = plan(None).duration
+            if shortest > duration:
+                raise UsageError(
+                    f"--duration {duration:g} s is shorter than the {shortest:.2f} s the limits allow"
+                ) from failed
+        raise
+
+
+def run_go(args: argparse.Namespace) -> int:
     arm = arm_from(args)
     label, q_goal = _goal(args, arm)
-    speed = check_speed(args)
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
+    speed = args.speed
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
         # planned in full before anything moves: a PlanningError (exit 1) leaves the arm where it was
-        plan = joint_move(
-            controller.plan_arm, controller.q, q_goal, dt=controller.dt, speed=controller.speed, duration=args.duration
-        )
+        plan = _plan(controller, q_goal, args.duration)
         with ProgressBar(f"go {label}") as bar:
             controller.follow(plan, progress=bar)  # Ctrl-C: the arm brakes and holds, Interrupted (exit 130)
         q = controller.q
@@ -80,6 +107,7 @@ def run_go(args: argparse.Namespace) -> int:
                 "goal_q_deg": np.degrees(q_goal).tolist(),
                 "end_error_deg": math.degrees(float(miss.max())),
                 "success": success,
+                "ok": success,
                 "duration_s": plan.duration,
             }
         )

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, print_json
+from armctl.cli.numbers import BAUD
 from armctl.errors import UsageError
 
 __all__ = ["register", "run_torque"]
@@ -34,7 +35,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="dynamixel (default): the servos on --port; sim: refused (see armctl sim-bus)",
     )
     p.add_argument("--port", metavar="PORT", help="serial port of the servos (default: the config's [bus] port)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="baud rate (default: the config's)")
+    p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"baud rate, {BAUD.describe()} (default: the config's)")
     add_json_flag(p)
     p.set_defaults(run=run_torque)
 
