@@ -39,6 +39,8 @@ BASE: dict[str, list[str]] = {
     "record": [config("wx250s"), "--out", "{out}", "--duration", "0.05"],
     "replay": [config("wx250s"), "{traj}"],
     "gripper": [config("wx250s"), "open"],
+    "go": [config("wx250s"), "--q", "10", "0", "0", "0", "20", "0"],
+    "torque": [config("open_manipulator_x"), "on", "--port", NO_PORT],
     "teleop": [config("wx250s")],
     "warp": [config("wx250s"), "{traj}", "--sample", "5", "--by", "0", "0", "1", "-o", "{out}"],
     "deform": [config("wx250s"), "{traj}", "--taper", "1", "-o", "{out}"],
