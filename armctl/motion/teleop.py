@@ -20,8 +20,9 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.errors import PlanningError
+from armctl.errors import PlanningError, UsageError
 from armctl.kinematics.ik import pose_error
+from armctl.model.poses import named_pose
 from armctl.motion.planning import joint_move, relative_goal
 from armctl.transforms import rpy_from_matrix
 
@@ -40,6 +41,7 @@ class Action(Enum):
     GRIPPER_OPEN = "open gripper"
     GRIPPER_CLOSE = "close gripper"
     HOME = "home"
+    SLEEP = "sleep"  # a joint move to the arm's sleep pose ([poses] sleep)
     STOP = "stop"
     QUIT = "quit"
     NONE = "unbound key"
@@ -91,13 +93,14 @@ KEYMAP: dict[str, Binding] = {
     "v": Binding(Action.GRIPPER_OPEN),
     "c": Binding(Action.GRIPPER_CLOSE),
     "h": Binding(Action.HOME),
+    "z": Binding(Action.SLEEP),
     "space": Binding(Action.STOP),
     "q": Binding(Action.QUIT),
     "ctrl-c": Binding(Action.QUIT),
 }
 HELP = (
     "w/s ±x  a/d ±y  r/f ±z  u/j ±roll  i/k ±pitch  o/l ±yaw  arrows, PgUp/PgDn: xyz",
-    "t frame  -/+ step  v/c gripper open/close  h home  space stop  q quit",
+    "t frame  -/+ step  v/c gripper open/close  h home  z sleep  space stop  q quit",
 )
 
 # (translation mm, rotation deg) per step-size level, smallest first
@@ -217,8 +220,8 @@ class Teleop:
             self.message = f"steps in the {self.frame.value} frame"
         elif action in (Action.GRIPPER_OPEN, Action.GRIPPER_CLOSE):
             self._set_gripper(action is Action.GRIPPER_OPEN)
-        elif action is Action.HOME:
-            self._home()
+        elif action in (Action.HOME, Action.SLEEP):
+            self._home(action.value)
         elif action is Action.STOP:
             if self._motion is None:
                 self.message = "nothing to stop: holding"
@@ -269,18 +272,18 @@ class Teleop:
             reference[:3, :3] = goal[:3, :3]
         return reference
 
-    def _home(self) -> None:
+    def _home(self, pose: str = "home") -> None:
         if self._motion is not None:
-            self.message = f"home ignored: busy with {self._motion.label} (space stops)"
+            self.message = f"{pose} ignored: busy with {self._motion.label} (space stops)"
             return
         c = self.controller
         try:
-            plan = joint_move(self.arm, c.q, self.arm.home, dt=c.dt, speed=c.speed)
-        except PlanningError as exc:
-            self.message = f"home refused, not moving: {exc}"
+            plan = joint_move(self.arm, c.q, named_pose(self.arm, pose), dt=c.dt, speed=c.speed)
+        except (PlanningError, UsageError) as exc:  # UsageError: the arm has no such pose
+            self.message = f"{pose} refused, not moving: {exc}"
             return
         self._last_goal = None
-        self._start(_Motion("home", plan, None, None))
+        self._start(_Motion(pose, plan, None, None))
 
     def _set_gripper(self, open_: bool) -> None:
         g = self.arm.gripper
