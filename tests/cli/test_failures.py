@@ -35,6 +35,8 @@ def _failing(tmp: Path) -> dict[str, list[str]]:
         "record": [missing, "--out", out],
         "replay": [config("wx250s"), csv],
         "gripper": [missing, "open"],
+        "go": [config("wx250s"), "nap"],  # no such pose
+        "torque": [config("wx250s"), "on", "--port", NO_PORT],  # exit 1 connecting
         "teleop": [config("wx250s")],  # stdin is not a terminal
         "warp": [config("wx250s"), csv, "--sample", "0", "--by", "0", "0", "1", "-o", out],
         "deform": [config("wx250s"), csv, "--taper", "2", "-o", out],
