@@ -19,7 +19,8 @@ preloaded with the torque that holds the present pose whenever torque comes on (
 than through the model's gravity compensation, which acts on whole bodies and so cannot follow one servo's torque
 switch. Both servos of a two-servo joint drive the twin's one actuator (its gains already count both);
 it is on while either servo has torque on and aims at the mean of their goals (two equal position servos pulling
-against each other settle there). The power-up pose is ``q0`` (default the home pose) with torque off.
+against each other settle there). The power-up pose is ``q0`` (default the home pose) with torque off; a bus
+built ``powered`` (``VirtualBus.from_arm``) turns each servo's torque on at once, holding it there.
 
 Feed-forward (X-series Feedforward 1st/2nd Gain, factory 0): while a joint's servo has torque on and non-zero
 feed-forward gains (``DynamixelBackend`` writes them at connect), the joint is driven as
