@@ -80,6 +80,7 @@ def test_home_joints_from_anywhere_on_a_persistent_arm(wx250s_bus: str) -> None:
     *joints*, from a Cartesian jog's end and from sleep."""
     on_bus = ("--backend", "dynamixel", "--port", wx250s_bus, "--json")
     arm = load("wx250s")
+    assert go(config("wx250s"), "home", *on_bus)["success"]  # the first connect: the twin settles from power-up
     jog = run(
         "jog", config("wx250s"), "--to", "0.30", "0.10", "0.25", "--rpy", "0", "30", "0", "--path", "joint", *on_bus
     )
