@@ -29,6 +29,7 @@ from armctl.text import table
 
 if TYPE_CHECKING:
     from armctl.dynamixel.link import Link
+    from armctl.twin.bus_physics import TwinPhysics
 
 
 class SimPhysics(Enum):
@@ -298,6 +299,16 @@ def _prompt(args: argparse.Namespace, text: str) -> None:
 # ------------------------------------------------------------------------------------------- sim-bus
 
 
+def _settle(physics: TwinPhysics, timeout: float = 3.0) -> None:
+    """Let the twin come to rest after power-up (the gripper's fingers settle onto their goal): at most
+    ``timeout`` s, until no joint moves faster than 0.1 deg/s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if physics.at_rest(math.radians(0.1)):
+            return
+
+
 def run_sim_bus(args: argparse.Namespace) -> int:
     from armctl.dynamixel.virtual_bus import VirtualBus
 
@@ -326,6 +337,8 @@ def run_sim_bus(args: argparse.Namespace) -> int:
     reported = False
     try:
         bus.start()
+        if physics is not None and args.start == "home":
+            _settle(physics)  # the port is given once the powered arm is at rest, as a real one long switched on
         print(bus.port, flush=True)
         print(
             f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}, "

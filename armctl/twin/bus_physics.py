@@ -252,6 +252,12 @@ class TwinPhysics:
         with self._lock:
             return float(self.data.time)
 
+    def at_rest(self, tolerance: float) -> bool:
+        """Whether every joint (gripper fingers included) moves slower than ``tolerance`` (rad/s, m/s)."""
+        self._ensure_running()
+        with self._lock:
+            return bool(np.abs(self.data.qvel).max(initial=0.0) < tolerance)
+
     def positions(self) -> NDArray[np.float64]:
         """The simulated joints (n,) rad."""
         with self._lock:
