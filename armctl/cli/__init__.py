@@ -24,11 +24,13 @@ from armctl.cli import (
     bench_cmd,
     bus_cmds,
     deform_cmds,
+    go_cmd,
     kinematics_cmds,
     motion_cmds,
     plot_cmd,
     serve_cmd,
     teleop_cmd,
+    torque_cmd,
     twin_cmds,
 )
 from armctl.cli.common import json_printed, print_json, reset_json_printed
@@ -37,7 +39,19 @@ from armctl.cli.stop_signals import stop_signals, stopped
 from armctl.errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, ArmctlError, Interrupted
 
 # Each command group registers its subcommands; the order here is the order in `armctl --help`.
-_GROUPS = (kinematics_cmds, motion_cmds, deform_cmds, teleop_cmd, plot_cmd, twin_cmds, bus_cmds, serve_cmd, bench_cmd)
+_GROUPS = (
+    kinematics_cmds,
+    motion_cmds,
+    go_cmd,
+    torque_cmd,
+    deform_cmds,
+    teleop_cmd,
+    plot_cmd,
+    twin_cmds,
+    bus_cmds,
+    serve_cmd,
+    bench_cmd,
+)
 
 
 class BadArguments(SystemExit):

@@ -6,13 +6,16 @@
   (and turns their torque off: a servo holding the arm is refused without ``--force``).
 * ``calibrate CONFIG``: torque off, the user poses the arm at its zero pose, each servo's position is recorded as its
   zero tick in the calibration file next to the config (:mod:`armctl.dynamixel.calibration`).
-* ``sim-bus CONFIG [--physics twin|profile]``: a virtual bus with the arm's servos; prints its port (the first
-  line of stdout, to use with ``--port``) and serves until Ctrl-C (or SIGTERM), then exits 0.
+* ``sim-bus CONFIG [--physics twin|profile] [--start home|limp]``: a virtual bus with the arm's servos, holding
+  the home pose with torque on (``home``, as a real arm after its first torque-on) or limp; it answers only at
+  its baud rate. Prints its port (the first line of stdout, to use with ``--port``) and serves until Ctrl-C (or
+  SIGTERM), then exits 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -26,6 +29,7 @@ from armctl.text import table
 
 if TYPE_CHECKING:
     from armctl.dynamixel.link import Link
+    from armctl.twin.bus_physics import TwinPhysics
 
 
 class SimPhysics(Enum):
@@ -68,6 +72,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--gripper", action="store_true", help="also record the gripper servo (posed at its 0 deg angle)")
     p.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm is already posed)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="record even a zero more than 20 deg from a servo's nominal zero tick (default: refuse)",
+    )
     p.set_defaults(run=run_calibrate)
 
     p = commands.add_parser("sim-bus", help="serve a virtual Dynamixel bus with the arm's servos until Ctrl-C")
@@ -79,7 +88,17 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="twin (default): the MuJoCo twin moves the servos; profile: velocity profiles, no load",
     )
     p.add_argument(
-        "--baud", type=BAUD, metavar="BPS", help=f"nominal baud rate, {BAUD.describe()} (default: the config's)"
+        "--start",
+        choices=("home", "limp"),
+        default="home",
+        help="home (default): the servos hold the home pose, torque on, as after a first torque-on; "
+        "limp: torque off, the arm falls where gravity takes it",
+    )
+    p.add_argument(
+        "--baud",
+        type=BAUD,
+        metavar="BPS",
+        help=f"the bus's baud rate, the only one it answers at, {BAUD.describe()} (default: the config's)",
     )
     p.add_argument("--byte-timing", action="store_true", help="delay replies by their wire time at the baud rate")
     p.set_defaults(run=run_sim_bus)
@@ -212,7 +231,13 @@ def _answers_again(link: Link, servo_id: int, timeout: float = 3.0) -> bool:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from armctl.dynamixel.calibration import Calibration, calibration_path
+    from armctl.dynamixel.calibration import (
+        MAX_ZERO_OFFSET,
+        Calibration,
+        calibration_path,
+        offset_problems,
+        zero_offsets,
+    )
     from armctl.dynamixel.control_table import Item, Registers
     from armctl.dynamixel.link import Link
     from armctl.dynamixel.preflight import identify
@@ -241,16 +266,24 @@ def run_calibrate(args: argparse.Namespace) -> int:
         replies = link.sync_read(reader, what="Present Position")
     ticks = {i: regs.decode(data, start, Item.PRESENT_POSITION) for i, (data, _) in replies.items()}
     identities = {i: (r.model_number, r.firmware) for i, r in pings.items()}
-    calibration = Calibration.record(arm, smap, ticks, identities, port)
-    path = calibration.save(calibration_path(arm.path or args.config, args.name))
-    rows = []
-    for c in channels:
-        delta = (ticks[c.servo_id] - c.zero_tick) * 360.0 / c.model.ticks_per_rev
-        rows.append([c.servo_id, c.name, c.role.value, c.zero_tick, ticks[c.servo_id], delta])
+    offsets = zero_offsets(smap, ticks)
+    rows = [
+        [c.servo_id, c.name, c.role.value, c.zero_tick, ticks[c.servo_id], math.degrees(offsets[c.servo_id])]
+        for c in channels
+    ]
     print(table(["id", "joint", "role", "config zero tick", "calibrated", "offset [deg]"], rows, align="rllrrr"))
-    problems = ServoMap.from_arm(arm, calibration.zero_ticks).range_problems()
+    # a zero far from the nominal one is an arm not at its zero pose (slumped, mis-posed): refuse it
+    problems = offset_problems(smap, ticks, MAX_ZERO_OFFSET)
+    problems += ServoMap.from_arm(arm, ticks).range_problems()
+    if problems and not args.force:
+        raise UsageError(
+            "not recording a calibration: " + "; ".join(problems) + ". Is the arm at its zero pose (every joint at "
+            "0 deg)? Pose it and calibrate again, or record it anyway with --force"
+        )
     for problem in problems:
         print(f"armctl calibrate: warning: {problem}", file=sys.stderr)
+    calibration = Calibration.record(arm, smap, ticks, identities, port)
+    path = calibration.save(calibration_path(arm.path or args.config, args.name))
     print(f"wrote {path} (torque is off)")
     return 0
 
@@ -266,6 +299,16 @@ def _prompt(args: argparse.Namespace, text: str) -> None:
 # ------------------------------------------------------------------------------------------- sim-bus
 
 
+def _settle(physics: TwinPhysics, timeout: float = 3.0) -> None:
+    """Let the twin come to rest after power-up (the gripper's fingers settle onto their goal): at most
+    ``timeout`` s, until no joint moves faster than 0.1 deg/s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if physics.at_rest(math.radians(0.1)):
+            return
+
+
 def run_sim_bus(args: argparse.Namespace) -> int:
     from armctl.dynamixel.virtual_bus import VirtualBus
 
@@ -276,7 +319,11 @@ def run_sim_bus(args: argparse.Namespace) -> int:
 
         physics = TwinPhysics(arm)
     bus = VirtualBus.from_arm(
-        arm, physics=physics, emulate_byte_timing=args.byte_timing, baudrate=args.baud or arm.bus.baudrate
+        arm,
+        physics=physics,
+        powered=args.start == "home",
+        emulate_byte_timing=args.byte_timing,
+        baudrate=args.baud or arm.bus.baudrate,
     )
     if not bus.ids:
         bus.stop()
@@ -290,10 +337,13 @@ def run_sim_bus(args: argparse.Namespace) -> int:
     reported = False
     try:
         bus.start()
+        if physics is not None and args.start == "home":
+            _settle(physics)  # the port is given once the powered arm is at rest, as a real one long switched on
         print(bus.port, flush=True)
         print(
-            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}) at a nominal "
-            f"{bus.baudrate} bps; use --port {bus.port}; Ctrl-C to stop",
+            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}, "
+            f"{'holding the home pose, torque on' if args.start == 'home' else 'limp, torque off'}) answering at "
+            f"{bus.baudrate} bps only; use --port {bus.port}; Ctrl-C to stop",
             file=sys.stderr,
             flush=True,
         )

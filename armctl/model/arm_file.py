@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from armctl.errors import ConfigError
 from armctl.files import quoted, shorten
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
+from armctl.model.poses import parse_poses
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
 from armctl.model.workspace import Workspace, parse_workspace
@@ -276,6 +277,9 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
     workspace_table = top.table("workspace")
     workspace = parse_workspace(workspace_table) if workspace_table is not None else Workspace()
     # --- end [workspace] ---------------------------------------------------------------------------------------
+    # --- [poses]: named joint poses (armctl.model.poses) ---
+    poses = parse_poses(top.table("poses"), joints)
+    # --- end [poses] ---
     top.finish()
 
     seen_names: dict[str, int] = {}
@@ -315,4 +319,5 @@ def parse_arm(data: dict[str, Any], path: str | Path = "<config>") -> Arm:
         source=source,
         path=path,
         workspace=workspace,
+        poses=poses,
     )

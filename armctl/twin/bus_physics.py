@@ -19,7 +19,8 @@ preloaded with the torque that holds the present pose whenever torque comes on (
 than through the model's gravity compensation, which acts on whole bodies and so cannot follow one servo's torque
 switch. Both servos of a two-servo joint drive the twin's one actuator (its gains already count both);
 it is on while either servo has torque on and aims at the mean of their goals (two equal position servos pulling
-against each other settle there). The power-up pose is ``q0`` (default the home pose) with torque off.
+against each other settle there). The power-up pose is ``q0`` (default the home pose) with torque off; a bus
+built ``powered`` (``VirtualBus.from_arm``) turns each servo's torque on at once, holding it there.
 
 Feed-forward (X-series Feedforward 1st/2nd Gain, factory 0): while a joint's servo has torque on and non-zero
 feed-forward gains (``DynamixelBackend`` writes them at connect), the joint is driven as
@@ -250,6 +251,12 @@ class TwinPhysics:
         """Simulated time in s."""
         with self._lock:
             return float(self.data.time)
+
+    def at_rest(self, tolerance: float) -> bool:
+        """Whether every joint (gripper fingers included) moves slower than ``tolerance`` (rad/s, m/s)."""
+        self._ensure_running()
+        with self._lock:
+            return bool(np.abs(self.data.qvel).max(initial=0.0) < tolerance)
 
     def positions(self) -> NDArray[np.float64]:
         """The simulated joints (n,) rad."""
