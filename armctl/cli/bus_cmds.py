@@ -41,8 +41,9 @@ class SimPhysics(Enum):
 
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("scan", help="list the servos on a bus (id, model, firmware)")
-    p.add_argument("--port", required=True, metavar="PORT", help="serial port, e.g. /dev/ttyUSB0")
+    p.add_argument("--port", metavar="PORT", help="serial port, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=BAUD, metavar="BPS", help=f"one baud rate, {BAUD.describe()} (default: every one)")
+    p.add_argument("--remote", metavar="ENDPOINT", help="list the arms `armctl serve` serves there instead (Zenoh)")
     add_json_flag(p)
     p.set_defaults(run=run_scan)
 
@@ -112,6 +113,10 @@ def run_scan(args: argparse.Namespace) -> int:
     from armctl.errors import BackendError
     from armctl.model.servos import model_by_number
 
+    if args.remote:
+        return _scan_remote(args)
+    if not args.port:
+        raise UsageError("scan needs --port PORT (a serial port) or --remote ENDPOINT (served arms)")
     rates = [args.baud] if args.baud else list(STANDARD_BAUD_RATES)
     rows, skipped = [], []
     with Link(args.port, rates[0], retries=0) as link:
@@ -362,4 +367,39 @@ def run_sim_bus(args: argparse.Namespace) -> int:
         if physics is not None:
             physics.close()
     print("armctl sim-bus: stopped", file=sys.stderr)
+    return 0
+
+
+def _scan_remote(args: argparse.Namespace) -> int:
+    """The arms served at ``--remote`` (their liveliness tokens): a table or JSON; exit 1 when there is none."""
+    from armctl.remote.discovery import list_served_arms
+
+    arms = list_served_arms(args.remote)
+    if args.json:
+        print_json(
+            {
+                "endpoint": args.remote,
+                "arms": [
+                    {
+                        "name": a.name,
+                        "arm": a.arm,
+                        "joints": list(a.joints),
+                        "gripper": a.gripper,
+                        "backend": a.backend,
+                        "rate_hz": a.rate_hz,
+                        "commanded_by": a.commanded_by,
+                        "joint_states_key": a.joint_states_key,
+                    }
+                    for a in arms
+                ],
+            }
+        )
+    elif arms:
+        rows = [
+            [a.name, a.arm, len(a.joints), a.gripper or "-", a.backend, a.rate_hz, a.commanded_by or "-"] for a in arms
+        ]
+        print(table(["name", "arm", "joints", "gripper", "backend", "rate [Hz]", "commanded by"], rows))
+    if not arms:
+        print(f"armctl scan: no served arm answered at {args.remote}", file=sys.stderr)
+        return 1
     return 0

@@ -6,7 +6,7 @@ Read from an arm description's ``[workspace]`` table (metres, the world frame; R
     table_z = 0.0              # the table plane: nothing of the arm below it (the base itself excepted)
     base_radius = 0.07         # keep-out cylinder about the base's vertical axis, from the table ...
     base_height = 0.08         # ... up to table_z + base_height
-    self_collision = true      # non-adjacent links must not touch (default true)
+    self_collision = true      # non-adjacent links must not touch (default false: opt in, see Workspace)
     [[workspace.box]]          # optional keep-out boxes, axis-aligned
     name = "camera"
     min = [0.2, -0.3, 0.0]
@@ -40,13 +40,15 @@ class KeepOutBox:
 class Workspace:
     """Where the arm may not go (world frame, m): below ``table_z`` (None: no table), inside the cylinder of
     ``base_radius`` about the base's vertical axis up to ``base_height`` above the table (0: none), inside any
-    of ``boxes``; and, with ``self_collision``, into itself."""
+    of ``boxes``; and, with ``self_collision``, into itself. Self-collision is opt-in: the capsules are the
+    twin's uniform link radius, coarser than a real arm where its links fold close (the Interbotix sleep pose
+    resting the wrist on its cradle, the Koch arm's short wrist), so an arm turns it on where its capsules fit."""
 
     table_z: float | None = None
     base_radius: float = 0.0
     base_height: float = 0.0
     boxes: tuple[KeepOutBox, ...] = ()
-    self_collision: bool = True
+    self_collision: bool = False
 
 
 def parse_workspace(t: TomlTable) -> Workspace:
@@ -63,7 +65,7 @@ def parse_workspace(t: TomlTable) -> Workspace:
         raise t.error("base_height", "the base keep-out stands on the table: give table_z too")
     self_collision = t.get("self_collision", required=False)
     if self_collision is None:
-        self_collision = True
+        self_collision = False
     elif not isinstance(self_collision, bool):
         raise t.error("self_collision", "must be true or false")
     boxes = []

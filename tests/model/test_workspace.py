@@ -35,9 +35,9 @@ def test_a_full_workspace_table_is_read_in_metres() -> None:
     assert ws.boxes[0].name == "camera" and np.array_equal(ws.boxes[0].hi, [0.3, -0.2, 0.4])
 
 
-def test_no_workspace_table_forbids_only_self_collision() -> None:
+def test_no_workspace_table_forbids_nothing() -> None:
     ws = parse_arm(read_toml(config("planar_2link"))).workspace
-    assert ws.table_z is None and ws.base_height == 0.0 and ws.boxes == () and ws.self_collision
+    assert ws.table_z is None and ws.base_height == 0.0 and ws.boxes == () and not ws.self_collision
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import armctl
 from armctl.dynamics.bodies import bodies, body_poses
 from armctl.errors import PlanningError
 from armctl.model.workspace import KeepOutBox, Workspace
@@ -16,6 +17,7 @@ from armctl.motion.collision import capsules, link_radius, segment_distance, wor
 from armctl.motion.planning import goal_joints, joint_move, line_move
 from armctl.transforms import pose
 from armctl.twin import geometry
+from tests.helpers import CONFIGS as CONFIG_PATHS
 from tests.helpers import load
 
 CONFIGS = ["wx250s", "open_manipulator_x", "planar_2link", "textbook_ball_socket", "textbook_planar_abc"]
@@ -68,7 +70,17 @@ def test_the_homes_are_inside_their_workspaces() -> None:
 def test_the_real_arms_stand_on_a_table_at_their_base() -> None:
     for name in ("wx250s", "open_manipulator_x"):
         ws = load(name).workspace
-        assert ws.table_z == 0.0 and ws.base_radius > 0.0 and ws.base_height > 0.0 and ws.self_collision
+        assert ws.table_z == 0.0 and ws.base_radius > 0.0 and ws.base_height > 0.0
+    assert load("open_manipulator_x").workspace.self_collision and not load("wx250s").workspace.self_collision
+
+
+def test_every_named_pose_of_every_shipped_arm_is_inside_its_workspace() -> None:
+    from armctl.model.poses import named_pose
+
+    for path in CONFIG_PATHS:
+        arm = armctl.load_arm(path)
+        for name in ("home", *arm.poses):
+            assert workspace_violation(arm, named_pose(arm, name)) is None, (arm.name, name)
 
 
 @pytest.mark.parametrize(
@@ -114,6 +126,6 @@ def test_a_keep_out_box_and_self_collision() -> None:
     folded = arm.home.copy()
     folded[4] = math.radians(123.0)  # the wrist folded fully back
     folded[2] = math.radians(92.0)
-    why = workspace_violation(dataclasses.replace(arm, workspace=Workspace()), folded)
+    why = workspace_violation(dataclasses.replace(arm, workspace=Workspace(self_collision=True)), folded)
     assert why is not None and "collide" in why
     assert workspace_violation(dataclasses.replace(arm, workspace=Workspace(self_collision=False)), folded) is None

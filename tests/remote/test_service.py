@@ -24,7 +24,7 @@ from armctl.remote.discovery import list_served_arms
 from armctl.remote.messages import MAX_TRAJECTORY_BYTES, encode_joint_trajectory
 from armctl.remote.requests import MAX_JSON_BYTES
 from armctl.twin.backend import MujocoBackend
-from tests.helpers import load
+from tests.helpers import assert_clean_error, load, run_armctl
 from tests.remote.helpers import CONFIG, Served, client_process, serve, sim_bus, wait_until
 
 ARM = load("wx250s")
@@ -55,6 +55,20 @@ def test_served_arms_are_listed_by_their_liveliness_tokens(served: Served) -> No
     assert [a.name for a in arms] == ["wx250s"]
     assert arms[0].joints == ARM.joint_names and arms[0].gripper == "gripper" and arms[0].backend == "sim"
     assert served.info["joint_states_key"].startswith("0/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_")
+
+
+def test_the_cli_lists_the_served_arm_and_jogs_it_remotely(served: Served) -> None:
+    """`armctl scan --remote` finds the served arm; `jog --backend remote --connect` moves it through the
+    server's planner and gate and reports the measured pose (the installed command, as a user runs it)."""
+    listed = run_armctl("scan", "--remote", served.endpoint, "--json")
+    assert listed.returncode == 0, listed.stderr
+    (arm,) = json.loads(listed.stdout)["arms"]
+    assert arm["name"] == "wx250s" and arm["joints"] == list(load("wx250s").joint_names)
+    jog = run_armctl("jog", CONFIG, "--dz", "-10mm", "--backend", "remote", "--connect", served.endpoint, "--json")
+    assert jog.returncode == 0, jog.stderr
+    assert json.loads(jog.stdout.strip().splitlines()[-1])["pos_err_m"] < 1e-3
+    missing = run_armctl("jog", CONFIG, "--dz", "-10mm", "--backend", "remote")
+    assert_clean_error(missing, 2, "--connect")
 
 
 def test_a_script_that_forgets_to_close_its_client_still_exits(served: Served) -> None:
