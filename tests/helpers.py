@@ -93,6 +93,28 @@ def readline(stream: IO[str], timeout: float = 60.0) -> str:
     return box[0].strip()
 
 
+def start_sim_bus(*args: str, timeout: float = 60.0) -> tuple[subprocess.Popen[str], str]:
+    """``armctl sim-bus ARGS`` in the background: the process and the port it printed once ready."""
+    process = subprocess.Popen(
+        [*command_line(), "sim-bus", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+    assert process.stdout is not None and process.stderr is not None
+    port = readline(process.stdout, timeout)
+    assert port.startswith("/dev/"), (port, process.stderr.read() if process.poll() is not None else "")
+    return process, port
+
+
+def stop_process(process: subprocess.Popen[str], timeout: float = 20.0) -> None:
+    """Terminate ``process`` and wait for it; kill it if it does not end within ``timeout`` s."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=timeout)
+
+
 def wait_until(predicate: Callable[[], object], what: str, timeout: float = 60.0, poll: float = 0.05) -> None:
     """Poll ``predicate`` until it is true; fail naming ``what`` after ``timeout`` s (never a fixed sleep)."""
     deadline = time.monotonic() + timeout

@@ -7,7 +7,6 @@ import json
 import math
 import shutil
 import signal
-import subprocess
 import time
 
 import numpy as np
@@ -19,7 +18,7 @@ import armctl
 from armctl.dynamixel.backend import DynamixelBackend
 from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
-from tests.helpers import ROOT, assert_clean_error, command_line, load, readline
+from tests.helpers import ROOT, assert_clean_error, load, start_sim_bus
 from tests.helpers import run_armctl as run
 
 OMX = str(ROOT / "hardware_configs" / "open_manipulator_x.toml")
@@ -31,12 +30,8 @@ def sim_bus():
     started = []
 
     def factory(*args: str):
-        process = subprocess.Popen(
-            [*command_line(), "sim-bus", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-        )
+        process, port = start_sim_bus(*args)
         started.append(process)
-        port = readline(process.stdout)
-        assert port.startswith("/dev/"), (port, process.stderr.read() if process.poll() is not None else "")
         return port, process
 
     yield factory

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ import pytest
 
 from armctl.model.poses import named_pose
 from armctl.motion.trajectory_file import read_trajectory
-from tests.helpers import ROOT, assert_clean_error, command_line, config, load, readline
+from tests.helpers import assert_clean_error, config, load, start_sim_bus, stop_process
 from tests.helpers import run_armctl as run
 
 REACHED = math.radians(0.5)
@@ -61,18 +60,9 @@ def test_bad_goals_are_one_line_and_exit_2(args: list[str], words: tuple[str, ..
 @pytest.fixture(scope="module")
 def wx250s_bus():
     """``armctl sim-bus wx250s`` (the twin behind emulated servos): one arm that persists across commands."""
-    process = subprocess.Popen(
-        [*command_line(), "sim-bus", config("wx250s")],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=ROOT,
-    )
-    port = readline(process.stdout)
-    assert port.startswith("/dev/"), port
+    process, port = start_sim_bus(config("wx250s"))
     yield port
-    process.terminate()
-    process.wait(timeout=20)
+    stop_process(process)
 
 
 def test_home_joints_from_anywhere_on_a_persistent_arm(wx250s_bus: str) -> None:

@@ -18,7 +18,7 @@ from armctl.dynamixel.protocol2 import HardwareError
 from armctl.dynamixel.virtual_bus import VirtualBus
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import read_trajectory, write_trajectory
-from tests.helpers import ROOT, align, assert_clean_error, command_line, load, readline
+from tests.helpers import ROOT, align, assert_clean_error, command_line, load, start_sim_bus, stop_process
 from tests.helpers import run_armctl as run
 
 NAME = "open_manipulator_x"
@@ -28,18 +28,9 @@ CONFIG = str(ROOT / "hardware_configs" / f"{NAME}.toml")
 @pytest.fixture(scope="module")
 def twin_bus():
     """``armctl sim-bus CONFIG --physics twin`` for the whole module: one simulated arm, like hardware."""
-    process = subprocess.Popen(
-        [*command_line(), "sim-bus", CONFIG, "--physics", "twin"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=ROOT,
-    )
-    port = readline(process.stdout)
-    assert port.startswith("/dev/"), port
+    process, port = start_sim_bus(CONFIG, "--physics", "twin")
     yield port
-    process.terminate()
-    process.wait(timeout=20)
+    stop_process(process)
 
 
 def on_bus(port: str, *args: str) -> subprocess.CompletedProcess[str]:

@@ -31,7 +31,16 @@ import pytest
 from armctl.motion.conditioning import condition
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import read_trajectory
-from tests.helpers import ROOT, Tmux, align, command_line, config, load, readline, readout_idle_at
+from tests.helpers import (
+    Tmux,
+    align,
+    command_line,
+    config,
+    load,
+    readout_idle_at,
+    start_sim_bus,
+    stop_process,
+)
 from tests.helpers import run_armctl as run
 
 ARMS = ("open_manipulator_x", "wx250s")
@@ -49,19 +58,9 @@ def arm_name(request: pytest.FixtureRequest) -> str:
 @pytest.fixture(scope="module")
 def bus(arm_name: str) -> Iterator[str]:
     """``armctl sim-bus`` of the arm for every sim-bus case of it: its port."""
-    process = subprocess.Popen(
-        [*command_line(), "sim-bus", config(arm_name), "--physics", "twin"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=ROOT,
-    )
-    assert process.stdout is not None
-    port = readline(process.stdout, TIMEOUT)
-    assert port.startswith("/dev/"), port
+    process, port = start_sim_bus(config(arm_name), "--physics", "twin", timeout=TIMEOUT)
     yield port
-    process.terminate()
-    process.wait(timeout=20)
+    stop_process(process)
 
 
 def backend_flags(backend: str, port: str) -> list[str]:

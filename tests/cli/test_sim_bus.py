@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 
-from tests.helpers import ROOT, command_line, config, load, readline
+from tests.helpers import config, load, readline, start_sim_bus, stop_process
 from tests.helpers import run_armctl as run
 
 README_JOG = ("--to", "0.30", "0.10", "0.25", "--rpy", "0", "30", "0", "--path", "joint", "--json")
@@ -24,18 +24,14 @@ def sim_bus() -> Iterator[Callable[..., tuple[str, str]]]:
     started: list[subprocess.Popen[str]] = []
 
     def start(*args: str) -> tuple[str, str]:
-        process = subprocess.Popen(
-            [*command_line(), "sim-bus", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-        )
+        process, port = start_sim_bus(*args)
         started.append(process)
-        port = readline(process.stdout)
-        assert port.startswith("/dev/"), port
+        assert process.stderr is not None
         return port, readline(process.stderr)
 
     yield start
     for process in started:
-        process.terminate()
-        process.wait(timeout=20)
+        stop_process(process)
 
 
 def test_the_readme_jog_takes_the_same_branch_on_sim_bus_as_on_the_twin(sim_bus) -> None:
