@@ -30,8 +30,11 @@ def test_the_servos_read_the_twin_through_the_servo_map(monkeypatch):
         shoulder = arm.joints[1].servo
         physics.set_ticks(shoulder.id, shoulder.zero_tick + 512)  # moved by hand: 512 ticks = 45 degrees
         assert physics.positions()[1] == pytest.approx(math.pi / 4 * shoulder.direction)
-        # the mirrored servo of the joint follows (less what the limp joint sagged since, well under a tick)
-        assert physics.read_ticks(shoulder.secondary_id) == pytest.approx(shoulder.secondary_zero_tick - 512, abs=0.5)
+        # the mirrored servo of the joint follows, tick for tick: read beside the primary, so whatever the limp
+        # joint sagged since (a read steps the twin up to the wall clock: more on a busy machine) shows in both
+        primary = physics.read_ticks(shoulder.id)
+        secondary = physics.read_ticks(shoulder.secondary_id)
+        assert secondary - shoulder.secondary_zero_tick == pytest.approx(-(primary - shoulder.zero_tick), abs=0.05)
 
 
 def test_the_twin_behind_the_bus_answers_with_the_arm_as_it_is_now(monkeypatch):
