@@ -23,9 +23,9 @@ Addresses, sizes and signedness come from :class:`armctl.dynamixel.control_table
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from armctl.dynamics.bodies import axis_inertia
 from armctl.dynamics.drives import drives
@@ -181,20 +181,14 @@ def apply_eeprom(
     if not changes:
         return []
     text = [f"{c.label}: {item.value} {old} -> {new}" for c, item, old, new in changes]
-    if not options.write_eeprom:
-        raise BackendError(
-            "EEPROM settings disagree with the config (and writing them was not allowed): " + "; ".join(text),
-            servo_id=changes[0][0].servo_id,
-            joint=changes[0][0].name,
-        )
-    torqued = sorted({c.servo_id for c, *_ in changes if settings[c.servo_id][Item.TORQUE_ENABLE]})
-    if torqued:
-        raise BackendError(
-            "EEPROM settings disagree with the config and can only be written with torque off, "
-            f"which would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): " + "; ".join(text),
-            servo_id=torqued[0],
-            hint=Hint.TORQUE_OFF,
-        )
+    _check_writable(
+        changes,
+        settings,
+        text,
+        options,
+        refused="EEPROM settings disagree with the config (and writing them was not allowed): ",
+        torque_on="EEPROM settings disagree with the config and can only be written with torque off, ",
+    )
     order = {item: k for k, item in enumerate(_EEPROM_ITEMS)}
     order[Item.OPERATING_MODE] = -1  # a mode change first: it can reset other settings on some firmware
     for c, item, _, new in sorted(changes, key=lambda ch: (ch[0].servo_id, order[ch[1]])):
@@ -298,25 +292,42 @@ def apply_protections(
     if not changes:
         return []
     text = [f"{c.label}: {name} {old} -> {new}" for c, name, old, new in changes]
-    if not options.write_eeprom:
-        raise BackendError(
-            "servo protections are off or beyond the factory limits (and writing them was not allowed): "
-            + "; ".join(text),
-            servo_id=changes[0][0].servo_id,
-            joint=changes[0][0].name,
-        )
-    torqued = sorted({c.servo_id for c, *_ in changes if settings[c.servo_id][Item.TORQUE_ENABLE]})
-    if torqued:
-        raise BackendError(
-            "servo protections are off or beyond the factory limits and can only be set with torque off, which "
-            f"would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): " + "; ".join(text),
-            servo_id=torqued[0],
-            hint=Hint.TORQUE_OFF,
-        )
+    _check_writable(
+        changes,
+        settings,
+        text,
+        options,
+        refused="servo protections are off or beyond the factory limits (and writing them was not allowed): ",
+        torque_on="servo protections are off or beyond the factory limits and can only be set with torque off, ",
+    )
     for c, name, _, new in changes:
         it = tables[c.servo_id][name]
         _check(c, link.write(c.servo_id, it.address, it.encode(new), what=name), f"{name} := {new}")
     return text
+
+
+def _check_writable(
+    changes: Sequence[tuple[Channel, Any, int, int]],
+    settings: Mapping[int, Mapping[Item, int]],
+    text: Sequence[str],
+    options: SetupOptions,
+    *,
+    refused: str,
+    torque_on: str,
+) -> None:
+    """Refuse EEPROM ``changes`` (channel, item, old, new) unless writing is allowed and every servo concerned has
+    torque off (a write then would drop the arm); the messages start with ``refused`` / ``torque_on``."""
+    if not options.write_eeprom:
+        raise BackendError(refused + "; ".join(text), servo_id=changes[0][0].servo_id, joint=changes[0][0].name)
+    torqued = sorted({c.servo_id for c, *_ in changes if settings[c.servo_id][Item.TORQUE_ENABLE]})
+    if torqued:
+        raise BackendError(
+            torque_on
+            + f"which would drop the arm (torque is on at servo {', '.join(map(str, torqued))}): "
+            + "; ".join(text),
+            servo_id=torqued[0],
+            hint=Hint.TORQUE_OFF,
+        )
 
 
 def _item_in(table: Mapping[str, ControlItem], data: bytes, start: int, name: str) -> int:
