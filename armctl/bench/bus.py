@@ -94,25 +94,33 @@ with VirtualBus.from_arm(arm, baudrate=baudrate, emulate_byte_timing=True) as bu
 
 
 @contextlib.contextmanager
-def bus_in_subprocess(arm: Arm, baudrate: int) -> Iterator[str]:
-    """A virtual bus of ``arm``'s servos (byte timing emulated) served by another process, so that its thread
-    does not compete with the code being timed for this process's GIL; yields the port path."""
-    child = subprocess.Popen([sys.executable, "-c", _SERVE], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+def served_in_subprocess(script: str, payload: object, what: str, stop_timeout: float = 5.0) -> Iterator[str]:
+    """Run ``script`` (Python source that reads a pickled ``payload`` from stdin, prints a port and serves until
+    stdin closes) in another process, so that it does not compete with the code being timed for this process's
+    GIL; yields the port path it printed. ``what`` names it in the error when it does not start."""
+    child = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
     try:
         assert child.stdin is not None and child.stdout is not None
-        child.stdin.write(pickle.dumps((arm, baudrate)))
+        child.stdin.write(pickle.dumps(payload))
         child.stdin.flush()
         port = child.stdout.readline().decode().strip()
         if not port:
-            raise RuntimeError("the virtual bus process did not start")
+            raise RuntimeError(f"{what} did not start")
         yield port
     finally:
         if child.stdin:
             child.stdin.close()
         try:
-            child.wait(timeout=5)
+            child.wait(timeout=stop_timeout)
         except subprocess.TimeoutExpired:  # pragma: no cover
             child.kill()
+
+
+@contextlib.contextmanager
+def bus_in_subprocess(arm: Arm, baudrate: int) -> Iterator[str]:
+    """A virtual bus of ``arm``'s servos (byte timing emulated) served by another process; yields the port path."""
+    with served_in_subprocess(_SERVE, (arm, baudrate), "the virtual bus process") as port:
+        yield port
 
 
 def benchmark_bus(

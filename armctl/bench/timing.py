@@ -27,9 +27,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import pickle
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -248,25 +245,14 @@ def _backend(arm: Arm, source: str) -> Iterator[Backend]:
         with MujocoBackend(arm) as twin:
             yield twin
         return
+    from armctl.bench.bus import served_in_subprocess
     from armctl.dynamixel.backend import DynamixelBackend
 
-    child = subprocess.Popen([sys.executable, "-c", _SERVE_TWIN_BUS], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
-    try:
-        assert child.stdin is not None and child.stdout is not None
-        child.stdin.write(pickle.dumps(arm))
-        child.stdin.flush()
-        port = child.stdout.readline().decode().strip()
-        if not port:
-            raise RuntimeError("the emulated servos did not start")
-        with DynamixelBackend(arm, port=port, baudrate=arm.bus.baudrate, calibration_file=False) as backend:
-            yield backend
-    finally:
-        if child.stdin:
-            child.stdin.close()
-        try:
-            child.wait(timeout=10)
-        except subprocess.TimeoutExpired:  # pragma: no cover
-            child.kill()
+    with (
+        served_in_subprocess(_SERVE_TWIN_BUS, arm, "the emulated servos", stop_timeout=10.0) as port,
+        DynamixelBackend(arm, port=port, baudrate=arm.bus.baudrate, calibration_file=False) as backend,
+    ):
+        yield backend
 
 
 def _record(arm: Arm, source: str, dt: float, rng: np.random.Generator) -> tuple[Trajectory, dict[str, Any]]:
