@@ -7,6 +7,7 @@ committed files (what a user opens in MuJoCo), and check that regenerating them 
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -332,3 +333,26 @@ def test_benchmark_sim_reports_numbers() -> None:
     for key in ("real_time_factor", "step_us", "tick_us", "loop_real_time_factor", "gate_us"):
         assert report[key] > 0 and math.isfinite(report[key])
     assert report["real_time_factor"] > 1.0
+
+
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def _same_text(generated: str, committed: str, where: str) -> None:
+    """The same text character for character outside numbers, and numbers equal to 1e-12 relative (the last
+    bit of a cosine may differ between libm builds)."""
+    assert _NUMBER.split(generated) == _NUMBER.split(committed), f"{where}: the text differs"
+    x, y = (np.array(_NUMBER.findall(t), dtype=float) for t in (generated, committed))
+    np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15, err_msg=where)
+
+
+def test_single_arm_xml_is_the_committed_text_and_gravcomp_only_marks_bodies(arm: armctl.Arm) -> None:
+    """A golden test of the generator's text (the committed files, written before the body tree could be
+    emitted under a prefix): not only equal as XML, but line for line; ``gravcomp`` adds one attribute."""
+    committed = (SIM / arm.name / f"{arm.name}.xml").read_text(encoding="utf-8")
+    text = twin.model_xml(arm)
+    _same_text(text, committed, f"sim/{arm.name}/{arm.name}.xml")
+    _same_text(twin.scene_xml(arm), (SIM / arm.name / "scene.xml").read_text(encoding="utf-8"), "scene.xml")
+    marked = twin.model_xml(arm, gravcomp=True)
+    assert marked.count(' gravcomp="1">') == text.count("<body ") > 0
+    assert marked.replace(' gravcomp="1"', "") == text
