@@ -6,6 +6,7 @@
     parent = "world"              # default "world"; else a frame, or ARM/base, ARM/JOINT, ARM/tool
     xyz = [0.0, 0.0, 0.75]        # m, pose in the parent (default 0)
     rpy = [0.0, 0.0, 0.0]         # deg, roll-pitch-yaw (default 0)
+    box = [1.2, 0.8, 0.75]        # optional, m: a solid box under the frame (top face centred on its origin)
     [[arm]]
     name = "left"
     file = "../wx250s.toml"       # relative to the rig file
@@ -32,10 +33,11 @@ from armctl.model.toml_table import TomlTable, read_toml, type_name
 from armctl.rig.tree import SEPARATOR, WORLD, Frame, Pair, Rig, RigArm
 from armctl.transforms import pose
 
-__all__ = ["load_rig", "parse_rig", "is_rig_file", "MAX_NODES", "MAX_MOUNT_DISTANCE"]
+__all__ = ["load_rig", "parse_rig", "is_rig_file", "MAX_NODES", "MAX_MOUNT_DISTANCE", "MAX_BOX_SIZE"]
 
 MAX_NODES = 64  # frames and arms in one rig
 MAX_MOUNT_DISTANCE = 100.0  # m: |xyz| of any mount pose; a rig is a room, not a map
+MAX_BOX_SIZE = 10.0  # m: each side of a frame's box (a table, a rail), at least 1 mm
 
 
 class _Table(TomlTable):
@@ -68,6 +70,16 @@ class _Table(TomlTable):
         if any(abs(v) > 360.0 for v in rpy):
             raise self.error("rpy", "must be in [-360, 360] deg (roll, pitch, yaw in degrees)")
         return pose(xyz, [math.radians(v) for v in rpy])
+
+    def box(self) -> Any:
+        """The optional ``box`` (3,) m: three sizes, each from 1 mm to :data:`MAX_BOX_SIZE`; None if absent."""
+        value = self.get("box", required=False)
+        if value is None:
+            return None
+        size = self.numbers(value, "box", (3,))
+        if any(not 0.001 <= v <= MAX_BOX_SIZE for v in size):
+            raise self.error("box", f"sizes must be from 0.001 to {MAX_BOX_SIZE:g} m (x, y, z in metres), got {value}")
+        return size
 
 
 def load_rig(path: str | Path) -> Rig:
@@ -105,7 +117,7 @@ def parse_rig(data: dict[str, Any], path: str | Path = "<rig>") -> Rig:
 
     frames, arms, keys = [], [], {}
     for t in frame_tables:
-        frame = Frame(named(t), t.string("parent", WORLD), t.mount())
+        frame = Frame(named(t), t.string("parent", WORLD), t.mount(), t.box())
         t.finish()
         frames.append(frame)
         keys[frame.name] = t

@@ -30,14 +30,19 @@ def _frozen(T: ArrayLike) -> NDArray[np.float64]:
 
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """A fixed frame (table, mount, camera): ``mount`` (4, 4) is its pose in the ``parent`` frame."""
+    """A fixed frame (table, mount, camera): ``mount`` (4, 4) is its pose in the ``parent`` frame. ``box`` (3,) m,
+    if given, is a solid box (a table) under the frame: its top face centred on the frame's origin, its edges
+    along the frame's axes, sizes x, y, z (the twin draws it and the arms collide with it)."""
 
     name: str
     parent: str
     mount: NDArray[np.float64]
+    box: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mount", _frozen(self.mount))
+        if self.box is not None:
+            object.__setattr__(self, "box", _frozen(self.box))
 
 
 @dataclass(frozen=True, eq=False)

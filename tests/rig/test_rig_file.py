@@ -65,6 +65,11 @@ CASES: list[tuple[str, list[tuple[str, int, dict[str, Any]]], str, str]] = [
     ("a mount far away", [("arm", 2, {"xyz": [1000.0, 0.0, 0.0]})], "arm[2].xyz", "farther than"),
     ("rpy in radians × 100", [("arm", 2, {"rpy": [0.0, 0.0, 720.0]})], "arm[2].rpy", "deg"),
     ("an unknown key", [("frame", 0, {"colour": "oak"})], "frame[0].colour", "unknown key"),
+    ("a box of two sizes", [("frame", 0, {"box": [1.0, 0.8]})], "frame[0].box", "3 numbers"),
+    ("a box of no height", [("frame", 0, {"box": [1.0, 0.8, 0.0]})], "frame[0].box", "from 0.001 to 10 m"),
+    ("a box in millimetres", [("frame", 0, {"box": [1200.0, 800.0, 750.0]})], "frame[0].box", "in metres"),
+    ("a box size not a number", [("frame", 2, {"box": [1.0, "0.8", 0.7]})], "frame[2].box[1]", "must be a number"),
+    ("a box on an arm", [("arm", 0, {"box": [1.0, 0.8, 0.7]})], "arm[0].box", "unknown key"),
 ]
 
 
@@ -142,3 +147,13 @@ def test_a_rig_file_is_told_from_an_arm_description() -> None:
 
     assert all(is_rig_file(p) for p in EXAMPLE_RIGS)
     assert not is_rig_file(CONFIGS / "wx250s.toml")
+
+
+def test_a_frame_may_carry_a_box_in_metres(tmp_path: Path) -> None:
+    tables = copy.deepcopy(nested_tables())
+    tables["frame"][0]["box"] = [1.2, 0.8, 0.7]
+    path = tmp_path / "boxed.toml"
+    path.write_text(rig_text({"name": "boxed"}, **tables), encoding="utf-8")
+    rig = load_rig(path)
+    np.testing.assert_array_equal(rig.frames[0].box, [1.2, 0.8, 0.7])
+    assert rig.frames[1].box is None and not rig.frames[0].box.flags.writeable
