@@ -52,6 +52,9 @@ __all__ = [
     "ArmNames",
     "SINGLE_ARM",
     "model_xml",
+    "scene_assets",
+    "overview_camera",
+    "twin_folder",
     "arm_bodies",
     "arm_defaults",
     "arm_actuators",
@@ -409,12 +412,6 @@ def scene_xml(arm: Arm, model_file: str | None = None) -> str:
     )
     reach = max(reach, 0.1)
     centre = arm.base[:3, 3] + np.array([0.3 * reach, 0.0, 0.25 * reach])
-    view = np.array([1.2, -1.6, 0.9])
-    view /= np.linalg.norm(view)
-    cam = centre + 1.7 * reach * view
-    x_axis = np.cross(-view, [0.0, 0.0, 1.0])  # camera right = forward × up; camera up = right × forward
-    x_axis /= np.linalg.norm(x_axis)
-    y_axis = np.cross(x_axis, -view)
     size = _g(max(2.0, 3.0 * reach))
     return (
         "\n".join(
@@ -423,26 +420,47 @@ def scene_xml(arm: Arm, model_file: str | None = None) -> str:
                 f"<mujoco model={_attr(f'{arm.name} scene')}>",
                 f"  <include file={_attr(model_file)}/>",
                 '  <statistic center="' + _v(np.round(centre, 4)) + f'" extent="{_g(reach)}"/>',
-                "  <visual>",
-                '    <global offwidth="1280" offheight="960"/>',
-                '    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>',
-                "  </visual>",
-                "  <asset>",
-                '    <texture type="2d" name="grid" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"'
-                ' markrgb="0.8 0.8 0.8" width="300" height="300"/>',
-                '    <material name="grid" texture="grid" texrepeat="5 5" texuniform="true" reflectance="0.1"/>',
-                "  </asset>",
+                *scene_assets(),
                 "  <worldbody>",
                 f'    <light pos="{_v(np.round(centre + [0, 0, 3 * reach], 4))}" dir="0 0 -1" directional="true"/>',
                 f'    <geom name="floor" type="plane" size="{size} {size} 0.05" pos="0 0 {_f(floor)}" material="grid" '
                 f'contype="{CONTYPE_WORLD}" conaffinity="{CONTYPE_ARM}"/>',
-                f'    <camera name="overview" pos="{_v(np.round(cam, 4))}" '
-                f'xyaxes="{_v(np.round(x_axis, 6))} {_v(np.round(y_axis, 6))}"/>',
+                overview_camera(centre, 1.7 * reach),
                 "  </worldbody>",
                 "</mujoco>",
             ]
         )
         + "\n"
+    )
+
+
+def scene_assets() -> list[str]:
+    """A scene's ``<visual>`` (offscreen buffer, headlight) and ``<asset>`` (the floor's checker) lines."""
+    return [
+        "  <visual>",
+        '    <global offwidth="1280" offheight="960"/>',
+        '    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>',
+        "  </visual>",
+        "  <asset>",
+        '    <texture type="2d" name="grid" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"'
+        ' markrgb="0.8 0.8 0.8" width="300" height="300"/>',
+        '    <material name="grid" texture="grid" texrepeat="5 5" texuniform="true" reflectance="0.1"/>',
+        "  </asset>",
+    ]
+
+
+def overview_camera(centre: ArrayLike, distance: float) -> str:
+    """The ``overview`` camera line: ``distance`` m from ``centre`` (3,) m, looking down at it from the front
+    right (along −(1.2, −1.6, 0.9)), its image upright."""
+    view = np.array([1.2, -1.6, 0.9])
+    view /= np.linalg.norm(view)
+    cam = np.asarray(centre, dtype=float) + distance * view
+    x_axis = np.cross(-view, [0.0, 0.0, 1.0])  # camera right = forward × up; camera up = right × forward
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(x_axis, -view)
+    return (
+        f'    <camera name="overview" pos="{_v(np.round(cam, 4))}" '
+        f'xyaxes="{_v(np.round(x_axis, 6))} {_v(np.round(y_axis, 6))}"/>'
     )
 
 
@@ -474,10 +492,20 @@ def export_twin(config_path: str | Path, sim_root: str | Path = "sim") -> list[P
     """Load the arm description at ``config_path`` and export its twin into ``<sim_root>/<stem>/``, ``stem`` the
     config's file name without ``.toml``: the folder and files are named after the file, never after anything
     inside it, and must resolve inside ``sim_root`` (a symlinked folder pointing elsewhere is refused)."""
-    from armctl.model.arm_file import check_name, load_arm
+    from armctl.model.arm_file import load_arm
 
     config_path = Path(config_path)
     arm = load_arm(config_path)
+    out_dir = twin_folder(config_path, sim_root)
+    return export(arm, out_dir, out_dir.name)
+
+
+def twin_folder(config_path: str | Path, sim_root: str | Path) -> Path:
+    """``<sim_root>/<stem>``, ``stem`` the file name of ``config_path`` without ``.toml``: ConfigError if the
+    stem is not an identifier, ParameterError if the folder resolves outside ``sim_root`` (a symlink)."""
+    from armctl.model.arm_file import check_name
+
+    config_path = Path(config_path)
     stem = config_path.stem
     why = check_name(stem)
     if why is not None:
@@ -486,7 +514,7 @@ def export_twin(config_path: str | Path, sim_root: str | Path = "sim") -> list[P
     out_dir = (root / stem).resolve()
     if out_dir.parent != root:
         raise ParameterError(f"{Path(sim_root) / stem} resolves to {out_dir}, outside {root}")
-    return export(arm, Path(sim_root) / stem, stem)
+    return Path(sim_root) / stem
 
 
 def load_model(arm: Arm, *, scene: bool = True, gravcomp: bool = False) -> mujoco.MjModel:

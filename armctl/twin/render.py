@@ -1,4 +1,5 @@
-"""Pictures of the twin: :func:`render` draws the arm in a pose offscreen, :func:`write_png` saves the pixels.
+"""Pictures of the twin: :func:`render` draws the arm in a pose offscreen, :func:`render_rig` a whole rig's scene,
+:func:`write_png` saves the pixels.
 
 MuJoCo is imported only when a picture is made; it needs an OpenGL context (``MUJOCO_GL=egl`` or ``osmesa``
 without a display).
@@ -18,9 +19,12 @@ from armctl.twin.geometry import finger_opening
 from armctl.twin.mjcf import load_model
 
 if TYPE_CHECKING:
-    from armctl.model.arm import Arm
+    import mujoco
 
-__all__ = ["render", "write_png"]
+    from armctl.model.arm import Arm
+    from armctl.rig.tree import Rig
+
+__all__ = ["render", "render_rig", "write_png"]
 
 
 def render(
@@ -44,10 +48,53 @@ def render(
     mujoco.mj_resetDataKeyframe(model, data, 0)
     data.qpos[: arm.n] = np.asarray(q, dtype=float)
     if arm.gripper is not None and gripper is not None:
-        g = arm.gripper.name
-        data.qpos[model.joint(g).qposadr] = gripper
-        for side in ("left", "right"):
-            data.qpos[model.joint(f"{g}_finger_{side}").qposadr] = finger_opening(arm, gripper)
+        _set_gripper(model, data, arm, "", gripper)
+    return _draw(model, data, path, width, height, camera)
+
+
+def render_rig(
+    rig: Rig,
+    q: ArrayLike,
+    path: str | Path,
+    width: int = 640,
+    height: int = 480,
+    *,
+    gripper: float | None = None,
+    camera: str = "overview",
+) -> Path:
+    """Render the rig's scene (:mod:`armctl.twin.rig_scene`) at the rig's joints ``q`` (N_total,) rad offscreen to
+    a PNG at ``path``; ``gripper`` (rad) sets every arm's gripper servo (default: open). Returns the path."""
+    import mujoco
+
+    from armctl.rig.tree import SEPARATOR
+    from armctl.twin.rig_scene import load_rig_model, qpos_addresses
+
+    model = load_rig_model(rig)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.qpos[qpos_addresses(model, rig)] = rig.as_q(q)
+    if gripper is not None:
+        for a in rig.arms:
+            if a.arm.gripper is not None:
+                _set_gripper(model, data, a.arm, a.name + SEPARATOR, gripper)
+    return _draw(model, data, path, width, height, camera)
+
+
+def _set_gripper(model: mujoco.MjModel, data: mujoco.MjData, arm: Arm, prefix: str, angle: float) -> None:
+    """The gripper servo at ``angle`` (rad) and its fingers where that puts them."""
+    assert arm.gripper is not None
+    g = prefix + arm.gripper.name
+    data.qpos[model.joint(g).qposadr] = angle
+    for side in ("left", "right"):
+        data.qpos[model.joint(f"{g}_finger_{side}").qposadr] = finger_opening(arm, angle)
+
+
+def _draw(model: mujoco.MjModel, data: mujoco.MjData, path: str | Path, width: int, height: int, camera: str) -> Path:
+    """Pose everything (``mj_forward``), draw it from ``camera`` at ``width`` × ``height`` pixels, write the PNG."""
+    import mujoco
+
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)  # the offscreen buffer fits the picture
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
     mujoco.mj_forward(model, data)
     with mujoco.Renderer(model, height=height, width=width) as renderer:
         renderer.update_scene(data, camera=camera)
