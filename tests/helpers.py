@@ -197,3 +197,27 @@ def readout_idle_at(screen: str) -> np.ndarray | None:
     """The tool position (mm) when the teleop readout on ``screen`` shows the arm idle, else None."""
     lines = screen.splitlines()
     return readout_tool_mm(screen) if "idle" in lines and "moving" not in screen else None
+
+
+def read_png(path: Path) -> np.ndarray:
+    """Minimal decoder for what :func:`armctl.twin.render.write_png` writes (8-bit RGB, filter 0): (H, W, 3)."""
+    import zlib
+
+    blob = path.read_bytes()
+    assert blob[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, idat, size = 8, b"", None
+    while pos < len(blob):
+        length = int.from_bytes(blob[pos : pos + 4], "big")
+        kind, body = blob[pos + 4 : pos + 8], blob[pos + 8 : pos + 8 + length]
+        assert zlib.crc32(kind + body) == int.from_bytes(blob[pos + 8 + length : pos + 12 + length], "big")
+        if kind == b"IHDR":
+            size = (int.from_bytes(body[:4], "big"), int.from_bytes(body[4:8], "big"))
+            assert body[8:10] == b"\x08\x02"
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + length
+    assert size is not None, "no IHDR chunk"
+    w, h = size
+    rows = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(h, 1 + 3 * w)
+    assert np.all(rows[:, 0] == 0)
+    return rows[:, 1:].reshape(h, w, 3)

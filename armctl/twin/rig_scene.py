@@ -10,8 +10,9 @@ parent is an arm's frame hangs in the body that moves that frame (an arm riding 
 
 Contacts: the floor and the tables touch every arm; links of different arms touch each other; links of one arm
 never touch each other (as in the single-arm twin), nor does an arm's first body (the column on its base) touch
-the floor or a table, nor a riding arm's first body the link it is mounted on. Each arm has its own collision
-bit, so a rig twin holds at most :data:`MAX_ARMS` arms.
+the floor or a table. A riding arm's first body does not touch the link it is mounted on either: its mount body
+has no joint, so MuJoCo welds it to that link and filters parent and child. Each arm has its own collision bit,
+so a rig twin holds at most :data:`MAX_ARMS` arms.
 
 MuJoCo is imported only by :func:`load_rig_model` and the functions that take a model.
 """
@@ -97,13 +98,12 @@ def rig_frame_names(rig: Rig) -> tuple[str, ...]:
 
 
 class _Writer:
-    """Writes the rig's bodies depth first; remembers what the contact excludes need."""
+    """Writes the rig's bodies depth first; remembers the bodies holding a table."""
 
     def __init__(self, rig: Rig, gravcomp: bool) -> None:
         self.rig, self.gravcomp = rig, gravcomp
         self.kids = rig.children()
         self.boxed: list[str] = []  # bodies holding a table box
-        self.excludes: list[tuple[str, str]] = []
 
     def children(self, parent: str, T: NDArray[np.float64], indent: str) -> list[str]:
         """The frames and arms whose parent is the frame ``parent``, that frame at ``T`` in the current body."""
@@ -134,25 +134,8 @@ class _Writer:
                 return self.children(frames[k], T, at)
 
             out += arm_bodies(node.arm, names, inner, gravcomp=self.gravcomp, attach=attach)
-            carrier = self.carrier(node)
-            if carrier is not None:
-                self.excludes.append((carrier, names(f"{node.arm.joints[0].name}_link")))
         out.append(f"{indent}</body>")
         return out
-
-    def carrier(self, node: Frame | RigArm) -> str | None:
-        """The moving body ``node`` rides on (an arm's link body, up through fixed frames), None on the world."""
-        parent = node.parent
-        while SEPARATOR not in parent:
-            if parent == WORLD:
-                return None
-            parent = next(f for f in self.rig.frames if f.name == parent).parent
-        arm_name, frame = parent.split(SEPARATOR, 1)
-        arm = self.rig.arm(arm_name).arm
-        if frame == "base":
-            return None  # the arm's base does not move
-        joint = arm.joints[-1].name if frame == "tool" else frame
-        return f"{arm_name}{SEPARATOR}{joint}_link"
 
 
 def rig_scene_xml(rig: Rig, *, gravcomp: bool = False) -> str:
@@ -199,7 +182,6 @@ def rig_scene_xml(rig: Rig, *, gravcomp: bool = False) -> str:
     for a in rig.arms:  # the column on each base stands in the floor or a table
         first = f"{a.name}{SEPARATOR}{a.arm.joints[0].name}_link"
         out += [f"    <exclude body1={_attr(b)} body2={_attr(first)}/>" for b in (WORLD, *writer.boxed)]
-    out += [f"    <exclude body1={_attr(b1)} body2={_attr(b2)}/>" for b1, b2 in writer.excludes]
     out += ["  </contact>", "  <actuator>"]
     for a in rig.arms:
         out += arm_actuators(a.arm, ArmNames(a.name + SEPARATOR))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -11,28 +10,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from armctl.twin.render import render, write_png
-from tests.helpers import load
-
-
-def read_png(path: Path) -> np.ndarray:
-    """Minimal decoder for what :func:`armctl.twin.render.write_png` writes (8-bit RGB, filter 0)."""
-    blob = path.read_bytes()
-    assert blob[:8] == b"\x89PNG\r\n\x1a\n"
-    pos, idat, size = 8, b"", None
-    while pos < len(blob):
-        length = int.from_bytes(blob[pos : pos + 4], "big")
-        kind, body = blob[pos + 4 : pos + 8], blob[pos + 8 : pos + 8 + length]
-        assert zlib.crc32(kind + body) == int.from_bytes(blob[pos + 8 + length : pos + 12 + length], "big")
-        if kind == b"IHDR":
-            size = (int.from_bytes(body[:4], "big"), int.from_bytes(body[4:8], "big"))
-            assert body[8:10] == b"\x08\x02"
-        elif kind == b"IDAT":
-            idat += body
-        pos += 12 + length
-    w, h = size
-    rows = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(h, 1 + 3 * w)
-    assert np.all(rows[:, 0] == 0)
-    return rows[:, 1:].reshape(h, w, 3)
+from tests.helpers import load, read_png
 
 
 def test_png_writer_round_trips(tmp_path: Path) -> None:
