@@ -203,6 +203,16 @@ def test_a_rig_built_in_python_with_a_hostile_name_or_too_many_arms_is_refused()
     with pytest.raises(armctl.ParameterError, match=f"at most {rs.MAX_ARMS} arms"):
         rs.rig_scene_xml(Rig("r", (), many))
     assert mujoco.MjModel.from_xml_string(rs.rig_scene_xml(Rig("r", (), many[:-1]))).nactuator == 2 * rs.MAX_ARMS
+    assert mujoco.MjModel.from_xml_string(rs.rig_scene_xml(Rig("a--b", (), (good,)))).nbody == 4  # not in a comment
+
+
+def test_gravcomp_marks_exactly_the_moving_bodies() -> None:
+    rig = load_rig(RIDING)
+    marked = mujoco.MjModel.from_xml_string(rs.rig_scene_xml(rig, gravcomp=True))
+    moving = [b for b in range(marked.nbody) if marked.body_weldid[b] == b and b != 0]  # bodies with a joint
+    assert moving and all(marked.body_gravcomp[b] == 1 for b in moving)
+    assert all(marked.body_gravcomp[b] == 0 for b in range(marked.nbody) if b not in moving)
+    assert not np.any(rs.load_rig_model(rig).body_gravcomp)
 
 
 # ------------------------------------------------------------------------------------------ render, CLI
