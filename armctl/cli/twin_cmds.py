@@ -48,6 +48,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         metavar="DEG",
         help="gripper servo angle in degrees, a rig: every gripper's (default: open)",
     )
+    p.add_argument(
+        "--camera",
+        default="overview",
+        metavar="NAME",
+        help="the camera: overview (default), or a rig's fixed frame, looking along its +z axis",
+    )
     p.add_argument("-o", "--out", default="pose.png", metavar="FILE", help="PNG to write (default pose.png)")
     p.add_argument(
         "--size",
@@ -89,7 +95,9 @@ def run_render(args: argparse.Namespace) -> int:
         output_path(args.out, "-o")
         from armctl.twin.render import render_rig
 
-        _offscreen(lambda: render_rig(rig, q, args.out, width=width, height=height, gripper=gripper))
+        _offscreen(
+            lambda: render_rig(rig, q, args.out, width=width, height=height, gripper=gripper, camera=args.camera)
+        )
     else:
         arm = arm_from(args)
         q = joint_angles_deg(arm, args.q, "--q")
@@ -98,7 +106,7 @@ def run_render(args: argparse.Namespace) -> int:
         output_path(args.out, "-o")
         from armctl.twin.render import render
 
-        _offscreen(lambda: render(arm, q, args.out, width=width, height=height, gripper=gripper))
+        _offscreen(lambda: render(arm, q, args.out, width=width, height=height, gripper=gripper, camera=args.camera))
     print(args.out)
     return 0
 

@@ -63,7 +63,8 @@ def render_rig(
     camera: str = "overview",
 ) -> Path:
     """Render the rig's scene (:mod:`armctl.twin.rig_scene`) at the rig's joints ``q`` (N_total,) rad offscreen to
-    a PNG at ``path``; ``gripper`` (rad) sets every arm's gripper servo (default: open). Returns the path."""
+    a PNG at ``path``; ``gripper`` (rad) sets every arm's gripper servo (default: open); ``camera``: ``overview``
+    or a fixed frame's name (its view along the frame's +z). Returns the path."""
     import mujoco
 
     from armctl.rig.tree import SEPARATOR
@@ -93,6 +94,12 @@ def _draw(model: mujoco.MjModel, data: mujoco.MjData, path: str | Path, width: i
     """Pose everything (``mj_forward``), draw it from ``camera`` at ``width`` × ``height`` pixels, write the PNG."""
     import mujoco
 
+    from armctl.errors import ParameterError
+    from armctl.files import quoted
+
+    cameras = [model.camera(i).name for i in range(model.ncam)]
+    if camera not in cameras:
+        raise ParameterError(f"no camera {quoted(camera)} in the scene (cameras: {', '.join(cameras)})")
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)  # the offscreen buffer fits the picture
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
     mujoco.mj_forward(model, data)

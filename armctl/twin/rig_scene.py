@@ -5,7 +5,10 @@ its mount in its parent's body, with a site of its name (and, if the rig gives i
 it: a table); an arm is a body named after it at its mount, holding the arm's own body tree
 (:func:`armctl.twin.mjcf.arm_bodies`) under the prefix ``ARM/``. So every rig frame is a site of the same name
 (``world``, ``table``, ``ARM/base``, ``ARM/JOINT``, ``ARM/tool``) whose pose is the rig's FK of that frame, and the
-joints, actuators and link bodies read ``ARM/JOINT``, ``ARM/JOINT``, ``ARM/JOINT_link``. A frame or an arm whose
+joints, actuators and link bodies read ``ARM/JOINT``, ``ARM/JOINT``, ``ARM/JOINT_link``. Each fixed frame is also a
+camera of its name looking along the frame's +z axis, the picture's x along the frame's x and its y down the
+frame's y (the optical convention of camera frames); ``overview`` frames the whole rig (a frame of that name
+has no camera). A frame or an arm whose
 parent is an arm's frame hangs in the body that moves that frame (an arm riding on an arm).
 
 Contacts: the floor and the tables touch every arm; links of different arms touch each other; links of one arm
@@ -68,6 +71,7 @@ __all__ = [
 MAX_ARMS = 29  # collision bits 2..30 of MuJoCo's 32-bit contype (bits 0 and 1: the world and "any arm")
 _FIRST_ARM_BIT = 2
 SITE_SIZE = 0.02  # m, a fixed frame's site
+OVERVIEW = "overview"  # the camera framing the whole rig
 
 
 def _arm_bits(rig: Rig) -> dict[str, int]:
@@ -117,6 +121,8 @@ class _Writer:
         out = [f"{indent}<body name={_attr(node.name)}{_placement(P)}>"]
         if isinstance(node, Frame):
             out.append(f'{inner}<site name={_attr(node.name)} size="{_g(SITE_SIZE)}"/>')
+            if node.name != OVERVIEW:  # a camera looking along the frame's +z, image x along x, y along −y
+                out.append(f'{inner}<camera name={_attr(node.name)} quat="0 1 0 0"/>')
             if node.box is not None:
                 sx, sy, sz = (float(v) for v in node.box)
                 out.append(

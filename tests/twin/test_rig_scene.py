@@ -77,6 +77,22 @@ def test_an_arm_riding_on_an_arm_moves_with_the_carrier() -> None:
         np.testing.assert_allclose(np.linalg.inv(after["carrier/forearm_roll"]) @ after[name], rel, atol=1e-12)
 
 
+def test_each_fixed_frame_is_a_camera_looking_along_its_z_axis() -> None:
+    """MuJoCo's cameras look along their −z with y up; a frame's camera looks along the frame's +z, y down."""
+    rig = load_rig(RIDING)
+    model, data = compiled(rig)
+    q = rig.lower + 0.3 * (rig.upper - rig.lower)
+    rs.set_rig_q(model, data, rig, q)
+    mujoco.mj_camlight(model, data)  # cameras are posed after the kinematics
+    frames = fk_frames(rig, q)
+    assert {model.camera(i).name for i in range(model.ncam)} == {"overview", *(f.name for f in rig.frames)}
+    for f in rig.frames:
+        R = data.cam_xmat[model.camera(f.name).id].reshape(3, 3)
+        np.testing.assert_allclose(R @ [0, 0, -1], frames[f.name][:3, 2], atol=1e-12)  # the view direction
+        np.testing.assert_allclose(R @ [0, -1, 0], frames[f.name][:3, 1], atol=1e-12)  # down the picture
+        np.testing.assert_allclose(data.cam_xpos[model.camera(f.name).id], frames[f.name][:3, 3], atol=1e-12)
+
+
 def test_names_are_the_rigs_and_the_home_key_is_the_rigs_home() -> None:
     rig = load_rig(ALOHA)
     model, data = compiled(rig)
@@ -261,4 +277,5 @@ def test_bad_rigs_on_the_command_line_are_one_line_and_write_nothing(tmp_path: P
     assert_clean_error(run_armctl("render", str(bad), "-o", str(out)), 2, "bad.toml", "frame[0].box")
     assert_clean_error(run_armctl("twin", "export", str(bad), "--sim-root", str(tmp_path / "sim")), 2, "frame[0].box")
     assert_clean_error(run_armctl("render", str(KOCH), "--q", "0", "-o", str(out)), 2, "--q needs 10 angles")
+    assert_clean_error(run_armctl("render", str(KOCH), "--camera", "ceiling", "-o", str(out)), 2, "overview, desk")
     assert not out.exists() and not (tmp_path / "sim").exists()
