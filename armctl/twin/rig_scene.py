@@ -12,8 +12,8 @@ has no camera). A frame or an arm whose
 parent is an arm's frame hangs in the body that moves that frame (an arm riding on an arm).
 
 Contacts: the floor and the tables touch every arm; links of different arms touch each other; links of one arm
-never touch each other (as in the single-arm twin), nor does an arm's first body (the column on its base) touch
-the floor or a table. A riding arm's first body does not touch the link it is mounted on either: its mount body
+never touch each other (as in the single-arm twin), nor does the first body of an arm fixed in the world (the
+column on its base) touch the floor or a table. A riding arm's first body does not touch the link it is mounted on either: its mount body
 has no joint, so MuJoCo welds it to that link and filters parent and child. Each arm has its own collision bit,
 so a rig twin holds at most :data:`MAX_ARMS` arms.
 
@@ -185,7 +185,7 @@ def rig_scene_xml(rig: Rig, *, gravcomp: bool = False) -> str:
         "  </worldbody>",
         "  <contact>",
     ]
-    for a in rig.arms:  # the column on each base stands in the floor or a table
+    for a in [a for a in rig.arms if _grounded(rig, a)]:  # the column on a fixed base stands in the floor, a table
         first = f"{a.name}{SEPARATOR}{a.arm.joints[0].name}_link"
         out += [f"    <exclude body1={_attr(b)} body2={_attr(first)}/>" for b in (WORLD, *writer.boxed)]
     out += ["  </contact>", "  <actuator>"]
@@ -198,6 +198,15 @@ def rig_scene_xml(rig: Rig, *, gravcomp: bool = False) -> str:
     out += _keyframe(rig, bodies)
     out.append("</mujoco>")
     return "\n".join(out) + "\n"
+
+
+def _grounded(rig: Rig, arm: RigArm) -> bool:
+    """Whether the arm's base is fixed in the world (its parents are fixed frames up to the world), not carried."""
+    frames = {f.name: f for f in rig.frames}
+    parent = arm.parent
+    while parent in frames:
+        parent = frames[parent].parent
+    return parent == WORLD
 
 
 def _keyframe(rig: Rig, bodies: list[str]) -> list[str]:

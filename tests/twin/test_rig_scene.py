@@ -205,6 +205,10 @@ def test_a_riding_arm_does_not_touch_the_link_it_is_mounted_on_but_touches_other
     pairs = {frozenset(p) for p in rs.contacts_between_arms(model, data)}
     assert frozenset((carrier, rider)) not in pairs
     assert frozenset((carrier, "small/shoulder_link")) in pairs
+    excluded = {
+        (model.body(sig >> 16).name, model.body(sig & 0xFFFF).name) for sig in model.exclude_signature
+    }  # the carrier's column, standing on the table, does not touch it; the riders' first bodies may touch anything
+    assert excluded == {("world", "carrier/waist_link"), ("table", "carrier/waist_link")}
 
 
 # ------------------------------------------------------------------------------------------ limits, names
