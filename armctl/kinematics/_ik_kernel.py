@@ -6,7 +6,8 @@ Everything here works on plain float64 arrays in rad and m, one goal at a time, 
 
 * the chain ``T_tool = M_0 · Rz(θ_1) · M_1 · … · Rz(θ_n) · M_n`` (``arm.chain_constants``, ``θ_i = q_i + offset_i``),
   joint i turning about the z axis of the partial product before ``Rz(θ_i)``; Jacobian columns
-  ``[z_i × (E − P_i); z_i]``. The constants are rigid transforms (bottom row 0 0 0 1), as ``chain_constants`` builds;
+  ``[z_i × (E − P_i); z_i]``. A prismatic joint (``slide[i]``) has the factor ``Rz(offset_i)·Tz(q_i)`` instead,
+  Jacobian column ``[z_i; 0]``, and is never wrapped by whole turns (q in m). The constants are rigid transforms (bottom row 0 0 0 1), as ``chain_constants`` builds;
 * the pose error ``[p_goal − p; rotvec(R_goal · Rᵀ)]``, with the symmetric-part axis beyond ~174°;
 * the Levenberg–Marquardt step ``(Jᵀ W² J + λ I) Δq = Jᵀ W² e``, by Gaussian elimination with partial pivoting.
 
@@ -23,6 +24,7 @@ import numpy as np
 
 __all__ = [
     "chain_fk_jacobian",
+    "chain_fk_jacobian_slides",
     "pose_error",
     "pushes_limit",
     "solve_goal",
@@ -64,7 +66,7 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _chain_into(M, offset, q, T, J, P):
+def _chain_into(M, offset, slide, q, T, J, P):
     """Tool pose into T (4, 4), Jacobian into J (6, n); P (n, 3) is scratch for the joint origins."""
     n = q.shape[0]
     for r in range(4):
@@ -75,20 +77,26 @@ def _chain_into(M, offset, q, T, J, P):
         for r in range(3):
             J[3 + r, i] = T[r, 2]
             P[i, r] = T[r, 3]
-        theta = q[i] + offset[i]
+        theta = offset[i] if slide[i] else q[i] + offset[i]
         c, s = math.cos(theta), math.sin(theta)
         for k in range(4):  # F = Rz(θ_i) · M_i: rows 0 and 1 mix
             F[0, k] = c * M[i + 1, 0, k] - s * M[i + 1, 1, k]
             F[1, k] = s * M[i + 1, 0, k] + c * M[i + 1, 1, k]
             F[2, k] = M[i + 1, 2, k]
             F[3, k] = M[i + 1, 3, k]
+        if slide[i]:  # F = Rz(θ_i) · Tz(q_i) · M_i: M_i's bottom row is 0 0 0 1, so only its z translation moves
+            F[2, 3] += q[i]
         for r in range(3):  # T ← T · F; T's bottom row stays 0 0 0 1
             t0, t1, t2, t3 = T[r, 0], T[r, 1], T[r, 2], T[r, 3]
             for k in range(4):
                 T[r, k] = t0 * F[0, k] + t1 * F[1, k] + t2 * F[2, k] + t3 * F[3, k]
     for i in range(n):
-        rx, ry, rz = T[0, 3] - P[i, 0], T[1, 3] - P[i, 1], T[2, 3] - P[i, 2]
         zx, zy, zz = J[3, i], J[4, i], J[5, i]
+        if slide[i]:  # [z_i; 0]
+            J[0, i], J[1, i], J[2, i] = zx, zy, zz
+            J[3, i] = J[4, i] = J[5, i] = 0.0
+            continue
+        rx, ry, rz = T[0, 3] - P[i, 0], T[1, 3] - P[i, 1], T[2, 3] - P[i, 2]
         J[0, i] = zy * rz - zz * ry
         J[1, i] = zz * rx - zx * rz
         J[2, i] = zx * ry - zy * rx
@@ -96,11 +104,17 @@ def _chain_into(M, offset, q, T, J, P):
 
 @_jit
 def chain_fk_jacobian(M, offset, q):
-    """Tool pose (4, 4) and geometric Jacobian (6, n) of one configuration ``q`` (n,): as
+    """Tool pose (4, 4) and geometric Jacobian (6, n) of one configuration ``q`` (n,) of revolute joints: as
     :func:`armctl.kinematics.chain.fk_and_jacobian`, from ``M = arm.chain_constants``, ``offset = arm.dh_theta_offset``."""
+    return chain_fk_jacobian_slides(M, offset, np.zeros(q.shape[0], dtype=np.bool_), q)
+
+
+@_jit
+def chain_fk_jacobian_slides(M, offset, slide, q):
+    """:func:`chain_fk_jacobian` with prismatic joints where ``slide`` (n,) bool (``arm.prismatic``) is True."""
     n = q.shape[0]
     T, J = np.empty((4, 4)), np.empty((6, n))
-    _chain_into(M, offset, q, T, J, np.empty((n, 3)))
+    _chain_into(M, offset, slide, q, T, J, np.empty((n, 3)))
     return T, J
 
 
@@ -235,9 +249,13 @@ def _wrap(x, lower):
 
 
 @_jit
-def _project_into(lower, upper, q, out):
-    """The nearest in-limit angles: wrap by whole turns, then clip to the angularly nearer limit."""
+def _project_into(lower, upper, slide, q, out):
+    """The nearest in-limit angles: wrap by whole turns, then clip to the angularly nearer limit (a prismatic
+    joint: clipped)."""
     for j in range(q.shape[0]):
+        if slide[j]:
+            out[j] = min(max(q[j], lower[j]), upper[j])
+            continue
         r = _wrap(q[j], lower[j])
         if r > upper[j]:
             r = upper[j] if r - upper[j] <= lower[j] + _TWO_PI - r else lower[j]
@@ -256,7 +274,7 @@ def _within(lower, upper, q):
 
 
 @_jit
-def _descend(M, offset, lower, upper, T_goal, w, q_start, limit, projected, pos_tol, rot_tol, damping):
+def _descend(M, offset, slide, lower, upper, T_goal, w, q_start, limit, projected, pos_tol, rot_tol, damping):
     """One Levenberg–Marquardt descent from ``q_start``; ``projected`` keeps every iterate within the limits.
 
     Returns ``(q, e, J, cost, iterations, converged, capped)``."""
@@ -268,7 +286,7 @@ def _descend(M, offset, lower, upper, T_goal, w, q_start, limit, projected, pos_
     T, T_try, H, P = np.empty((4, 4)), np.empty((4, 4)), np.empty((n, n)), np.empty((n, 3))
     J, J_try, e, e_try = np.empty((6, n)), np.empty((6, n)), np.empty(6), np.empty(6)
     blocked = np.empty(n, dtype=np.bool_)
-    _chain_into(M, offset, q, T, J, P)
+    _chain_into(M, offset, slide, q, T, J, P)
     _pose_error_into(T_goal, T, e)
     cost = _cost(e, w2)
     lam = min(damping, max(cost, _LAMBDA_MIN))  # small errors need little damping
@@ -288,11 +306,11 @@ def _descend(M, offset, lower, upper, T_goal, w, q_start, limit, projected, pos_
                 _damped_step_into(J, e, w2, lam, blocked, H, g, dq)
             for j in range(n):
                 q_try[j] = q[j] + dq[j]
-            _project_into(lower, upper, q_try, q_try)
+            _project_into(lower, upper, slide, q_try, q_try)
         else:
             for j in range(n):
-                q_try[j] = _wrap(q[j] + dq[j], lower[j])
-        _chain_into(M, offset, q_try, T_try, J_try, P)
+                q_try[j] = q[j] + dq[j] if slide[j] else _wrap(q[j] + dq[j], lower[j])
+        _chain_into(M, offset, slide, q_try, T_try, J_try, P)
         _pose_error_into(T_goal, T_try, e_try)
         cost_try = _cost(e_try, w2)
         if cost_try < cost:
@@ -312,10 +330,11 @@ def _descend(M, offset, lower, upper, T_goal, w, q_start, limit, projected, pos_
 def solve_goal(
     M,
     offset,
+    slide,
     lower,
     upper,
     dh_a,
-    dh_d,
+    reach_d,
     base,
     tool,
     T_goal,
@@ -339,12 +358,12 @@ def solve_goal(
     ``lower + (upper − lower) · starts[k − 2]`` (``starts`` (m, n) uniform in [0, 1)). ``info`` (see INFO_SIZE) is
     read on entry: a call that returned NEEDS_STARTS (every row of ``starts`` used, searches left) resumes where it
     stopped when called again with more rows. A goal farther from the base than the chain can reach (and a mask
-    that weighs all of x, y, z) gets one search.
+    that weighs all of x, y, z) gets one search (``reach_d`` (n,): each row's largest |d|, ``arm.reach_d``).
     """
     n = q0.shape[0]
     reach = math.sqrt(tool[0, 3] ** 2 + tool[1, 3] ** 2 + tool[2, 3] ** 2)
     for j in range(n):
-        reach += abs(dh_a[j]) + abs(dh_d[j])
+        reach += abs(dh_a[j]) + abs(reach_d[j])
     dx, dy, dz = T_goal[0, 3] - base[0, 3], T_goal[1, 3] - base[1, 3], T_goal[2, 3] - base[2, 3]
     if math.sqrt(dx * dx + dy * dy + dz * dz) > reach + pos_tol and min(w[0], w[1], w[2]) > 0.0:
         max_searches = 1  # out of reach: one search
@@ -353,7 +372,7 @@ def solve_goal(
     free, projected, evaluate = np.bool_(False), np.bool_(True), np.int64(0)  # not literals: one _descend build
     while done < max_searches:
         if done == 0:
-            _project_into(lower, upper, q0, start)
+            _project_into(lower, upper, slide, q0, start)
         elif done - 1 < starts.shape[0]:
             for j in range(n):
                 start[j] = lower[j] + (upper[j] - lower[j]) * starts[done - 1, j]
@@ -362,21 +381,21 @@ def solve_goal(
             return NEEDS_STARTS
         done += 1
         q, e, J, cost, its, converged, capped = _descend(
-            M, offset, lower, upper, T_goal, w, start, max_iterations, free, pos_tol, rot_tol, damping
+            M, offset, slide, lower, upper, T_goal, w, start, max_iterations, free, pos_tol, rot_tol, damping
         )
         iterations += its
         if converged and not _within(lower, upper, q):  # polish from the nearest in-limit point
-            _project_into(lower, upper, q, nearest)
+            _project_into(lower, upper, slide, q, nearest)
             q, e, J, cost, its, converged, capped = _descend(
-                M, offset, lower, upper, T_goal, w, nearest, polish_iterations, projected, pos_tol, rot_tol, damping
+                M, offset, slide, lower, upper, T_goal, w, nearest, polish_iterations, projected, pos_tol, rot_tol, damping
             )
             iterations += its
         converged = converged and _within(lower, upper, q)
         if not converged and not _within(lower, upper, q):  # a free search stalled outside: judge its nearest
-            _project_into(lower, upper, q, nearest)  # in-limit point (which may happen to be a solution); the
+            _project_into(lower, upper, slide, q, nearest)  # in-limit point (which may happen to be a solution); the
             # search keeps its own capped flag: evaluating a point is no iteration budget running out
             q, e, J, cost, its, converged, _ = _descend(
-                M, offset, lower, upper, T_goal, w, nearest, evaluate, projected, pos_tol, rot_tol, damping
+                M, offset, slide, lower, upper, T_goal, w, nearest, evaluate, projected, pos_tol, rot_tol, damping
             )
         if converged or done == 1 or cost < info[COST]:
             for j in range(n):
@@ -403,10 +422,11 @@ def solve_goal(
 def solve_goals(
     M,
     offset,
+    slide,
     lower,
     upper,
     dh_a,
-    dh_d,
+    reach_d,
     base,
     tool,
     T_goals,
@@ -430,10 +450,11 @@ def solve_goals(
         solve_goal(
             M,
             offset,
+            slide,
             lower,
             upper,
             dh_a,
-            dh_d,
+            reach_d,
             base,
             tool,
             T_goals[i],

@@ -1,7 +1,7 @@
 """Forward kinematics and the geometric Jacobian of a DH chain (pure numpy, no I/O).
 
 The chain functions take an :class:`~armctl.model.arm.Arm` (:func:`dh_transform` the DH parameters themselves) and joint
-angles in rad, either one configuration ``q`` of shape (n,) or a batch ``Q`` of shape (N, n); results carry the batch
+values in rad (m for a prismatic joint, whose q adds to the row's d while its θ stays at the row's offset), either one configuration ``q`` of shape (n,) or a batch ``Q`` of shape (N, n); results carry the batch
 axis first. Poses are (4, 4) homogeneous float64 in
 the world frame, lengths in m.
 
@@ -53,8 +53,12 @@ def _is_modified(convention: DHConvention | str) -> bool:
 
 
 def _link_transforms(arm: Arm, q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(..., n, 4, 4) link transforms A_i(q_i)."""
-    return dh_transform(arm.dh_a, arm.dh_alpha, arm.dh_d, q + arm.dh_theta_offset, arm.convention)
+    """(..., n, 4, 4) link transforms A_i(q_i): θ = q + offset, or for a prismatic joint d = d_row + q."""
+    if not arm.has_prismatic:
+        return dh_transform(arm.dh_a, arm.dh_alpha, arm.dh_d, q + arm.dh_theta_offset, arm.convention)
+    slide = arm.prismatic
+    theta = np.where(slide, arm.dh_theta_offset, q + arm.dh_theta_offset)
+    return dh_transform(arm.dh_a, arm.dh_alpha, np.where(slide, arm.dh_d + q, arm.dh_d), theta, arm.convention)
 
 
 def chain_constants(arm: Arm) -> NDArray[np.float64]:
@@ -63,7 +67,8 @@ def chain_constants(arm: Arm) -> NDArray[np.float64]:
     Each link splits as ``A_i = L_i · Rz(θ_i) · R_i`` (standard: L = I, R = Tz(d)·Tx(a)·Rx(α); modified:
     L = Rx(α)·Tx(a)·Tz(d), R = I, since Tz and Rz commute), and neighbouring constants merge:
     ``M_0 = base·L_1``, ``M_i = R_i·L_{i+1}``, ``M_n = R_n·tool``. Joint i turns about the z axis of the partial
-    product up to ``M_{i-1}``.
+    product up to ``M_{i-1}``. A prismatic row is the same with its joint factor ``Rz(θ_i)·Tz(q_i)`` (θ_i its
+    fixed offset; Tz commutes with Rz and, at the row's d, with L and R's own Tz(d)): it slides along that axis.
     """
     zero = np.zeros(arm.n)
     if _is_modified(arm.convention):
@@ -96,6 +101,8 @@ def _chain(
     A batch: a running product kept column by column, batch last (each column (3, N) contiguous): Rz mixes
     columns 0 and 1, and M_i is one (4 × 4)·(4 × 3N) matrix product for the whole batch.
     """
+    if arm.has_prismatic:
+        return _chain_with_slides(arm, q, keep_axes)
     M = arm.chain_constants
     if q.ndim == 2:  # joint-major, so each joint's angles are contiguous for the column updates below
         theta = np.ascontiguousarray((q + arm.dh_theta_offset).T)  # (n, N)
@@ -141,6 +148,32 @@ def _chain(
     return T, z.transpose(2, 0, 1), p.transpose(2, 0, 1)
 
 
+def _chain_with_slides(
+    arm: Arm, q: NDArray[np.float64], keep_axes: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
+    """:func:`_chain` for an arm with prismatic joints: factor i is ``Rz(θ_i)·Tz(s_i)·M_i`` with (θ_i, s_i) =
+    (q_i + offset_i, 0) for a revolute joint and (offset_i, q_i) for a prismatic one. ``Tz(s)·M`` adds s to M's
+    z translation (its bottom row is 0 0 0 1). Plain batched matrix products: the revolute arms keep the fast
+    path above."""
+    M = arm.chain_constants
+    slide = arm.prismatic
+    theta = np.where(slide, arm.dh_theta_offset, q + arm.dh_theta_offset)  # (..., n)
+    c, s = np.cos(theta)[..., None], np.sin(theta)[..., None]
+    factors = np.broadcast_to(M[1:], q.shape + (4, 4)).copy()  # (..., n, 4, 4)
+    factors[..., 2, 3] += np.where(slide, q, 0.0)
+    rows0, rows1 = factors[..., 0, :].copy(), factors[..., 1, :].copy()
+    factors[..., 0, :] = c * rows0 - s * rows1
+    factors[..., 1, :] = s * rows0 + c * rows1
+    T = np.broadcast_to(M[0], q.shape[:-1] + (4, 4)).copy()
+    z = np.empty(q.shape + (3,)) if keep_axes else None
+    p = np.empty(q.shape + (3,)) if keep_axes else None
+    for i in range(arm.n):
+        if z is not None and p is not None:
+            z[..., i, :], p[..., i, :] = T[..., :3, 2], T[..., :3, 3]
+        T = T @ factors[..., i, :, :]
+    return T, z, p
+
+
 def fk_all(arm: Arm, q: ArrayLike) -> NDArray[np.float64]:
     """Every frame of the chain in the world: (n + 2, 4, 4), or (N, n + 2, 4, 4) for a batch.
 
@@ -166,7 +199,7 @@ def fk_and_jacobian(arm: Arm, q: ArrayLike) -> tuple[NDArray[np.float64], NDArra
     """Tool pose (..., 4, 4) and geometric Jacobian (..., 6, n) in one pass (what IK needs each iteration).
 
     Column i of a revolute joint: ``[z_i × (E − P_i); z_i]`` with z_i the joint axis, P_i a point on it and E the
-    tool point, all in the world frame.
+    tool point, all in the world frame; of a prismatic joint ``[z_i; 0]`` (m per m: the tool slides along z_i).
     """
     T, z, p = _chain(arm, _as_q(arm, q), keep_axes=True)  # z, p: (..., n, 3)
     assert z is not None and p is not None  # kept: keep_axes=True
@@ -176,6 +209,10 @@ def fk_and_jacobian(arm: Arm, q: ArrayLike) -> tuple[NDArray[np.float64], NDArra
     J[..., 1, :] = z[..., 2] * r[..., 0] - z[..., 0] * r[..., 2]
     J[..., 2, :] = z[..., 0] * r[..., 1] - z[..., 1] * r[..., 0]
     J[..., 3:, :] = z.swapaxes(-1, -2)
+    if arm.has_prismatic:
+        slide = arm.prismatic
+        J[..., :3, slide] = z[..., slide, :].swapaxes(-1, -2)
+        J[..., 3:, slide] = 0.0
     return T, J
 
 

@@ -282,9 +282,19 @@ def _options(
 
 
 def _kernel_arrays(arm: Arm) -> tuple[NDArray[np.float64], ...]:
-    """The arm's arrays the kernel takes, in its argument order: chain constants, offsets, limits, DH a and d,
-    base and tool."""
-    return (arm.chain_constants, arm.dh_theta_offset, arm.lower, arm.upper, arm.dh_a, arm.dh_d, arm.base, arm.tool)
+    """The arm's arrays the kernel takes, in its argument order: chain constants, offsets, which joints are
+    prismatic, limits, DH a, each row's largest |d|, base and tool."""
+    return (
+        arm.chain_constants,
+        arm.dh_theta_offset,
+        arm.prismatic,
+        arm.lower,
+        arm.upper,
+        arm.dh_a,
+        arm.reach_d,
+        arm.base,
+        arm.tool,
+    )
 
 
 # ----------------------------------------------------------------------------------------------- single

@@ -7,6 +7,7 @@ when first asked (the data does not depend on the kinematics: the layers point t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
@@ -33,7 +34,13 @@ __all__ = [
     "Bus",
     "DHConvention",
     "OperatingMode",
+    "JointType",
+    "MM_PER_DEG",
 ]
+
+#: How a length relates to an angle where one figure must serve both kinds of joint (a margin, a tolerance, a
+#: step): 1 mm of a prismatic joint counts as 1 deg of a revolute one, so ``x`` rad ≙ ``x · MM_PER_DEG`` m.
+MM_PER_DEG = 180.0 / math.pi * 1e-3  # m per rad
 
 
 class DHConvention(Enum):
@@ -41,6 +48,14 @@ class DHConvention(Enum):
 
     STANDARD = "standard"  # A_i = Rz(θ_i)·Tz(d_i)·Tx(a_i)·Rx(α_i)
     MODIFIED = "modified"  # A_i = Rx(α_{i-1})·Tx(a_{i-1})·Rz(θ_i)·Tz(d_i)  (Craig)
+
+
+class JointType(Enum):
+    """What a joint's variable is: an angle θ about its z axis (revolute, rad) or an offset d along it
+    (prismatic, m)."""
+
+    REVOLUTE = "revolute"
+    PRISMATIC = "prismatic"
 
 
 class OperatingMode(Enum):
@@ -55,6 +70,8 @@ class Servo:
     """The Dynamixel behind a joint. ``zero_tick`` is the reading at q = 0; ``direction`` the sign of ticks vs q.
 
     A ``secondary_id`` names a second servo on the same joint, mounted mirrored (it turns the other way).
+    ``lead`` (m per servo revolution; a lead screw or a belt pulley) is set exactly for a prismatic joint's servo:
+    its ticks count shaft turns, and q (m) = turns · lead.
     """
 
     id: int
@@ -64,6 +81,7 @@ class Servo:
     secondary_id: int | None = None
     secondary_zero_tick: int | None = None
     operating_mode: OperatingMode = OperatingMode.POSITION
+    lead: float | None = None
 
     @property
     def ids(self) -> tuple[int, ...]:
@@ -73,7 +91,11 @@ class Servo:
 
 @dataclass(frozen=True)
 class Joint:
-    """One revolute joint: its DH row and limits. Lengths in m, angles in rad, rates in rad/s and rad/s²."""
+    """One joint: its DH row and limits. Lengths in m, angles in rad, rates in rad/s and rad/s².
+
+    A revolute joint's q is θ − ``theta_offset`` (rad); a prismatic joint's q is d − ``d`` (m), its θ fixed at
+    ``theta_offset``, and its limits, home and rates are in m, m/s, m/s².
+    """
 
     name: str
     a: float
@@ -86,6 +108,22 @@ class Joint:
     max_acceleration: float
     home: float
     servo: Servo | None = None
+    type: JointType = JointType.REVOLUTE
+
+    @property
+    def prismatic(self) -> bool:
+        """Whether q is a length (m) along the joint's z axis rather than an angle about it."""
+        return self.type is JointType.PRISMATIC
+
+    @property
+    def unit(self) -> str:
+        """The unit people see q in: ``"deg"`` or ``"mm"``."""
+        return "mm" if self.prismatic else "deg"
+
+    @property
+    def to_display(self) -> float:
+        """Factor from q in SI (rad or m) to the unit people see (deg or mm)."""
+        return 1000.0 if self.prismatic else 180.0 / math.pi
 
 
 @dataclass(frozen=True)
@@ -158,8 +196,13 @@ class Arm:
             ("max_velocity", [j.max_velocity for j in self.joints]),
             ("max_acceleration", [j.max_acceleration for j in self.joints]),
             ("home", [j.home for j in self.joints]),
+            ("display_scale", [j.to_display for j in self.joints]),
+            ("per_radian", [MM_PER_DEG if j.prismatic else 1.0 for j in self.joints]),
         ):
             object.__setattr__(self, name, _frozen(values))
+        prismatic = np.array([j.prismatic for j in self.joints], dtype=bool)
+        prismatic.setflags(write=False)
+        object.__setattr__(self, "prismatic", prismatic)
 
     # Per-joint arrays, (n,), read-only, derived from ``joints`` in __post_init__.
     dh_a: NDArray[np.float64] = field(init=False, repr=False)
@@ -171,6 +214,21 @@ class Arm:
     max_velocity: NDArray[np.float64] = field(init=False, repr=False)
     max_acceleration: NDArray[np.float64] = field(init=False, repr=False)
     home: NDArray[np.float64] = field(init=False, repr=False)
+    # (n,) bool: which joints are prismatic (q in m); (n,) q in SI → what people see (180/π: deg; 1000: mm);
+    # (n,) what one radian of a shared angular figure (margin, tolerance) is worth per joint (1, or MM_PER_DEG m)
+    prismatic: NDArray[np.bool_] = field(init=False, repr=False)
+    display_scale: NDArray[np.float64] = field(init=False, repr=False)
+    per_radian: NDArray[np.float64] = field(init=False, repr=False)
+
+    @cached_property
+    def has_prismatic(self) -> bool:
+        """Whether any joint is prismatic."""
+        return bool(self.prismatic.any())
+
+    @property
+    def units(self) -> tuple[str, ...]:
+        """Each joint's display unit, ``"deg"`` or ``"mm"``."""
+        return tuple(j.unit for j in self.joints)
 
     @cached_property
     def chain_constants(self) -> NDArray[np.float64]:
@@ -188,17 +246,24 @@ class Arm:
         return tuple(j.name for j in self.joints)
 
     def within_limits(self, q: ArrayLike, tol: float = 1e-12) -> bool | NDArray[np.bool_]:
-        """True where every joint of ``q`` ((n,) or (N, n), rad) lies within [lower, upper] (± ``tol``)."""
+        """True where every joint of ``q`` ((n,) or (N, n), rad or m) lies within [lower, upper] (± ``tol``)."""
         q = np.asarray(q, dtype=float)
         return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=-1)
 
     @property
     def reach(self) -> float:
-        """An upper bound (m) on the distance from the base frame's origin to the tool point: Σ|a| + Σ|d| + |tool|."""
-        return float(np.sum(np.abs(self.dh_a)) + np.sum(np.abs(self.dh_d)) + np.linalg.norm(self.tool[:3, 3]))
+        """An upper bound (m) on the distance from the base frame's origin to the tool point: Σ|a| + Σ|d| + |tool|
+        (a prismatic joint's |d| at the farther of its limits)."""
+        return float(np.sum(np.abs(self.dh_a)) + np.sum(self.reach_d) + np.linalg.norm(self.tool[:3, 3]))
+
+    @cached_property
+    def reach_d(self) -> NDArray[np.float64]:
+        """(n,) m: the largest |d| of each row over the joint's range (|d| of a revolute joint)."""
+        far = np.maximum(np.abs(self.dh_d + self.lower), np.abs(self.dh_d + self.upper))
+        return _frozen(np.where(self.prismatic, far, np.abs(self.dh_d)))
 
     def random_q(self, rng: np.random.Generator, size: int | None = None) -> NDArray[np.float64]:
-        """Uniform random in-limit configurations: (n,) or (size, n), rad."""
+        """Uniform random in-limit configurations: (n,) or (size, n), rad (m for prismatic joints)."""
         shape = (self.n,) if size is None else (size, self.n)
         return rng.uniform(self.lower, self.upper, size=shape)
 

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from armctl.errors import ConfigError
 from armctl.files import quoted, shorten
-from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
+from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, JointType, OperatingMode, Servo
 from armctl.model.poses import parse_poses
 from armctl.model.servos import SERVO_MODELS
 from armctl.model.toml_table import TomlTable, read_toml, type_name
@@ -57,6 +57,11 @@ MAX_ANGLE = 3600.0  # deg (ten turns, extended position): |alpha|, |theta_offset
 MIN_RANGE = 0.01  # deg: upper - lower, and a gripper's |open - closed|
 VELOCITY_RANGE = (1e-3, 1e5)  # deg/s: max_velocity of a joint or the gripper
 ACCELERATION_RANGE = (1e-3, 1e7)  # deg/s²: max_acceleration (the default, 4 × max_velocity, stays inside)
+# A prismatic joint's values are in mm, mm/s and mm/s² (the same numeric ranges as deg, deg/s, deg/s²), its
+# limits within ±MAX_LENGTH, its range at most MAX_TRAVEL; a servo's lead (mm of travel per revolution) in
+# LEAD_RANGE (a fine M3 screw to a large belt pulley).
+MAX_TRAVEL = 10_000.0  # mm: upper - lower of a prismatic joint
+LEAD_RANGE = (0.1, 1000.0)  # mm per revolution
 
 
 def check_name(name: str) -> str | None:
@@ -144,7 +149,9 @@ class _Table(TomlTable):
         return v
 
 
-def _parse_servo(t: _Table) -> Servo:
+def _parse_servo(t: _Table, prismatic: bool = False) -> Servo:
+    """A ``[joints.servo]`` (or ``[gripper.servo]``) table; ``lead_mm`` is required on a prismatic joint's
+    servo and refused elsewhere."""
     model_name = t.string("model")
     if model_name not in SERVO_MODELS:
         raise t.error("model", f"unknown servo model {model_name!r}; known: {', '.join(sorted(SERVO_MODELS))}")
@@ -161,6 +168,13 @@ def _parse_servo(t: _Table) -> Servo:
     if secondary_id is None and t.has("secondary_zero_tick"):
         raise t.error("secondary_zero_tick", "given without secondary_id")
     mode = t.choice("operating_mode", OperatingMode, OperatingMode.POSITION)
+    lead = None
+    if prismatic:
+        if not t.has("lead_mm"):
+            raise t.error("lead_mm", "required for a prismatic joint's servo: mm of travel per servo revolution")
+        lead = t.bounded("lead_mm", *LEAD_RANGE, "mm") / 1000.0
+    elif t.has("lead_mm"):
+        raise t.error("lead_mm", "only a prismatic joint's servo has a lead (this servo turns a revolute joint or the gripper)")
     t.finish()
     return Servo(
         servo_id,
@@ -170,6 +184,7 @@ def _parse_servo(t: _Table) -> Servo:
         secondary_id,
         secondary_zero_tick if secondary_id is not None else None,
         mode,
+        lead,
     )
 
 
@@ -186,35 +201,49 @@ def _rate(t: _Table, name: str, bounds: tuple[float, float], unit: str, default:
 
 def _parse_joint(t: _Table) -> Joint:
     name = t.identifier("name")
+    kind = t.choice("type", JointType, JointType.REVOLUTE)
+    prismatic = kind is JointType.PRISMATIC
     a, d = t.length("a"), t.length("d")
     alpha, offset = t.angle("alpha"), t.angle("theta_offset", 0.0)
-    lower, upper = t.angle("lower"), t.angle("upper")
+    # q's own unit in the file: deg (revolute) or mm (prismatic); d stays the row's offset in m either way
+    unit, rate_unit = ("mm", "mm/s") if prismatic else ("deg", "deg/s")
+    if prismatic:
+        bound, span_max, span_word = MAX_LENGTH * 1000.0, MAX_TRAVEL, f"{MAX_TRAVEL:g} mm of travel"
+    else:
+        bound, span_max, span_word = MAX_ANGLE, 720.0, "two turns"
+    lower, upper = t.bounded("lower", -bound, bound, unit), t.bounded("upper", -bound, bound, unit)
     if lower >= upper:
-        raise t.error("upper", f"must be greater than lower ({lower:g} ≥ {upper:g} deg)")
-    if upper - lower > 720.0:
-        raise t.error("upper", f"range {upper - lower:g} deg exceeds two turns")
+        raise t.error("upper", f"must be greater than lower ({lower:g} ≥ {upper:g} {unit})")
+    if upper - lower > span_max:
+        raise t.error("upper", f"range {upper - lower:g} {unit} exceeds {span_word}")
     if upper - lower < MIN_RANGE:
-        raise t.error("upper", f"range {upper - lower:.3g} deg is below {MIN_RANGE:g} deg")
-    max_velocity = _rate(t, "max_velocity", VELOCITY_RANGE, "deg/s")
-    max_acceleration = _rate(t, "max_acceleration", ACCELERATION_RANGE, "deg/s²", 4.0 * max_velocity)
+        raise t.error("upper", f"range {upper - lower:.3g} {unit} is below {MIN_RANGE:g} {unit}")
+    max_velocity = _rate(t, "max_velocity", VELOCITY_RANGE, rate_unit)
+    max_acceleration = _rate(t, "max_acceleration", ACCELERATION_RANGE, f"{rate_unit}²", 4.0 * max_velocity)
     home = t.number("home", min(max(0.0, lower), upper))
     if not lower <= home <= upper:
-        raise t.error("home", f"{home:.6g} deg is outside [{lower:g}, {upper:g}] deg")
+        raise t.error("home", f"{home:.6g} {unit} is outside [{lower:g}, {upper:g}] {unit}")
     servo_table = t.table("servo")
-    servo = _parse_servo(servo_table) if servo_table is not None else None
+    servo = _parse_servo(servo_table, prismatic) if servo_table is not None else None
     t.finish()
+    values = (lower, upper, max_velocity, max_acceleration, home)
+    if prismatic:  # mm → m
+        lower_si, upper_si, v_si, acc_si, home_si = (x / 1000.0 for x in values)
+    else:
+        lower_si, upper_si, v_si, acc_si, home_si = map(math.radians, values)
     return Joint(
         name,
         a,
         math.radians(alpha),
         d,
         math.radians(offset),
-        math.radians(lower),
-        math.radians(upper),
-        math.radians(max_velocity),
-        math.radians(max_acceleration),
-        math.radians(home),
+        lower_si,
+        upper_si,
+        v_si,
+        acc_si,
+        home_si,
         servo,
+        kind,
     )
 
 

@@ -6,7 +6,7 @@ In the file each pose is a list of joint angles in degrees, one per joint in cha
     sleep = [0.0, -103.1, 88.8, 0.0, 45.8, 0.0]   # deg
     ready = [0.0, -30.0, 30.0, 0.0, 0.0, 0.0]
 
-Any name that is a plain word (letters, digits, ``_`` and ``-``, starting with a letter) is allowed; every pose
+A prismatic joint's entry is in mm (its own unit, as its limits). Any name that is a plain word (letters, digits, ``_`` and ``-``, starting with a letter) is allowed; every pose
 must lie within the joint limits (a :class:`~armctl.errors.ConfigError` names the joint: ``poses.sleep[2]``).
 ``home`` is not written here: it is the joints' own ``home`` (``joints[i].home``), and :func:`named_pose`
 answers it for every arm. In the API poses are (n,) float64 arrays in rad.
@@ -36,7 +36,8 @@ POSE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]*\Z")
 
 
 def parse_poses(table: TomlTable | None, joints: Sequence[Joint]) -> dict[str, NDArray[np.float64]]:
-    """The ``[poses]`` table (None: absent) checked against ``joints``: name → (n,) rad, read-only arrays.
+    """The ``[poses]`` table (None: absent) checked against ``joints``: name → (n,) rad (m for a prismatic joint),
+    read-only arrays.
 
     Raises :class:`ConfigError` naming the key (``poses.sleep`` for a bad name or length, ``poses.sleep[2]`` for a
     joint outside its limits)."""
@@ -51,20 +52,29 @@ def parse_poses(table: TomlTable | None, joints: Sequence[Joint]) -> dict[str, N
         values = table.get(name)
         if not isinstance(values, list) or len(values) != len(joints):
             got = f"{len(values)} values" if isinstance(values, list) else f"a {type(values).__name__}"
-            raise table.error(name, f"must list {len(joints)} joint angles in degrees (one per joint), got {got}")
-        q_deg = np.array([table.finite(v, f"{name}[{i}]") for i, v in enumerate(values)])
-        for i, (angle, joint) in enumerate(zip(q_deg, joints, strict=True)):
-            lower, upper = math.degrees(joint.lower), math.degrees(joint.upper)
-            # the file's degrees are compared in degrees: a limit written as the same number is inside
+            raise table.error(
+                name, f"must list {len(joints)} joint angles in degrees (mm if prismatic), one per joint, got {got}"
+            )
+        q_file = np.array([table.finite(v, f"{name}[{i}]") for i, v in enumerate(values)])
+        for i, (angle, joint) in enumerate(zip(q_file, joints, strict=True)):
+            lower, upper = _in_file_unit(joint.lower, joint), _in_file_unit(joint.upper, joint)
+            # the file's numbers are compared in its units: a limit written as the same number is inside
             if not lower - 1e-9 <= angle <= upper + 1e-9:
                 raise table.error(
-                    f"{name}[{i}]", f"{joint.name} at {angle:g} deg is outside its limits [{lower:g}, {upper:g}] deg"
+                    f"{name}[{i}]",
+                    f"{joint.name} at {angle:g} {joint.unit} is outside its limits [{lower:g}, {upper:g}] {joint.unit}",
                 )
-        q = np.clip(np.radians(q_deg), [j.lower for j in joints], [j.upper for j in joints])
+        si = np.where([j.prismatic for j in joints], q_file / 1000.0, np.radians(q_file))
+        q = np.clip(si, [j.lower for j in joints], [j.upper for j in joints])
         q.setflags(write=False)
         poses[name] = q
     table.finish()
     return poses
+
+
+def _in_file_unit(value: float, joint: Joint) -> float:
+    """A joint value in SI (rad or m) in the file's unit for that joint (deg or mm)."""
+    return value * 1000.0 if joint.prismatic else math.degrees(value)
 
 
 def pose_names(arm: Arm) -> tuple[str, ...]:

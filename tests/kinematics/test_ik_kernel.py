@@ -91,7 +91,7 @@ def test_projection_stays_within_limits_and_keeps_in_limit_angles(name: str) -> 
     rng = np.random.default_rng(6)
     out = np.empty(arm.n)
     for q in rng.uniform(-5 * math.pi, 5 * math.pi, (300, arm.n)):
-        ik_kernel._project_into(arm.lower, arm.upper, q, out)
+        ik_kernel._project_into(arm.lower, arm.upper, arm.prismatic, q, out)
         assert arm.within_limits(out)
         turns = (out - q) / (2 * math.pi)
         moved = np.abs(turns - np.round(turns)) > 1e-9  # not a whole number of turns: clipped to a limit
