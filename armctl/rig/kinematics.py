@@ -5,7 +5,8 @@ The stack holds (node, world pose of its parent frame, the rig joints on the pat
 world pose is ``T_parent · mount``; an arm's frames are ``T_parent · mount · F_k`` with ``F`` the arm's own
 frames from :func:`armctl.kinematics.chain.fk_all` (base, links, tool). The Jacobian of an end effector at its
 tool point E, rows [v; ω] in the world frame, is (6, N_total): column j of a revolute joint on the path is
-``[z_j × (E − p_j); z_j]`` (z_j its axis, p_j a point on it, in the world), and zero for a joint off the path.
+``[z_j × (E − p_j); z_j]`` (z_j its axis, p_j a point on it, in the world), of a prismatic joint ``[z_j; 0]``,
+and zero for a joint off the path.
 """
 
 from __future__ import annotations
@@ -26,12 +27,14 @@ __all__ = ["RigPoses", "traverse", "fk_frames", "fk_end_effectors", "jacobians"]
 class RigPoses:
     """One traversal's result: ``frames`` every frame's world pose (4, 4) by name (``"world"``, fixed frames,
     ``ARM/base``, ``ARM/JOINT``, ``ARM/tool``); ``axes`` and ``points`` (N_total, 3) every joint's axis and a
-    point on it in the world; ``paths`` each frame's rig joint indices on its path from the world."""
+    point on it in the world; ``paths`` each frame's rig joint indices on its path from the world; ``slides``
+    (N_total,) which joints are prismatic (default: none)."""
 
     frames: dict[str, NDArray[np.float64]]
     axes: NDArray[np.float64]
     points: NDArray[np.float64]
     paths: dict[str, tuple[int, ...]]
+    slides: NDArray[np.bool_] | None = None
 
     def jacobian(self, frame: str, n: int) -> NDArray[np.float64]:
         """Geometric Jacobian (6, n) of the origin of ``frame``: zero columns for joints off its path."""
@@ -42,6 +45,9 @@ class RigPoses:
             r = self.frames[frame][:3, 3] - self.points[path]
             J[:3, path] = np.cross(z, r).T
             J[3:, path] = z.T
+            if self.slides is not None:
+                slide = np.asarray(path)[self.slides[path]]
+                J[:3, slide], J[3:, slide] = self.axes[slide].T, 0.0
         return J
 
 
@@ -65,7 +71,10 @@ def traverse(rig: Rig, q: ArrayLike) -> RigPoses:
         for name in reversed(names):
             for child in reversed(kids.get(name, [])):
                 stack.append((child, frames[name], paths[name]))
-    return RigPoses(frames, axes, points, paths)
+    slides = np.zeros(rig.n, dtype=bool)
+    for node in rig.arms:
+        slides[rig.slices[node.name]] = node.arm.prismatic
+    return RigPoses(frames, axes, points, paths, slides)
 
 
 def _arm_frames(
