@@ -55,7 +55,7 @@ rpy = [0.0, 90.0, 0.0]
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_every_shipped_config_loads_and_names_its_sources(path: Path) -> None:
     arm = armctl.load_arm(path)
-    assert arm.n >= 2 and arm.name
+    assert arm.n >= 1 and arm.name  # a one-axis rail (linear_rail) is an arm of one joint
     assert arm.source.strip(), f"{path.name} must say where its numbers come from (key 'source')"
     assert np.all(arm.lower < arm.upper) and arm.within_limits(arm.home)
     assert arm.tool.shape == (4, 4) and arm.base.shape == (4, 4)
