@@ -225,12 +225,14 @@ def apply_ram(
 
 
 def profile_limits(arm: Arm, servo_map: ServoMap) -> dict[int, tuple[float, float]]:
-    """``{id: (max velocity rad/s, max acceleration rad/s²)}`` for each servo's profile: its joint's limits, and
+    """``{id: (max velocity rad/s, max acceleration rad/s²)}`` for each servo's profile: its joint's limits (of the
+    shaft: a prismatic joint's through its lead), and
     the gripper's max velocity with :data:`GRIPPER_ACCELERATION_FACTOR` × it per second."""
     out = {}
     for c in servo_map.channels:
-        if c.index < arm.n:
-            out[c.servo_id] = (float(arm.max_velocity[c.index]), float(arm.max_acceleration[c.index]))
+        if c.index < arm.n:  # the servo shaft's rates: a prismatic joint's m/s turned by its lead
+            k = c.shaft_per_unit
+            out[c.servo_id] = (k * float(arm.max_velocity[c.index]), k * float(arm.max_acceleration[c.index]))
         else:
             assert arm.gripper is not None  # a channel past the joints is the gripper's
             v = arm.gripper.max_velocity

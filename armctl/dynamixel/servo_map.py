@@ -12,6 +12,10 @@ Homing Offset and Drive Mode applied. The gripper's "q" is its servo angle in ra
 
 Example (XM430-W350, 4096 ticks/rev, zero tick 2048): q = +90° → primary 3072, mirrored secondary 1024.
 
+A prismatic joint's servo turns a lead screw or a belt pulley: ``lead`` m of travel per revolution
+(``lead_mm`` in the file), so its shaft angle is ``q · 2π / lead`` for q in m, and the formulas above apply to that
+angle: with lead 8 mm and 4096 ticks/rev, q = +10 mm is 1.25 turns = 5120 ticks from the zero tick.
+
 Range: in Position Control Mode a servo accepts 0 ~ ticks_per_rev − 1 only, so :attr:`Channel.tick_range` is the
 joint's limits in ticks, clipped to that range; a limit that falls at most one tick beyond it (±180° with zero
 tick 2048 gives 0 ~ 4096) is accepted and costs that one tick, anything more is reported by
@@ -75,7 +79,8 @@ class Role(Enum):
 @dataclass(frozen=True)
 class Channel:
     """One servo in the map. ``index`` is its joint's position in ``q`` (``n`` for the gripper); ``lower``/``upper``
-    are that joint's (or the gripper's) limits in rad; ``extended`` is Extended Position Control Mode."""
+    are that joint's (or the gripper's) limits in rad (m for a prismatic joint); ``extended`` is Extended Position
+    Control Mode; ``lead`` (m per revolution) is set for a prismatic joint's servo."""
 
     servo_id: int
     name: str
@@ -87,18 +92,30 @@ class Channel:
     lower: float
     upper: float
     extended: bool = False
+    lead: float | None = None
+
+    @property
+    def shaft_per_unit(self) -> float:
+        """Servo shaft rad per unit of q: 1 (a revolute joint, the gripper), 2π / lead (a prismatic joint, per m)."""
+        return 1.0 if self.lead is None else 2.0 * math.pi / self.lead
 
     def to_tick(self, q: float) -> int:
-        """Tick of angle ``q`` rad (unclipped)."""
-        return int(rad_to_tick(q, self.zero_tick, self.sign, self.model.ticks_per_rev))
+        """Tick of joint position ``q`` rad (m for a prismatic joint), unclipped."""
+        return int(rad_to_tick(q * self.shaft_per_unit, self.zero_tick, self.sign, self.model.ticks_per_rev))
 
     def to_tick_unrounded(self, q: float) -> float:
-        """Tick of angle ``q`` rad, unclipped and not rounded."""
-        return float(rad_to_tick_unrounded(q, self.zero_tick, self.sign, self.model.ticks_per_rev))
+        """Tick of joint position ``q`` rad (m), unclipped and not rounded."""
+        return float(
+            rad_to_tick_unrounded(q * self.shaft_per_unit, self.zero_tick, self.sign, self.model.ticks_per_rev)
+        )
 
     def to_rad(self, tick: float) -> float:
-        """Angle in rad of ``tick``."""
-        return float(tick_to_rad(tick, self.zero_tick, self.sign, self.model.ticks_per_rev))
+        """Joint position in rad (m for a prismatic joint) of ``tick``."""
+        return float(tick_to_rad(tick, self.zero_tick, self.sign, self.model.ticks_per_rev)) / self.shaft_per_unit
+
+    def show(self, q: float) -> str:
+        """A joint position (rad or m) as people read it: ``"12.50 deg"`` or ``"12.50 mm"``."""
+        return f"{q * 1000.0:.2f} mm" if self.lead is not None else f"{math.degrees(q):.2f} deg"
 
     @property
     def unclipped_range(self) -> tuple[int, int]:
@@ -144,6 +161,7 @@ class ServoMap:
         self._zero = np.array([c.zero_tick for c in channels], dtype=float)
         self._sign = np.array([c.sign for c in channels], dtype=float)
         self._tpr = np.array([c.model.ticks_per_rev for c in channels], dtype=float)
+        self._ratio = np.array([c.shaft_per_unit for c in channels], dtype=float)  # shaft rad per unit of q
         ranges = np.array([c.tick_range for c in channels], dtype=np.int64).reshape(-1, 2)
         self._lo, self._hi = ranges[:, 0], ranges[:, 1]
         self._primary = np.array([k for k, c in enumerate(channels) if c.role is Role.PRIMARY], dtype=np.intp)
@@ -176,6 +194,7 @@ class ServoMap:
                     joint.lower,
                     joint.upper,
                     extended,
+                    s.lead,
                 )
             )
             if s.secondary_id is not None:
@@ -192,6 +211,7 @@ class ServoMap:
                         joint.lower,
                         joint.upper,
                         extended,
+                        s.lead,
                     )
                 )
         g = arm.gripper
@@ -231,14 +251,14 @@ class ServoMap:
             top = c.model.ticks_per_rev - 1
             if not c.extended and (lo < -RANGE_SLACK_TICKS or hi > top + RANGE_SLACK_TICKS):
                 problems.append(
-                    f"{c.label}: limits [{math.degrees(c.lower):.2f}, {math.degrees(c.upper):.2f}] deg "
+                    f"{c.label}: limits [{c.show(c.lower)}, {c.show(c.upper)}] "
                     f"with zero tick {c.zero_tick} need ticks {lo} ~ {hi}, outside Position mode's "
                     f"0 ~ {top}"
                 )
         return problems
 
     def goal_ticks(self, q: ArrayLike, gripper: float | None = None) -> tuple[tuple[int, ...], NDArray[np.int64]]:
-        """``(ids, ticks)`` to write for joints ``q`` (n,) rad and, when not None (and the arm has a gripper
+        """``(ids, ticks)`` to write for joints ``q`` (n,) rad (m for prismatic joints) and, when not None (and the arm has a gripper
         servo), the gripper angle in rad. Raises ``ValueError`` for a position more than one tick outside a
         servo's :attr:`Channel.tick_range`."""
         q = np.asarray(q, dtype=float)
@@ -250,7 +270,8 @@ class ServoMap:
         else:
             rows = np.arange(len(self.channels))
             values = np.append(q, float(gripper))
-        raw = rad_to_tick(values[self._index[rows]], self._zero[rows], self._sign[rows], self._tpr[rows])
+        shaft = values[self._index[rows]] * self._ratio[rows]
+        raw = rad_to_tick(shaft, self._zero[rows], self._sign[rows], self._tpr[rows])
         ticks = np.clip(raw, self._lo[rows], self._hi[rows])
         beyond = np.abs(ticks - raw) > RANGE_SLACK_TICKS
         if np.any(beyond):
@@ -259,13 +280,13 @@ class ServoMap:
         return tuple(self.ids[r] for r in rows), ticks
 
     def positions(self, ticks: ArrayLike) -> tuple[NDArray[np.float64], float | None]:
-        """``(q (n,) rad, gripper angle rad or None)`` from ``ticks`` of every servo, in :attr:`ids` order.
-        Joint angles come from the primary servos."""
+        """``(q (n,) rad (m for prismatic joints), gripper angle rad or None)`` from ``ticks`` of every servo, in
+        :attr:`ids` order. Joint positions come from the primary servos."""
         t = np.asarray(ticks, dtype=float)
         if t.shape != (len(self.channels),):
             raise ValueError(f"expected {len(self.channels)} ticks, got shape {t.shape}")
         p = self._primary
-        q = tick_to_rad(t[p], self._zero[p], self._sign[p], self._tpr[p])
+        q = tick_to_rad(t[p], self._zero[p], self._sign[p], self._tpr[p]) / self._ratio[p]
         g = self._gripper_pos
         grip = None if g is None else float(tick_to_rad(t[g], self._zero[g], self._sign[g], self._tpr[g]))
         return q, grip

@@ -20,13 +20,16 @@ SERVO_ARMS = [p for p in CONFIGS if all(j.servo is not None for j in armctl.load
 @pytest.mark.parametrize("path", SERVO_ARMS, ids=[p.stem for p in SERVO_ARMS])
 def test_connects_and_reaches_a_commanded_pose(path) -> None:
     arm = armctl.load_arm(path)
-    target = np.clip(arm.home + math.radians(5.0), arm.lower, arm.upper)
     with VirtualBus.from_arm(arm) as bus, DynamixelBackend(arm, port=bus.port, calibration_file=False) as backend:
         gate = backend.safety_gate(0.01)  # the connection's one gate, started from the measured joints
+        # 5 deg from where the servos stand (their zero ticks), or 5 mm for a prismatic joint (the rail)
+        target = np.clip(backend.read_positions() + math.radians(5.0) * arm.per_radian, arm.lower, arm.upper)
         g0 = backend.read_gripper()
-        g1 = g0 + math.copysign(math.radians(5.0), arm.gripper.open - g0)
+        g1 = None if arm.gripper is None else g0 + math.copysign(math.radians(5.0), arm.gripper.open - g0)
         for _ in range(50):
             backend.command_positions(gate(target, g1))
             backend.wait(0.01)
-        np.testing.assert_allclose(backend.read_positions(), target, atol=math.radians(0.2))
-        assert backend.read_gripper() == pytest.approx(g1, abs=math.radians(0.2))
+        reached = backend.read_positions()
+        assert np.all(np.abs(reached - target) <= math.radians(0.2) * arm.per_radian), (reached, target)
+        if g1 is not None:
+            assert backend.read_gripper() == pytest.approx(g1, abs=math.radians(0.2))
