@@ -381,11 +381,10 @@ class Controller:
 
 
 def _narrowed(arm: Arm, margin: float) -> Arm:
-    """``arm`` with every joint's limits (and home) pulled ``margin`` rad inwards."""
+    """``arm`` with every joint's limits (and home) pulled ``margin`` rad inwards (a prismatic joint ``margin ·
+    MM_PER_DEG`` m, as the gate keeps it)."""
     joints = tuple(
-        dataclasses.replace(
-            j, lower=j.lower + margin, upper=j.upper - margin, home=min(max(j.home, j.lower + margin), j.upper - margin)
-        )
-        for j in arm.joints
+        dataclasses.replace(j, lower=j.lower + m, upper=j.upper - m, home=min(max(j.home, j.lower + m), j.upper - m))
+        for j, m in zip(arm.joints, margin * arm.per_radian)
     )
     return dataclasses.replace(arm, joints=joints)

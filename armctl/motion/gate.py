@@ -140,13 +140,17 @@ def _finite_positive(name: str, values: NDArray[np.float64], unit: str, names: t
 
 def check_margin(arm: Arm, margin: float) -> float:
     """``margin`` (rad) if it is one the gate can keep: finite, non-negative, and leaving every joint of ``arm``
-    some range; else :class:`~armctl.errors.ParameterError` (a ValueError) naming the narrowest joint, in degrees."""
-    span = arm.upper - arm.lower
+    some range (a prismatic joint keeps ``margin · arm.per_radian`` m: 1 mm per degree); else
+    :class:`~armctl.errors.ParameterError` (a ValueError) naming the narrowest joint, in degrees or mm."""
+    span = (arm.upper - arm.lower) / arm.per_radian  # in the margin's terms: rad, or m per MM_PER_DEG
     if not (math.isfinite(margin) and margin >= 0) or np.any(span <= 2 * margin):
         j = int(np.argmin(span))
+        joint = arm.joints[j]
+        width = (arm.upper[j] - arm.lower[j]) * joint.to_display
         raise ParameterError(
             f"margin {math.degrees(margin):g} deg must be finite, non-negative and leave every joint some range "
-            f"({arm.joint_names[j]}, the narrowest, spans {math.degrees(span[j]):g} deg)"
+            f"({arm.joint_names[j]}, the narrowest, spans {width:g} {joint.unit}"
+            + (f"; a margin of k deg keeps it k mm inside)" if joint.prismatic else ")")
         )
     return margin
 
@@ -155,8 +159,9 @@ class SafetyGate:
     """Position, velocity, acceleration and step limits for one arm at a fixed control period ``dt`` (s, in
     [:data:`MIN_PERIOD`, :data:`MAX_PERIOD`]).
 
-    ``margin`` (rad) keeps commands that far inside the joint limits. ``velocity_scale`` (0, 1] scales the
-    configured velocity limits (e.g. a slow approach). ``max_step`` (rad, positive) caps the change per tick,
+    ``margin`` (rad) keeps commands that far inside the joint limits (a prismatic joint ``margin ·
+    arm.per_radian`` m: 1 mm per degree). ``velocity_scale`` (0, 1] scales the configured velocity limits (e.g. a
+    slow approach). ``max_step`` (rad, m for a prismatic joint; positive) caps the change per tick,
     default (and at most) the velocity limit times ``dt``. Call :meth:`reset` with the measured joints before the
     first command (a backend's own gate comes reset). Non-finite limits, margins or periods are a
     :class:`~armctl.errors.ParameterError`.
@@ -180,12 +185,13 @@ class SafetyGate:
         names = arm.joint_names
         if not (np.all(np.isfinite(arm.lower)) and np.all(np.isfinite(arm.upper))):
             raise ParameterError(f"arm {arm.name}: joint limits must be finite")
-        _finite_positive("max_velocity", arm.max_velocity, "rad/s", names)
-        _finite_positive("max_acceleration", arm.max_acceleration, "rad/s²", names)
+        _finite_positive("max_velocity", arm.max_velocity, "rad/s (m/s if prismatic)", names)
+        _finite_positive("max_acceleration", arm.max_acceleration, "rad/s² (m/s² if prismatic)", names)
         check_margin(arm, margin)
         self.arm, self.dt, self.margin = arm, float(dt), float(margin)
-        self.lower = arm.lower + margin
-        self.upper = arm.upper - margin
+        inset = margin * arm.per_radian if arm.has_prismatic else margin  # (n,) rad or m
+        self.lower = arm.lower + inset
+        self.upper = arm.upper - inset
         self.max_velocity = arm.max_velocity * velocity_scale
         self.max_acceleration = arm.max_acceleration.copy()
         ceiling = self.max_velocity * self.dt
@@ -193,7 +199,7 @@ class SafetyGate:
             self.max_step = ceiling
         else:
             step = np.broadcast_to(np.asarray(max_step, dtype=float), (arm.n,))
-            _finite_positive("max_step", step, "rad", names)
+            _finite_positive("max_step", step, "rad (m if prismatic)", names)
             self.max_step = np.minimum(step, ceiling)
         g = arm.gripper
         if g is not None:

@@ -13,6 +13,9 @@ One row per sample under a comment header; loads in any spreadsheet or ``pandas.
     t,waist,shoulder,elbow,forearm_roll,wrist_angle,wrist_rotate,gripper
     0.000000,0.0,...
 
+An arm with a prismatic joint writes that joint's column in m and says so: ``# units: rad, m, s``; a file of an
+arm without one is unchanged (``rad, s``). Reading requires the units line of the arm's kind (when there is one).
+
 Reading validates the whole file before anything can move: a problem raises :class:`TrajectoryError` naming
 the file, line and column. Samples a little beyond a limit (:data:`LIMIT_TOLERANCE`) are returned as read and
 speeds are not judged here: :func:`armctl.motion.conditioning.condition` clamps, judges and re-times them, so
@@ -61,8 +64,13 @@ __all__ = [
 # with a margin for the impact's step phase on another host or a heavier arm: 2.0 deg (23 ticks), still a small
 # fraction of any joint's travel. The reader returns such samples as they are; armctl.motion.conditioning clamps
 # them into the limits and says so. Farther is refused with the file's line and column.
-LIMIT_TOLERANCE = math.radians(2.0)
+LIMIT_TOLERANCE = math.radians(2.0)  # a prismatic joint: 2 mm (``arm.per_radian``: 1 mm per degree)
 _MAGIC = "armctl trajectory"
+
+
+def units(arm: Arm) -> str:
+    """The units line of ``arm``'s files: ``"rad, s"``, or ``"rad, m, s"`` with a prismatic joint (its column in m)."""
+    return "rad, m, s" if arm.has_prismatic else "rad, s"
 
 
 # ------------------------------------------------------------------------------------------------- writing
@@ -103,7 +111,7 @@ class TrajectoryWriter:
         if gripper is not None:
             header.append(f"gripper: {gripper.name}")
         header += [
-            "units: rad, s",
+            f"units: {units(arm)}",
             f"rate_hz: {rate_hz:g}" if rate_hz else "rate_hz: variable",
             f"armctl_version: {__version__}",
             f"created: {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}",
@@ -136,7 +144,7 @@ class TrajectoryWriter:
             raise self._error(f"cannot write: {exc.strerror or exc}") from None
 
     def write(self, t: float, q: ArrayLike, gripper: float | None = None) -> None:
-        """Append one sample: time s, joints (n,) rad, gripper angle rad (written when the file has the column)."""
+        """Append one sample: time s, joints (n,) rad (m if prismatic), gripper angle rad (written when the file has the column)."""
         if self._file is None:
             self._open()
         values = [f"{t:.6f}"] + [repr(float(v)) for v in np.asarray(q, dtype=float)]
@@ -312,8 +320,9 @@ def _header(lines: _Lines) -> tuple[dict[str, str], tuple[int, str] | None]:
 
 def _check_meta(path: Path, meta: dict[str, str], arm: Arm) -> None:
     """Refuse a file in other units or recorded on another arm (when its header says so)."""
-    if "units" in meta and meta["units"].replace(" ", "") != "rad,s":
-        raise _error(path, 1, f"units are {quoted(meta['units'])}; armctl trajectory files are in 'rad, s'")
+    expected = units(arm)
+    if "units" in meta and meta["units"].replace(" ", "") != expected.replace(" ", ""):
+        raise _error(path, 1, f"units are {quoted(meta['units'])}; {arm.name}'s trajectory files are in {expected!r}")
     if "arm" in meta and meta["arm"] != arm.name:
         raise _error(path, 1, f"recorded on arm {quoted(meta['arm'])}, not {arm.name!r}")
 
@@ -413,18 +422,22 @@ def _check_times(path: Path, t: NDArray[np.float64], line_numbers: NDArray[np.in
 def _check_positions(
     path: Path, arm: Arm, q: NDArray[np.float64], line_numbers: NDArray[np.int64], tolerance: float = LIMIT_TOLERANCE
 ) -> NDArray[np.float64]:
-    """The joints (N, n) rad as read, each within ``tolerance`` (:data:`LIMIT_TOLERANCE`) of its limits (not clamped:
+    """The joints (N, n) rad (m if prismatic) as read, each within ``tolerance`` (:data:`LIMIT_TOLERANCE`; a
+    prismatic joint ``tolerance · arm.per_radian`` m) of its limits (not clamped:
     :func:`armctl.motion.conditioning.condition` clamps and reports it); a joint beyond a limit by more is
     refused, naming its line and column."""
-    below, above = q < arm.lower - tolerance, q > arm.upper + tolerance
+    slack = tolerance * arm.per_radian if arm.has_prismatic else tolerance
+    below, above = q < arm.lower - slack, q > arm.upper + slack
     if np.any(below | above):
         i, j = map(int, np.argwhere(below | above)[0])
         limit = arm.lower[j] if below[i, j] else arm.upper[j]
+        joint = arm.joints[j]
+        show = joint.to_display
         raise _error(
             path,
             int(line_numbers[i]),
-            f"{arm.joint_names[j]} = {math.degrees(q[i, j]):.2f} deg is beyond its "
-            f"{'lower' if below[i, j] else 'upper'} limit {math.degrees(limit):.2f} deg",
+            f"{joint.name} = {q[i, j] * show:.2f} {joint.unit} is beyond its "
+            f"{'lower' if below[i, j] else 'upper'} limit {limit * show:.2f} {joint.unit}",
             j + 2,
         )
     return q
