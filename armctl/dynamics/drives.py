@@ -22,6 +22,11 @@ servos (the textbook chains) get the :data:`~armctl.model.servos.DEFAULT_SERVO` 
 chosen so the joint holds twice its worst-case gravity torque and reaches a small-signal bandwidth of
 :data:`BANDWIDTH` rad/s with its worst-case inertia: torque × G, speed ÷ G, stiffness, damping and armature × G².
 The load bounds and inertias come from the arm's bodies (:mod:`armctl.dynamics.bodies`).
+
+A prismatic joint's servo turns a lead screw or belt (``lead`` m per revolution): a transmission of ratio
+r = 2π / lead rad per m, so it is the same servo behind a "gearbox" of ratio r (force = r × torque N, stiffness,
+damping and armature × r², speed ÷ r), loaded by the mass it carries (kg) and at most that weight (N) along its
+axis. A servo-less prismatic joint gets a ratio chosen as for a servo-less revolute one, in those linear terms.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from armctl.dynamics.bodies import axis_inertia, load_bounds
+import numpy as np
+
+from armctl.dynamics.bodies import GRAVITY, LINK_DENSITY, axis_inertia, bodies, gripper_mass, load_bounds, servo_mass
 from armctl.model.servos import DEFAULT_SERVO, ServoModel
 
 if TYPE_CHECKING:
@@ -52,12 +59,13 @@ class Drive:
     """One joint's actuator in the twin (joint side, SI).
 
     kp N·m/rad, kv N·m·s/rad, ki N·m/(rad·s), imax rad·s, force N·m, damping (back-EMF, actuator) and friction
-    (gearbox, joint) N·m·s/rad, armature kg·m², mass kg (servo housing); ``gear`` is 1 for a real servo.
+    (gearbox, joint) N·m·s/rad, armature kg·m², mass kg (servo housing); ``gear`` is 1 for a real servo
+    (2π / lead rad per m for a prismatic joint's servo: then N, N/m, N·s/m and kg in place of the rotary units).
     """
 
     servo: str
     count: int
-    gear: int
+    gear: float
     kp: float
     kv: float
     ki: float
@@ -85,7 +93,7 @@ def _e_sat(model: ServoModel) -> float:
     return PWM_LIMIT / (P_GAIN_DEFAULT / 128.0) / model.ticks_per_rad
 
 
-def _drive(model: ServoModel, count: int, gear: int, inertia: float, gravity_torque: float) -> Drive:
+def _drive(model: ServoModel, count: int, gear: float, inertia: float, gravity_torque: float) -> Drive:
     """``inertia``: the load about the axis (kg·m², at home) that sets ``kv``."""
     b_ref = DEFAULT_SERVO.stall_torque / DEFAULT_SERVO.no_load_speed
     emf = model.stall_torque / model.no_load_speed
@@ -134,13 +142,31 @@ def drives(arm: Arm) -> tuple[Drive, ...]:
     inertia at the home pose (kg·m²; it sets the velocity feedback)."""
     gravity_torque, inertia = load_bounds(arm)
     home_inertia = axis_inertia(arm, arm.home)
+    carried = _carried_masses(arm) if arm.has_prismatic else None
     out = []
     for i in range(arm.n):
         model, count = _servo(arm, i)
         joint = arm.joints[i]
-        gear = 1 if joint.servo is not None else _gear(model, gravity_torque[i], inertia[i], joint.max_velocity)
+        if carried is not None and joint.prismatic:  # linear terms: N (at most the weight carried) and kg
+            gravity_torque[i] = GRAVITY * carried[i]
+            inertia[i] = home_inertia[i] = carried[i]
+        gear: float
+        if joint.servo is None:
+            gear = _gear(model, gravity_torque[i], inertia[i], joint.max_velocity)
+        else:
+            gear = 1 if joint.servo.lead is None else 2.0 * math.pi / joint.servo.lead
         out.append(_drive(model, count, gear, home_inertia[i], gravity_torque[i]))
     return tuple(out)
+
+
+def _carried_masses(arm: Arm) -> list[float]:
+    """Mass (kg) each joint moves: the servos and link tubes of its own and every later body, and the gripper."""
+    _, chain = bodies(arm)
+    own = [
+        servo_mass(arm, i) + LINK_DENSITY * float(np.sum(np.linalg.norm(np.diff(b.path, axis=0), axis=1)))
+        for i, b in enumerate(chain)
+    ]
+    return [sum(own[i:]) + gripper_mass(arm) for i in range(arm.n)]
 
 
 def gripper_drive(arm: Arm, inertia: float = 1e-4) -> Drive:

@@ -2,7 +2,7 @@
 
 The chain ``T_tool = M_0 · Rz(θ_1) · M_1 · … · Rz(θ_n) · M_n`` (:func:`armctl.kinematics.chain.chain_constants`) maps
 one-to-one onto MuJoCo bodies: body i sits at ``M_{i-1} · Rz(θoffset_i)`` in its parent and turns about its own z
-axis, so MuJoCo's ``qpos`` *is* ``q`` (rad) and the ``tool`` site (``M_n`` in the last body) is ``arm.fk(q)``.
+axis (a prismatic joint: slides along it, a ``slide`` joint), so MuJoCo's ``qpos`` *is* ``q`` (rad, m) and the ``tool`` site (``M_n`` in the last body) is ``arm.fk(q)``.
 Each body also carries a ``<joint>_frame`` site at DH frame i (``arm.fk_all(q)[i]``).
 
 Files (see ``sim/README.md``): ``sim/<arm>/<arm>.xml`` is the arm (bodies, joints, actuators, gripper, ``home``
@@ -170,8 +170,9 @@ def model_xml(arm: Arm, *, gravcomp: bool = False) -> str:
         joint = arm.joints[i]
         out.append(f"{indent}<body name={_attr(f'{body.joint}_link')}{_placement(body.offset)}{body_extra}>")
         indent += "  "
+        kind = "slide" if joint.prismatic else "hinge"  # a prismatic joint slides along the same z axis (range m)
         out.append(
-            f'{indent}<joint name={_attr(joint.name)} type="hinge" axis="0 0 1" '
+            f'{indent}<joint name={_attr(joint.name)} type="{kind}" axis="0 0 1" '
             f'range="{_f(joint.lower)} {_f(joint.upper)}" damping="{_g(drive.friction)}" '
             f'actuatorgravcomp="true" actuatorfrcrange="{_g(-drive.force)} {_g(drive.force)}"/>'
         )

@@ -75,7 +75,8 @@ def test_joints_are_hinges_named_ordered_and_ranged_in_radians(arm: armctl.Arm) 
     assert root.find("compiler").get("angle") == "radian"  # MuJoCo's default is degrees
     model = scene_model(arm)
     ids = [model.joint(j.name).id for j in arm.joints]
-    assert all(model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE for i in ids)
+    kinds = [mujoco.mjtJoint.mjJNT_SLIDE if j.prismatic else mujoco.mjtJoint.mjJNT_HINGE for j in arm.joints]
+    assert [model.jnt_type[i] for i in ids] == kinds  # a prismatic joint slides (range in m)
     assert list(joint_qadr(model, arm)) == sorted(joint_qadr(model, arm)), "qpos order = config order"
     np.testing.assert_allclose(model.jnt_range[ids], np.c_[arm.lower, arm.upper], rtol=0, atol=1e-12)
     assert all(model.jnt_limited[ids])
@@ -153,9 +154,10 @@ def test_servos_can_hold_the_arm_against_gravity(arm: armctl.Arm) -> None:
         gravity = np.abs(data.qfrc_bias[dofs])
         assert np.all(gravity <= bound + 1e-9) and np.all(gravity <= 0.5 * force)
     for joint, drive in zip(arm.joints, drives(arm)):
-        if joint.servo is not None:
-            assert drive.force == pytest.approx(len(joint.servo.ids) * joint.servo.model.stall_torque)
-            assert drive.gear == 1
+        if joint.servo is not None:  # a prismatic joint's servo: through its lead, r = 2π / lead rad per m
+            ratio = 1.0 if joint.servo.lead is None else 2 * math.pi / joint.servo.lead
+            assert drive.force == pytest.approx(ratio * len(joint.servo.ids) * joint.servo.model.stall_torque)
+            assert drive.gear == pytest.approx(ratio)
 
 
 def test_scene_simulates_random_commands_for_2s_without_warnings(arm: armctl.Arm) -> None:
@@ -177,18 +179,18 @@ def test_scene_simulates_random_commands_for_2s_without_warnings(arm: armctl.Arm
 
 def test_30_degree_steps_settle_like_a_servo(arm: armctl.Arm) -> None:
     """From home with gravity on, a 30° step on each joint settles to within 0.5° in under 1.5 s of simulated
-    time, is not instantaneous, and no joint leaves its range on the way."""
+    time, is not instantaneous, and no joint leaves its range on the way (a prismatic joint: 30 mm, within 0.5 mm)."""
     if why := hand_moved(arm):
         pytest.skip(why)
     model = scene_model(arm)
     data = mujoco.MjData(model)
     qadr = joint_qadr(model, arm)
     cadr = [actuator_cadr(model, j.name) for j in arm.joints]
-    step, tol = math.radians(30.0), math.radians(0.5)
     for i in range(arm.n):
+        step, tol = math.radians(30.0) * arm.per_radian[i], math.radians(0.5) * arm.per_radian[i]
         mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
         target = arm.home.copy()
-        target[i] += step if arm.home[i] + step <= arm.upper[i] - math.radians(5) else -step
+        target[i] += step if arm.home[i] + step <= arm.upper[i] - math.radians(5) * arm.per_radian[i] else -step
         data.ctrl[cadr] = target
         settled_at, lo, hi = 0.0, arm.home.copy(), arm.home.copy()
         progress_50ms = None
