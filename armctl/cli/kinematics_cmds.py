@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_angles_deg, print_json
-from armctl.cli.numbers import ANGLE, JOINT_ANGLE, POSITION, SEED
+from armctl.cli.numbers import ANGLE, JOINT_VALUE, POSITION, SEED, LengthValue
 from armctl.cli.rig_cmds import is_rig_file, run_rig_fk, run_rig_ik, run_rig_info
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
@@ -29,9 +29,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--q",
         nargs="+",
-        type=JOINT_ANGLE,
+        type=JOINT_VALUE,
         metavar="DEG",
-        help=f"joint angles, {JOINT_ANGLE.describe()} (default: home)",
+        help=f"joint angles, {JOINT_VALUE.describe()} (default: home)",
     )
     add_json_flag(p)
     p.set_defaults(run=run_fk)
@@ -55,9 +55,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--q0",
         nargs="+",
-        type=JOINT_ANGLE,
+        type=JOINT_VALUE,
         metavar="DEG",
-        help=f"start angles, {JOINT_ANGLE.describe()} (default: home)",
+        help=f"start angles, {JOINT_VALUE.describe()} (default: home)",
     )
     p.add_argument(
         "--goal",
@@ -69,6 +69,31 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=SEED, default=0, help=f"seed of the random restarts, {SEED.describe()} (default 0)")
     add_json_flag(p)
     p.set_defaults(run=run_ik)
+
+
+def _joint_values(arm: Arm, values: list[float] | None, flag: str) -> np.ndarray:
+    """``--q``/``--q0`` → q (n,) in SI: a bare number is deg (mm for a prismatic joint), a :class:`LengthValue` is
+    m and only a prismatic joint takes one; None → home. An arm without prismatic joints: as everywhere else."""
+    if values is None or not arm.has_prismatic:
+        if values is not None and any(isinstance(v, LengthValue) for v in values):
+            raise UsageError(f"{flag}: a length is a prismatic joint's value; {arm.name} has none (angles in deg)")
+        return joint_angles_deg(arm, values, flag)
+    if len(values) != arm.n:
+        units = ", ".join(f"{j.name} [{j.unit}]" for j in arm.joints)
+        raise UsageError(f"{flag} needs {arm.n} values ({units}), got {len(values)}")
+    q = np.empty(arm.n)
+    for i, (v, joint) in enumerate(zip(values, arm.joints)):
+        if isinstance(v, LengthValue) and not joint.prismatic:
+            raise UsageError(f"{flag}: {joint.name} is revolute: give degrees, not a length ({float(v):g} m)")
+        q[i] = float(v) if isinstance(v, LengthValue) else float(v) / joint.to_display
+    return q
+
+
+def _show_q(arm: Arm, q: np.ndarray, digits: int = 2) -> str:
+    """Joint values as people read them: degrees; an arm with a prismatic joint says each value's unit."""
+    if not arm.has_prismatic:
+        return fmt_deg(q, digits)
+    return " ".join(f"{v * j.to_display:.{digits}f} {j.unit}" for v, j in zip(q, arm.joints))
 
 
 def _calibration_info(arm: Arm) -> dict[str, Any] | None:
@@ -105,7 +130,7 @@ def run_info(args: argparse.Namespace) -> int:
         return run_rig_info(args)
     arm = arm_from(args)
     calibration = _calibration_info(arm)
-    poses = {name: np.degrees(named_pose(arm, name)).tolist() for name in pose_names(arm)}
+    poses = {name: (named_pose(arm, name) * arm.display_scale).tolist() for name in pose_names(arm)}
     if args.json:
         print_json(
             {
@@ -119,9 +144,21 @@ def run_info(args: argparse.Namespace) -> int:
                         "alpha_deg": math.degrees(j.alpha),
                         "d_m": j.d,
                         "theta_offset_deg": math.degrees(j.theta_offset),
-                        "lower_deg": math.degrees(j.lower),
-                        "upper_deg": math.degrees(j.upper),
-                        "max_velocity_deg_s": math.degrees(j.max_velocity),
+                        **(
+                            {
+                                "type": "prismatic",
+                                "lower_mm": j.lower * 1000.0,
+                                "upper_mm": j.upper * 1000.0,
+                                "max_velocity_mm_s": j.max_velocity * 1000.0,
+                                "lead_mm": None if j.servo is None or j.servo.lead is None else j.servo.lead * 1000.0,
+                            }
+                            if j.prismatic
+                            else {
+                                "lower_deg": math.degrees(j.lower),
+                                "upper_deg": math.degrees(j.upper),
+                                "max_velocity_deg_s": math.degrees(j.max_velocity),
+                            }
+                        ),
                         "servo": None if j.servo is None else {"ids": list(j.servo.ids), "model": j.servo.model.name},
                     }
                     for j in arm.joints
@@ -138,6 +175,8 @@ def run_info(args: argparse.Namespace) -> int:
     rows = []
     for i, j in enumerate(arm.joints, 1):
         servo = "-" if j.servo is None else f"{'+'.join(map(str, j.servo.ids))} {j.servo.model.name}"
+        if j.servo is not None and j.servo.lead is not None:
+            servo += f", lead {j.servo.lead * 1000.0:g} mm"
         rows.append(
             [
                 i,
@@ -146,32 +185,24 @@ def run_info(args: argparse.Namespace) -> int:
                 math.degrees(j.alpha),
                 j.d,
                 math.degrees(j.theta_offset),
-                math.degrees(j.lower),
-                math.degrees(j.upper),
-                math.degrees(j.max_velocity),
-                math.degrees(j.home),
+                j.lower * j.to_display,
+                j.upper * j.to_display,
+                j.max_velocity * j.to_display,
+                j.home * j.to_display,
                 servo,
             ]
         )
-    print(
-        table(
-            [
-                "#",
-                "joint",
-                "a [m]",
-                "alpha [deg]",
-                "d [m]",
-                "theta0 [deg]",
-                "lower [deg]",
-                "upper [deg]",
-                "vmax [deg/s]",
-                "home [deg]",
-                "servo (id model)",
-            ],
-            rows,
-            align="rlrrrrrrrrl",
-        )
-    )
+        if arm.has_prismatic:  # which unit each row's values are in
+            rows[-1].insert(2, j.unit)
+    headers = ["#", "joint", "a [m]", "alpha [deg]", "d [m]", "theta0 [deg]"]
+    if arm.has_prismatic:  # a prismatic joint's d is its offset at q = 0; its values in mm, mm/s
+        headers[2:2] = ["unit"]
+        headers += ["lower", "upper", "vmax [/s]", "home", "servo (id model)"]
+        align = "rllrrrrrrrrl"
+    else:
+        headers += ["lower [deg]", "upper [deg]", "vmax [deg/s]", "home [deg]", "servo (id model)"]
+        align = "rlrrrrrrrrl"
+    print(table(headers, rows, align=align))
     tool_xyz, tool_rpy = arm.tool[:3, 3], rpy_from_matrix(arm.tool[:3, :3])
     print(f"tool: xyz {np.round(tool_xyz, 6).tolist()} m, rpy {fmt_deg(tool_rpy)} deg")
     if arm.gripper is not None:
@@ -181,7 +212,10 @@ def run_info(args: argparse.Namespace) -> int:
             + ("" if g.servo is None else f", servo {g.servo.id} {g.servo.model.name}")
         )
     for name in poses:
-        print(f"pose {name} [deg]: {fmt_deg(named_pose(arm, name))}")
+        if arm.has_prismatic:
+            print(f"pose {name}: {_show_q(arm, named_pose(arm, name))}")
+        else:
+            print(f"pose {name} [deg]: {fmt_deg(named_pose(arm, name))}")
     if calibration is None:
         print("calibration: none (the config's zero ticks)")
     else:
@@ -205,13 +239,13 @@ def run_fk(args: argparse.Namespace) -> int:
     if is_rig_file(args.config):
         return run_rig_fk(args)
     arm = arm_from(args)
-    q = joint_angles_deg(arm, args.q, "--q")
+    q = _joint_values(arm, args.q, "--q")
     T = arm.fk(q)
     xyz, rpy = T[:3, 3], rpy_from_matrix(T[:3, :3])
     if args.json:
         print_json({"xyz": xyz.tolist(), "rpy_deg": np.degrees(rpy).tolist(), "matrix": T.tolist()})
         return 0
-    print(f"q [deg]:   {fmt_deg(q)}")
+    print(f"q:         {_show_q(arm, q)}" if arm.has_prismatic else f"q [deg]:   {fmt_deg(q)}")
     print(f"xyz [m]:   {' '.join(f'{v:.6f}' for v in xyz)}")
     print(f"rpy [deg]: {fmt_deg(rpy, 3)}")
     print("pose:\n" + "\n".join("  " + " ".join(f"{v:10.6f}" for v in row) for row in T))
@@ -224,7 +258,7 @@ def run_ik(args: argparse.Namespace) -> int:
     if args.xyz is None or args.goal:
         raise UsageError("an arm needs --xyz X Y Z (--goal is for rigs)")
     arm = arm_from(args)
-    q0 = joint_angles_deg(arm, args.q0, "--q0")
+    q0 = _joint_values(arm, args.q0, "--q0")
     rpy = np.radians(args.rpy) if args.rpy is not None else np.zeros(3)
     goal = pose(args.xyz, rpy)
     if not np.all(np.isfinite(goal)):
@@ -238,7 +272,11 @@ def run_ik(args: argparse.Namespace) -> int:
             {
                 "success": r.success,
                 "status": r.status.value,
-                "q_deg": np.degrees(r.q).tolist(),
+                **(
+                    {"q": r.q.tolist(), "q_units": ["m" if j.prismatic else "rad" for j in arm.joints]}
+                    if arm.has_prismatic
+                    else {"q_deg": np.degrees(r.q).tolist()}
+                ),
                 "pos_err_m": r.pos_err,
                 "rot_err_deg": math.degrees(r.rot_err),
                 "iterations": r.iterations,
@@ -247,7 +285,7 @@ def run_ik(args: argparse.Namespace) -> int:
         )
     else:
         print(f"status:  {r.status.value} after {r.iterations} iterations, {r.searches} search(es)")
-        print(f"q [deg]: {fmt_deg(r.q, 3)}")
+        print(f"q:       {_show_q(arm, r.q, 3)}" if arm.has_prismatic else f"q [deg]: {fmt_deg(r.q, 3)}")
         print(
             f"error:   {r.pos_err * 1000:.4f} mm, {math.degrees(r.rot_err):.4f} deg"
             + ("" if args.rpy is not None else " (orientation free)")

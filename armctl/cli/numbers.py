@@ -7,6 +7,9 @@ parse time (exit 2, one line naming the flag, the unit and the range) before any
   --by``), or any number with an explicit unit, ``20mm``, ``2cm``, ``0.02m`` (the suffix always wins);
   returned in metres (SI).
 * :class:`BaudRate` — one of the standard Dynamixel baud rates.
+* :class:`JointValue` — a joint position: a bare number in the joint's own unit (deg, or mm for a prismatic
+  joint), or a length with a unit (``250mm``, ``0.25m``), returned as a :class:`LengthValue` (m) for the command
+  to accept on a prismatic joint only.
 
 Each check carries its bounds (``lo``, ``hi``) so that the tests can walk the parser and try every numeric option
 with hostile values (NaN, ±inf, 0, −1, 1e-300, 1e308).
@@ -26,6 +29,9 @@ __all__ = [
     "Integer",
     "Length",
     "BaudRate",
+    "JointValue",
+    "LengthValue",
+    "JOINT_VALUE",
     "RATE",
     "SPEED",
     "PLAYBACK_SPEED",
@@ -197,6 +203,28 @@ class BaudRate:
         return int(stripped)
 
 
+class LengthValue(float):
+    """A joint value typed with a length unit, in metres (a bare number is a plain float)."""
+
+
+@dataclass(frozen=True)
+class JointValue(Real):
+    """A joint position for ``fk``/``ik``: a bare number in ``[lo, hi]`` of the joint's own unit (deg, or mm for a
+    prismatic joint: the command converts), or a length with a unit within ±``max_m``, returned as a
+    :class:`LengthValue` in m (the command refuses it on a revolute joint)."""
+
+    max_m: float = MAX_LENGTH_M
+
+    def __call__(self, text: str) -> float:
+        match = _LENGTH.fullmatch(text)
+        if match is None or match.group(2) is None:
+            return super().__call__(text)
+        metres = float(match.group(1)) * LENGTH_UNITS[match.group(2)]
+        if not (math.isfinite(metres) and abs(metres) <= self.max_m):
+            raise argparse.ArgumentTypeError(f"must be a length within ±{_fmt(self.max_m)} m, got {_quoted(text)}")
+        return LengthValue(metres)
+
+
 # The checks the commands share. A new numeric flag picks one of these (or states its own range).
 RATE = Real(1.0, 1000.0, "Hz")  # the gate's step guarantees assume the servos interpolate between ticks
 SPEED = Real(0.01, 1.0)
@@ -204,6 +232,8 @@ PLAYBACK_SPEED = Real(0.01, 10.0)
 MARGIN = Real(0.0, 90.0, "deg")  # also checked against each joint's range by the gate's own rule
 ANGLE = Real(-360.0, 360.0, "deg")  # an orientation or a relative turn
 JOINT_ANGLE = Real(-3600.0, 3600.0, "deg")  # ten turns: beyond any joint's range, short of absurd
+# fk/ik --q: deg, or mm for a prismatic joint (as its limits in the file), or a length with a unit
+JOINT_VALUE = JointValue(-3600.0, 3600.0, "deg (mm for a prismatic joint; or a length: 250mm)")
 POSITION = Length("m")
 DISPLACEMENT = Length("m")
 DISPLACEMENT_MM = Length("mm")

@@ -387,7 +387,19 @@ def solve_goal(
         if converged and not _within(lower, upper, q):  # polish from the nearest in-limit point
             _project_into(lower, upper, slide, q, nearest)
             q, e, J, cost, its, converged, capped = _descend(
-                M, offset, slide, lower, upper, T_goal, w, nearest, polish_iterations, projected, pos_tol, rot_tol, damping
+                M,
+                offset,
+                slide,
+                lower,
+                upper,
+                T_goal,
+                w,
+                nearest,
+                polish_iterations,
+                projected,
+                pos_tol,
+                rot_tol,
+                damping,
             )
             iterations += its
         converged = converged and _within(lower, upper, q)

@@ -281,7 +281,7 @@ def _options(
     )
 
 
-def _kernel_arrays(arm: Arm) -> tuple[NDArray[np.float64], ...]:
+def _kernel_arrays(arm: Arm) -> tuple[NDArray[np.float64] | NDArray[np.bool_], ...]:
     """The arm's arrays the kernel takes, in its argument order: chain constants, offsets, which joints are
     prismatic, limits, DH a, each row's largest |d|, base and tool."""
     return (

@@ -174,7 +174,9 @@ def _parse_servo(t: _Table, prismatic: bool = False) -> Servo:
             raise t.error("lead_mm", "required for a prismatic joint's servo: mm of travel per servo revolution")
         lead = t.bounded("lead_mm", *LEAD_RANGE, "mm") / 1000.0
     elif t.has("lead_mm"):
-        raise t.error("lead_mm", "only a prismatic joint's servo has a lead (this servo turns a revolute joint or the gripper)")
+        raise t.error(
+            "lead_mm", "only a prismatic joint's servo has a lead (this servo turns a revolute joint or the gripper)"
+        )
     t.finish()
     return Servo(
         servo_id,

@@ -150,7 +150,7 @@ def check_margin(arm: Arm, margin: float) -> float:
         raise ParameterError(
             f"margin {math.degrees(margin):g} deg must be finite, non-negative and leave every joint some range "
             f"({arm.joint_names[j]}, the narrowest, spans {width:g} {joint.unit}"
-            + (f"; a margin of k deg keeps it k mm inside)" if joint.prismatic else ")")
+            + ("; a margin of k deg keeps it k mm inside)" if joint.prismatic else ")")
         )
     return margin
 

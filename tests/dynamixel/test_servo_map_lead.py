@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -30,7 +32,7 @@ def test_direction_and_zero_tick_apply_to_the_shaft_angle(tmp_path) -> None:
     from armctl import load_arm
     from tests.helpers import config
 
-    text = open(config("linear_rail")).read()
+    text = Path(config("linear_rail")).read_text()
     text = text.replace("zero_tick = 0", "zero_tick = 1000\ndirection = -1").replace("lead_mm = 40.0", "lead_mm = 8.0")
     path = tmp_path / "rail.toml"
     path.write_text(text)
@@ -45,7 +47,7 @@ def test_a_position_mode_rail_reports_its_range_in_mm(tmp_path) -> None:
     from armctl import load_arm
     from tests.helpers import config
 
-    text = open(config("linear_rail")).read().replace('operating_mode = "extended_position"\n', "")
+    text = Path(config("linear_rail")).read_text().replace('operating_mode = "extended_position"\n', "")
     path = tmp_path / "rail.toml"
     path.write_text(text)
     (problem,) = ServoMap.from_arm(load_arm(path)).range_problems()

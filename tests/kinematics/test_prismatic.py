@@ -114,7 +114,9 @@ def test_a_slide_carrying_an_arm_in_one_table_matches_the_hand_derivation(conven
         np.testing.assert_allclose(fk_all(arm, q)[-1], arm.fk(q), atol=1e-14)  # the textbook product
 
 
-@pytest.mark.parametrize("make", [planar, lambda: load("linear_rail"), lambda: gantry("standard"), lambda: gantry("modified")])
+@pytest.mark.parametrize(
+    "make", [planar, lambda: load("linear_rail"), lambda: gantry("standard"), lambda: gantry("modified")]
+)
 def test_jacobian_equals_central_differences_and_prismatic_columns_are_z_and_zero(make) -> None:
     arm = make()
     rng = np.random.default_rng(2)

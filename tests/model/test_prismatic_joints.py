@@ -52,7 +52,7 @@ sleep = [{sleep}, 10.0]
 
 
 def write(tmp_path: Path, **parts: str) -> Path:
-    values = {"slide_extra": "", "servo_extra": 'lead_mm = 8.0', "turn_extra": "", "sleep": "-100.0"}
+    values = {"slide_extra": "", "servo_extra": "lead_mm = 8.0", "turn_extra": "", "sleep": "-100.0"}
     values.update(parts)
     path = tmp_path / "rail_arm.toml"
     path.write_text(RAIL.format(**values))
@@ -82,8 +82,11 @@ def test_a_prismatic_joint_reads_in_mm_and_is_held_in_metres(tmp_path: Path) -> 
         ({"servo_extra": "lead_mm = 0.0"}, "joints[0].servo.lead_mm", "must be in [0.1, 1000] mm"),
         ({"servo_extra": "lead_mm = nan"}, "joints[0].servo.lead_mm", "finite"),
         ({"servo_extra": 'lead_mm = "8"'}, "joints[0].servo.lead_mm", "number"),
-        ({"turn_extra": "[joints.servo]\nid = 2\nmodel = \"XM430-W350\"\nlead_mm = 8.0"}, "joints[1].servo.lead_mm",
-         "only a prismatic joint's servo"),
+        (
+            {"turn_extra": '[joints.servo]\nid = 2\nmodel = "XM430-W350"\nlead_mm = 8.0'},
+            "joints[1].servo.lead_mm",
+            "only a prismatic joint's servo",
+        ),
         ({"slide_extra": "max_acceleration = -5.0"}, "joints[0].max_acceleration", "mm/s²"),
         ({"sleep": "-150.0"}, "poses.sleep[0]", "slide at -150 mm is outside its limits [-100, 400] mm"),
     ],
@@ -98,8 +101,12 @@ def test_a_bad_prismatic_value_names_its_key(tmp_path: Path, parts: dict[str, st
     [
         ('type = "prismatic"', 'type = "linear"', "joints[0].type", "unknown value 'linear'"),
         ("upper = 400.0", "upper = 20000.0", "joints[0].upper", "must be in [-10000, 10000] mm"),
-        ("lower = -100.0\nupper = 400.0", "lower = -6000.0\nupper = 6000.0", "joints[0].upper",
-         "range 12000 mm exceeds 10000 mm of travel"),
+        (
+            "lower = -100.0\nupper = 400.0",
+            "lower = -6000.0\nupper = 6000.0",
+            "joints[0].upper",
+            "range 12000 mm exceeds 10000 mm of travel",
+        ),
         ("upper = 400.0", "upper = -100.0", "joints[0].upper", "must be greater than lower (-100 ≥ -100 mm)"),
         ("home = 120.0", "home = 500.0", "joints[0].home", "500 mm is outside [-100, 400] mm"),
         ("max_velocity = 50.0\nhome", "max_velocity = 0.0\nhome", "joints[0].max_velocity", "mm/s"),

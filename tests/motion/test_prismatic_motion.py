@@ -50,7 +50,9 @@ def test_a_margin_of_k_degrees_keeps_a_slide_k_mm_inside() -> None:
 
 def test_a_margin_wider_than_a_slide_is_refused_in_mm() -> None:
     check_margin(load("linear_rail"), math.radians(499.0))  # 499 mm each side of 1000 mm: room left
-    with pytest.raises(ParameterError, match=r"carriage, the narrowest, spans 1000 mm; a margin of k deg keeps it k mm"):
+    with pytest.raises(
+        ParameterError, match=r"carriage, the narrowest, spans 1000 mm; a margin of k deg keeps it k mm"
+    ):
         check_margin(load("linear_rail"), math.radians(500.0))
     # mixed: the narrowest in the margin's terms (1 mm per deg) is the 360 deg revolute joint, not the 600 mm slide
     with pytest.raises(ParameterError, match=r"theta, the narrowest, spans 360 deg\)"):
@@ -78,7 +80,9 @@ def test_a_file_without_a_prismatic_joint_keeps_rad_s_and_each_kind_refuses_the_
     arm = planar()
     other = tmp_path / "old.csv"
     other.write_text("# armctl trajectory\n# units: rad, s\nt,x,y,theta\n0,0,0,0\n")
-    with pytest.raises(TrajectoryError, match=r"units are 'rad, s'; planar_xy_theta's trajectory files are in 'rad, m, s'"):
+    with pytest.raises(
+        TrajectoryError, match=r"units are 'rad, s'; planar_xy_theta's trajectory files are in 'rad, m, s'"
+    ):
         read_trajectory(other, arm)
 
 

@@ -19,8 +19,16 @@ def modified_gantry() -> armctl.Arm:
     """Modified DH: a revolute column, a slide along its twisted axis, a revolute wrist (a, α on every row)."""
     rows = [
         {"name": "column", "a": 0.0, "alpha": 0.0, "d": 0.1, "lower": -170.0, "upper": 170.0},
-        {"name": "reach", "type": "prismatic", "a": 0.05, "alpha": -90.0, "d": 0.1, "theta_offset": 20.0,
-         "lower": 0.0, "upper": 300.0},
+        {
+            "name": "reach",
+            "type": "prismatic",
+            "a": 0.05,
+            "alpha": -90.0,
+            "d": 0.1,
+            "theta_offset": 20.0,
+            "lower": 0.0,
+            "upper": 300.0,
+        },
         {"name": "wrist", "a": 0.02, "alpha": 90.0, "d": 0.03, "lower": -170.0, "upper": 170.0},
     ]
     for row in rows:
