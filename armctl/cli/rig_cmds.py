@@ -9,7 +9,7 @@ import sys
 import numpy as np
 
 from armctl.cli.common import print_json
-from armctl.cli.numbers import ANGLE, POSITION
+from armctl.cli.numbers import ANGLE, POSITION, LengthValue
 from armctl.errors import UsageError
 from armctl.rig.ik import solve_rig
 from armctl.rig.kinematics import fk_frames
@@ -67,12 +67,26 @@ def run_rig_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _prismatic(rig: Rig) -> np.ndarray:
+    """(N_total,) bool: which of the rig's joints are prismatic (their values in mm for people, m in the API)."""
+    flags = np.zeros(rig.n, dtype=bool)
+    for a in rig.arms:
+        flags[rig.slices[a.name]] = a.arm.prismatic
+    return flags
+
+
 def _rig_q(rig: Rig, values: list[float] | None, flag: str) -> np.ndarray:
     if values is None:
         return np.array(rig.home)
     if len(values) != rig.n:
         raise UsageError(f"{flag} needs {rig.n} angles in degrees ({', '.join(rig.joint_names)}), got {len(values)}")
-    q = np.radians(np.asarray(values, dtype=float))
+    slides = _prismatic(rig)
+    for v, slide, name in zip(values, slides, rig.joint_names):
+        if isinstance(v, LengthValue) and not slide:
+            raise UsageError(f"{flag}: {name} is revolute: give degrees, not a length ({float(v):g} m)")
+    # a prismatic joint: mm bare, m with a unit; the others deg
+    q = np.array([float(v) if isinstance(v, LengthValue) else float(v) / 1000.0 for v in values])
+    q = np.where(slides, q, np.radians(np.asarray(values, dtype=float)))
     if not np.all(np.isfinite(q)):
         raise UsageError(f"{flag}: angles must be finite numbers")
     return q
@@ -123,7 +137,11 @@ def run_rig_ik(args: argparse.Namespace) -> int:
         print_json(
             {
                 "success": r.success,
-                "q_deg": np.degrees(r.q).tolist(),
+                **(
+                    {"q": r.q.tolist(), "q_units": ["m" if p else "rad" for p in _prismatic(rig)]}
+                    if _prismatic(rig).any()
+                    else {"q_deg": np.degrees(r.q).tolist()}
+                ),
                 "joints": list(rig.joint_names),
                 "pos_err_m": r.pos_err,
                 "rot_err_deg": {k: math.degrees(v) for k, v in r.rot_err.items()},
@@ -134,7 +152,14 @@ def run_rig_ik(args: argparse.Namespace) -> int:
     else:
         print(f"{'converged' if r.success else 'not reached'} after {r.iterations} iterations, {r.searches} search(es)")
         for rig_arm in rig.arms:
-            print(f"{rig_arm.name} q [deg]: {fmt_deg(r.q[rig.slices[rig_arm.name]], 3)}")
+            q_arm, arm = r.q[rig.slices[rig_arm.name]], rig_arm.arm
+            if arm.has_prismatic:
+                print(
+                    f"{rig_arm.name} q: "
+                    + " ".join(f"{v * j.to_display:.3f} {j.unit}" for v, j in zip(q_arm, arm.joints))
+                )
+            else:
+                print(f"{rig_arm.name} q [deg]: {fmt_deg(q_arm, 3)}")
         for name in goals:
             print(f"{name} error: {r.pos_err[name] * 1000:.4f} mm, {math.degrees(r.rot_err[name]):.4f} deg")
     if not r.success:

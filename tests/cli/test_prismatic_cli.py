@@ -60,3 +60,17 @@ def test_bad_joint_values_are_one_line_and_exit_2(arm: str, q: list[str], words:
     assert cli.main(["fk", arm, "--q", *q]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
+
+
+def test_a_rig_on_a_rail_takes_the_rail_in_mm_and_answers_in_si(capsys: pytest.CaptureFixture[str]) -> None:
+    rig = config("rigs/wx250s_on_rail")
+    assert cli.main(["fk", rig, "--q", "250", *["0"] * 6, "--json"]) == 0
+    np.testing.assert_allclose(json.loads(capsys.readouterr().out)["rail/tool"]["xyz"], [0.25, 0.0, 0.09], atol=1e-12)
+    assert cli.main(["fk", rig, "--q", "0.25m", *["0"] * 6, "--json"]) == 0
+    np.testing.assert_allclose(json.loads(capsys.readouterr().out)["rail/tool"]["xyz"], [0.25, 0.0, 0.09], atol=1e-12)
+    assert cli.main(["ik", rig, "--goal", "arm", "0.9", "0.3", "0.3", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["success"] and result["q_units"] == ["m"] + ["rad"] * 6
+    assert 0.0 <= result["q"][0] <= 1.0
+    assert cli.main(["fk", rig, "--q", "0", "1cm", *["0"] * 5]) == 2
+    assert "arm/waist is revolute" in capsys.readouterr().err
