@@ -30,7 +30,7 @@ def test_fk_and_jacobian_match_kinematics(name: str) -> None:
         [arm.random_q(rng, 200), rng.uniform(-4 * math.pi, 4 * math.pi, (50, arm.n)), arm.home, arm.lower, arm.upper]
     )
     for q in Q:
-        T, J = ik_kernel.chain_fk_jacobian(arm.chain_constants, arm.dh_theta_offset, q)
+        T, J = ik_kernel.chain_fk_jacobian_slides(arm.chain_constants, arm.dh_theta_offset, arm.prismatic, q)
         T_ref, J_ref = fk_and_jacobian(arm, q)
         np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-12)
         np.testing.assert_allclose(J, J_ref, rtol=0, atol=1e-12)
