@@ -30,7 +30,8 @@ def test_gate_output_respects_every_limit(name: str, seed: int, dt: float, scale
     rng = np.random.default_rng(seed)
     margin = np.radians(margin_deg)
     gate = SafetyGate(arm, dt, margin=margin, velocity_scale=scale)
-    q = np.clip(arm.random_q(rng), arm.lower + margin, arm.upper - margin)
+    inset = margin * arm.per_radian  # a prismatic joint keeps 1 mm per degree of margin
+    q = np.clip(arm.random_q(rng), arm.lower + inset, arm.upper - inset)
     gate.reset(q)
     sent = [q]
     for tick in range(200):
@@ -42,7 +43,7 @@ def test_gate_output_respects_every_limit(name: str, seed: int, dt: float, scale
     Q = np.array(sent)
     v = np.diff(Q, axis=0) / dt
     a = np.diff(v, axis=0) / dt
-    assert np.all(arm.lower + margin - TOL <= Q) and np.all(arm.upper - margin + TOL >= Q)
+    assert np.all(arm.lower + inset - TOL <= Q) and np.all(arm.upper - inset + TOL >= Q)
     assert np.all(np.abs(v) <= arm.max_velocity * scale * (1 + 1e-9) + TOL)
     assert np.all(np.abs(a) <= arm.max_acceleration * (1 + 1e-6) + 1e-6)
     assert np.all(np.abs(np.diff(Q, axis=0)) <= gate.max_step + TOL)
