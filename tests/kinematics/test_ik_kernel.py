@@ -30,7 +30,7 @@ def test_fk_and_jacobian_match_kinematics(name: str) -> None:
         [arm.random_q(rng, 200), rng.uniform(-4 * math.pi, 4 * math.pi, (50, arm.n)), arm.home, arm.lower, arm.upper]
     )
     for q in Q:
-        T, J = ik_kernel.chain_fk_jacobian(arm.chain_constants, arm.dh_theta_offset, q)
+        T, J = ik_kernel.chain_fk_jacobian_slides(arm.chain_constants, arm.dh_theta_offset, arm.prismatic, q)
         T_ref, J_ref = fk_and_jacobian(arm, q)
         np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-12)
         np.testing.assert_allclose(J, J_ref, rtol=0, atol=1e-12)
@@ -91,7 +91,7 @@ def test_projection_stays_within_limits_and_keeps_in_limit_angles(name: str) -> 
     rng = np.random.default_rng(6)
     out = np.empty(arm.n)
     for q in rng.uniform(-5 * math.pi, 5 * math.pi, (300, arm.n)):
-        ik_kernel._project_into(arm.lower, arm.upper, q, out)
+        ik_kernel._project_into(arm.lower, arm.upper, arm.prismatic, q, out)
         assert arm.within_limits(out)
         turns = (out - q) / (2 * math.pi)
         moved = np.abs(turns - np.round(turns)) > 1e-9  # not a whole number of turns: clipped to a limit
