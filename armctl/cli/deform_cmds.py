@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -22,6 +23,8 @@ from armctl.errors import UsageError
 from armctl.model.arm import Arm
 
 if TYPE_CHECKING:
+    from armctl.deform import PlaneFit
+    from armctl.edit.notices import EndMove
     from armctl.edit.path_edit import Edit
     from armctl.motion.trajectory import Trajectory
 
@@ -207,6 +210,7 @@ def run_deform(args: argparse.Namespace) -> int:
         args.orientation,
         f"deforming by {', '.join(names)}",
         {"steps": names, "orientation": args.orientation},
+        steps=(steps, names),
     )
 
 
@@ -218,12 +222,17 @@ def _finish(
     orientation: str,
     what: str,
     extra: dict[str, Any],
+    steps: tuple[list[Edit], list[str]] | None = None,
 ) -> int:
-    from armctl.edit.path_edit import edit_trajectory
+    from armctl.edit.notices import assumed_planes, moved_ends
+    from armctl.edit.path_edit import edit_trajectory, tool_poses
     from armctl.motion.trajectory_file import write_trajectory_atomic
 
     if not args.json:  # what is being done, said before the re-solve, which takes seconds on a long file
         print(what, flush=True)
+    planes = () if steps is None else assumed_planes(steps[0], tool_poses(arm, trajectory), trajectory.t, orientation)
+    for plane in planes:  # said before the re-solve too: it explains what follows
+        _warn(args, _plane_line(steps[1][plane.step] if steps else "", plane.fit))
     # a deformation that does not fit this path (a taper of a flat one...) is a DeformError: bad input, exit 2
     result = edit_trajectory(
         arm,
@@ -236,6 +245,9 @@ def _finish(
     )
     out = write_trajectory_atomic(args.out, arm, result.trajectory)
     new = result.trajectory
+    ends = moved_ends(arm, trajectory, result)
+    if ends:
+        _warn(args, _ends_line(ends))
     if args.json:
         rot = result.max_rotation_residual_rad
         print_json(
@@ -249,6 +261,27 @@ def _finish(
                 "max_residual_m": result.max_residual_m,
                 "max_rotation_residual_deg": None if rot is None else math.degrees(rot),
                 "retime_factor": result.retime_factor,
+                "moved_ends": [
+                    {
+                        "end": e.end,
+                        "sample": e.index,
+                        "moved_m": e.moved_m,
+                        "joint": e.joint,
+                        "joint_change_deg": math.degrees(e.joint_change_rad),
+                    }
+                    for e in ends
+                ],
+                "assumed_planes": [
+                    {
+                        "step": steps[1][p.step] if steps else "",
+                        "shape": p.fit.shape,
+                        "length_m": p.fit.length_m,
+                        "width_m": p.fit.width_m,
+                        "rule": p.fit.rule,
+                        "normal": p.fit.normal.tolist(),
+                    }
+                    for p in planes
+                ],
                 **extra,
             }
         )
@@ -265,3 +298,35 @@ def _finish(
         print(f"re-timed to keep within the joint limits: {result.retime_summary}")
     print(f"wrote {len(new)} samples ({new.duration:.2f} s) to {out}")
     return 0
+
+
+def _warn(args: argparse.Namespace, line: str) -> None:
+    """One warning line on stderr: ``armctl CMD: warning: ...``."""
+    print(f"armctl {args.command}: warning: {line}", file=sys.stderr, flush=True)
+
+
+def _ends_line(ends: tuple[EndMove, ...]) -> str:
+    """The moved ends in one line: which, by how much (mm), the joint that changes most (deg), what replay does."""
+    parts = [
+        f"the {e.end} sample's tool point by {e.moved_m * 1000:.2f} mm ({e.joint} {math.degrees(e.joint_change_rad):+.2f} deg)"
+        for e in ends
+    ]
+    if ends[0].end == "first":
+        after = "replay will first approach the moved start"
+    else:
+        after = "the path now ends elsewhere"
+    return f"the edit moves {' and '.join(parts)}: {after}"
+
+
+def _plane_line(step: str, fit: PlaneFit) -> str:
+    """A grid laid on an assumed plane, in one line: why (the path's extents, mm) and what was assumed."""
+    n = ", ".join(f"{v:.2f}" for v in fit.normal)
+    if fit.shape == "point":
+        what = f"the path is nearly a point ({fit.length_m * 1000:.2f} mm long)"
+    else:
+        what = f"the path is nearly a line ({fit.length_m * 1000:.1f} mm long, {fit.width_m * 1000:.2f} mm across)"
+    if fit.rule == "best fit":
+        how = "assumed its best-fit plane all the same (which that small spread sets)"
+    else:
+        how = "assumed the plane through it whose normal is nearest +z"
+    return f"{step}: {what}, so its plane is ill-defined; {how}, normal ({n})"

@@ -27,7 +27,7 @@ from armctl.deform.base import (
     finite_difference_jacobian,
 )
 from armctl.deform.ffd import Lattice, bernstein, bernstein_derivative
-from armctl.deform.grid import Grid2D, plane_frame
+from armctl.deform.grid import Grid2D, PlaneFit, fit_plane, plane_frame
 from armctl.deform.hierarchy import HierarchicalFFD, child_lattice
 from armctl.deform.moving import MovingLattice, apply_timed, jacobian_timed
 from armctl.deform.orientation import deform_poses, polar_rotation
@@ -49,6 +49,8 @@ __all__ = [
     "attenuated_warp_poses",
     "Grid2D",
     "plane_frame",
+    "fit_plane",
+    "PlaneFit",
     "Taper",
     "Twist",
     "taper",

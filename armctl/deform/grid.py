@@ -12,36 +12,75 @@ unchanged**, so moving a border vertex makes the map jump at the border: give th
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.deform.base import as_array, as_float, as_frame, as_ints, as_points, read_only
 from armctl.errors import DeformError
 
-__all__ = ["Grid2D", "plane_frame"]
+__all__ = ["Grid2D", "PlaneFit", "fit_plane", "plane_frame"]
 
 
-def plane_frame(points: ArrayLike) -> NDArray[np.float64]:
-    """A 4x4 plane frame for points (N, 3) m lying (nearly) in a plane: best-fit plane by SVD.
+@dataclass(frozen=True)
+class PlaneFit:
+    """The plane :func:`fit_plane` laid through points: ``frame`` (4, 4) (origin, in-plane u, v, normal w as
+    columns); ``shape`` "plane", "line" (the points are nearly on a line: the plane's tilt about it is not
+    defined by them) or "point"; ``rule`` how the normal was chosen: "best fit" (the SVD's least-variance
+    axis) or "nearest +z" (collinear to rounding or one point: the plane through them whose normal is nearest
+    +z); ``length_m``, ``width_m``: the points' extents (max − min, m) along their first and second principal
+    axes, ``thickness_m`` along the normal."""
 
-    Origin: the centroid. u: the base x axis projected onto the plane (the base y axis if x is normal to it).
-    v ⊥ u in the plane, signed to point toward +y (then +z, +x); normal w = u × v. A horizontal drawing gets
-    u = x, v = y, w = z. One point or collinear points: the plane through them whose normal is nearest +z.
+    frame: NDArray[np.float64]
+    shape: str
+    rule: str
+    length_m: float
+    width_m: float
+    thickness_m: float
+
+    @property
+    def degenerate(self) -> bool:
+        """Whether the points are too nearly a line or a point to define the plane's normal."""
+        return self.shape != "plane"
+
+    @property
+    def normal(self) -> NDArray[np.float64]:
+        """The plane's unit normal w (3,)."""
+        return np.array(self.frame[:3, 2])
+
+
+def fit_plane(points: ArrayLike, line_width: float = 0.0) -> PlaneFit:
+    """The plane :func:`plane_frame` fits to points (N, 3) m, and what it rests on.
+
+    The frame is always :func:`plane_frame`'s. ``shape`` says whether the points define it: a **point** when
+    their length (extent along the first principal axis) is at most ``line_width`` m, a **line** when their
+    width (along the second) is, or when they are collinear to rounding (then ``rule`` is "nearest +z").
     """
     P = as_points(points)
     if len(P) == 0:
         raise DeformError("plane_frame needs at least one point")
+    tol = as_float(line_width, "line_width")
     c = P.mean(axis=0)
     _, sv, Vt = np.linalg.svd(P - c, full_matrices=False)  # Vt has min(N, 3) rows
     sv = np.r_[sv, np.zeros(3 - len(sv))]
+    axes = np.vstack([Vt, np.zeros((3 - len(Vt), 3))])
+    length, width = (float(e) for e in np.ptp((P - c) @ axes[:2].T, axis=0))
     if sv[1] > 1e-9 * max(sv[0], 1e-300):
-        w = Vt[2]
+        rule, w = "best fit", Vt[2]
     else:  # a point or a line: any plane through it; take the one whose normal is closest to z
+        rule = "nearest +z"
         line = Vt[0] if sv[0] > 0 else np.zeros(3)
         w = np.array([0.0, 0.0, 1.0]) - line[2] * line
         if np.linalg.norm(w) < 1e-6:
             w = np.array([1.0, 0.0, 0.0]) - line[0] * line
         w /= np.linalg.norm(w)
+    if sv[0] == 0 or length <= tol:
+        shape = "point"
+    elif rule == "nearest +z" or width <= tol:
+        shape = "line"
+    else:
+        shape = "plane"
     u = np.array([1.0, 0.0, 0.0]) - w[0] * w
     if np.linalg.norm(u) < 1e-6:
         u = np.array([0.0, 1.0, 0.0]) - w[1] * w
@@ -53,7 +92,19 @@ def plane_frame(points: ArrayLike) -> NDArray[np.float64]:
             break
     F = np.eye(4)
     F[:3, 0], F[:3, 1], F[:3, 2], F[:3, 3] = u, v, np.cross(u, v), c
-    return F
+    thickness = float(np.ptp((P - c) @ F[:3, 2]))
+    return PlaneFit(F, shape, rule, length, width, thickness)
+
+
+def plane_frame(points: ArrayLike) -> NDArray[np.float64]:
+    """A 4x4 plane frame for points (N, 3) m lying (nearly) in a plane: best-fit plane by SVD.
+
+    Origin: the centroid. u: the base x axis projected onto the plane (the base y axis if x is normal to it).
+    v ⊥ u in the plane, signed to point toward +y (then +z, +x); normal w = u × v. A horizontal drawing gets
+    u = x, v = y, w = z. One point or collinear points: the plane through them whose normal is nearest +z
+    (:func:`fit_plane`, with a tolerance, also says when points are too *nearly* collinear to define it).
+    """
+    return fit_plane(points).frame
 
 
 class Grid2D:

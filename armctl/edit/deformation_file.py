@@ -58,7 +58,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.deform import Grid2D, HierarchicalFFD, Lattice, MovingLattice, deform_poses
+from armctl.deform import Grid2D, HierarchicalFFD, Lattice, MovingLattice, PlaneFit, deform_poses, fit_plane
 from armctl.errors import ConfigError, DeformError
 from armctl.files import shorten
 from armctl.model.toml_table import TomlTable, describe, read_toml, type_name
@@ -73,6 +73,7 @@ __all__ = [
     "MAX_LATTICE_DIVISIONS",
     "MAX_CHILDREN",
     "MAX_GRID_DIVISIONS",
+    "LINE_WIDTH",
 ]
 
 
@@ -90,6 +91,10 @@ MAX_COORDINATE = 10.0  # m: every position, edge, displacement and margin; m/s: 
 MAX_LATTICE_DIVISIONS = 32  # per axis, a lattice's or child's: at most 33³ control points (0.9 MB)
 MAX_CHILDREN = 64  # refined cells of one lattice
 MAX_GRID_DIVISIONS = 256  # per axis of a grid: at most 257² vertices (1.6 MB)
+# m: a tool path less than this wide across its main direction is a line to a grid: one encoder tick (0.088°)
+# moves a tool 0.3-0.8 m out by 0.46-1.2 mm, so a narrower path's sideways spread is tracking noise or sag, and
+# the plane it fits is that noise's (GridFile.plane says so).
+LINE_WIDTH = 1e-3
 
 
 class _Table(TomlTable):
@@ -270,10 +275,19 @@ class GridFile:
     corners_by: NDArray[np.float64] | None = None
     moves: tuple[tuple[tuple[int, int], str, NDArray[np.float64]], ...] = ()
 
-    def grid(self, points: NDArray[np.float64]) -> Grid2D:
-        """The grid around tool points (N, 3) m, deformed as the file says."""
+    def plane(self, points: NDArray[np.float64]) -> PlaneFit:
+        """The plane the grid is laid on around tool points (N, 3) m: their best-fit plane, or — a path
+        nearly on a line or at a point (:data:`LINE_WIDTH`) — the plane through its line
+        whose normal is nearest +z (``degenerate``, with the extents that made it so)."""
         try:
-            g = Grid2D.around(points, self.divisions, self.margin)
+            return fit_plane(points, LINE_WIDTH)
+        except DeformError as exc:
+            raise DeformError(f"{self.path}: grid: {exc}") from None
+
+    def grid(self, points: NDArray[np.float64]) -> Grid2D:
+        """The grid around tool points (N, 3) m, deformed as the file says, on :meth:`plane`."""
+        try:
+            g = Grid2D.around(points, self.divisions, self.margin, frame=self.plane(points).frame)
         except DeformError as exc:
             raise DeformError(f"{self.path}: grid: {exc}") from None
         if self.corners is not None:
