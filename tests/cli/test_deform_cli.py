@@ -94,6 +94,8 @@ def test_warp_writes_a_trajectory_whose_json_matches_its_fk(tmp_path: Path) -> N
     assert np.linalg.norm(at - arm.fk(traj.q[i])[:3, 3]) == pytest.approx(data["max_change_m"], abs=5e-4)
     assert data["max_residual_m"] < 1e-6 and data["max_rotation_residual_deg"] < 1e-4
     assert data["retime_factor"] >= 1.0 and data["duration_s"] == pytest.approx(warped.duration, abs=1e-5)
+    # the ends are more than 30 samples from the dragged one: they stay, and no warning says otherwise
+    assert len(traj) > 2 * 30 + 2 and data["moved_ends"] == [] and "warning" not in result.stderr
     # --at picks the nearest sample: the same edit
     again = run(
         "warp",
@@ -135,6 +137,50 @@ def test_deform_with_a_lattice_file_moves_the_path_inside_it(tmp_path: Path) -> 
     reported = float(result.stdout.split("largest change: ")[1].split(" mm")[0])
     assert reported == pytest.approx(np.linalg.norm(after - before, axis=1).max() * 1000, abs=0.01)
     assert reported > 2.0  # the path crosses the box's centre, where the lifted point's weight is (1/2)³ of 20 mm
+
+
+def test_the_example_grid_on_a_jog_path_says_its_ends_move_and_its_plane_is_a_line(tmp_path: Path) -> None:
+    # a jog's path: 50 mm straight along x from the home pose, at rest at both ends
+    src, out = tmp_path / "j.csv", tmp_path / "d.csv"
+    arm = load("vx300s")
+    goal = arm.fk(arm.home)
+    goal[0, 3] += 0.05
+    write_trajectory(src, arm, planning.line_move(arm, arm.home, goal, dt=0.01, speed=0.5), rate_hz=100)
+    traj = read_trajectory(src, arm)
+    args = ("deform", config("vx300s"), str(src), "--lattice", str(DATA / "grid_example.toml"), "--retime")
+    result = run(*args, "-o", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    # hand: the grid spans the path's length L plus the 2 cm margin each side (s along it, 0..1) and ±2 cm across
+    # it (the path at t = 1/2); the corners' bilinear map moves a point by 1 cm·(s, t, 0), the centre vertex's
+    # tent by 5 mm·min(2s, 2 − 2s)·1 in z: the first end (s0 = m/(L+2m)) by 1 cm·(s0, 1/2, s0)
+    x = arm.fk(traj.q)[:, 0, 3]
+    L, m = float(x.max() - x.min()), 0.02
+    s0, s1 = m / (L + 2 * m), (L + m) / (L + 2 * m)
+    first, last = data["moved_ends"]
+    assert (first["end"], first["sample"], last["end"], last["sample"]) == ("first", 0, "last", len(traj) - 1)
+    assert first["moved_m"] == pytest.approx(0.01 * math.sqrt(2 * s0**2 + 0.25), abs=1e-6)
+    assert last["moved_m"] == pytest.approx(0.01 * math.sqrt(s1**2 + 0.25 + (1 - s1) ** 2), abs=1e-6)
+    # the joint named is the one that changes most between the files' end samples, by that much
+    edited = read_trajectory(out, arm)
+    for end, i in ((first, 0), (last, -1)):
+        dq = np.degrees(edited.q[i] - traj.q[i])
+        j = int(np.argmax(np.abs(dq)))
+        assert end["joint"] == arm.joints[j].name and end["joint_change_deg"] == pytest.approx(dq[j], abs=0.01)
+    (plane,) = data["assumed_planes"]
+    assert plane["step"] == "grid_example.toml" and plane["shape"] == "line"
+    assert plane["length_m"] == pytest.approx(L, abs=1e-6) and plane["width_m"] < 1e-3
+    # the words: one line for the plane, one for the ends, on stderr; the re-timing line says where it slowed
+    text = run(*args, "-o", str(tmp_path / "d2.csv"))
+    assert text.returncode == 0, text.stderr
+    warnings = [line for line in text.stderr.splitlines() if line.startswith("armctl deform: warning: ")]
+    assert len(warnings) == 2 == len(text.stderr.splitlines())
+    assert f"nearly a line ({L * 1000:.1f} mm long" in warnings[0] and "normal (" in warnings[0]
+    assert f"first sample's tool point by {first['moved_m'] * 1000:.2f} mm ({first['joint']} " in warnings[1]
+    assert f"last sample's tool point by {last['moved_m'] * 1000:.2f} mm" in warnings[1]
+    assert warnings[1].endswith("replay will first approach the moved start")
+    if data["retime_factor"] > 1.0:
+        assert "× at " in text.stdout.split("re-timed to keep within the joint limits: ")[1].splitlines()[0]
 
 
 def test_taper_and_twist_of_no_effect_give_the_path_back(tmp_path: Path) -> None:

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl.deform import Grid2D, plane_frame
+from armctl.deform import Grid2D, fit_plane, plane_frame
 from armctl.errors import DeformError
 from armctl.transforms import matrix_from_rotvec
 
@@ -159,3 +159,21 @@ def test_collinear_points_with_a_margin_get_a_grid() -> None:
     line = np.stack([np.linspace(0, 1, 5), np.zeros(5), np.zeros(5)], axis=1)
     grid = Grid2D.around(line, (2, 1), margin=0.1)
     assert np.allclose(grid.frame[:3, 2], [0, 0, 1]) and np.allclose(grid.apply(line), line, atol=1e-15)
+
+
+def test_fit_plane_says_when_points_do_not_define_their_plane() -> None:
+    x = np.linspace(0.0, 0.05, 21)
+    sagged = np.column_stack([x, np.zeros(21), 2e-4 * (1 - ((x - 0.025) / 0.025) ** 2)])  # 50 mm, sag 0.2 mm
+    fit = fit_plane(sagged, line_width=1e-3)
+    assert (fit.shape, fit.rule) == ("line", "best fit") and fit.degenerate
+    assert fit.length_m == pytest.approx(0.05, abs=1e-12) and fit.width_m == pytest.approx(2e-4, abs=1e-12)
+    assert np.array_equal(fit.frame, plane_frame(sagged))  # the frame is plane_frame's, whatever the tolerance
+    assert abs(fit.normal[1]) == pytest.approx(1.0) and fit.thickness_m == pytest.approx(0.0, abs=1e-15)
+    assert fit_plane(sagged).shape == "plane"  # no tolerance: any resolved width is a plane
+    straight = np.column_stack([x, 2 * x, np.zeros(21)])
+    exact = fit_plane(straight)
+    assert (exact.shape, exact.rule) == ("line", "nearest +z") and exact.normal == pytest.approx([0, 0, 1])
+    dot = fit_plane(np.array([[0.1, 0.2, 0.3], [0.1, 0.2, 0.3004]]), line_width=1e-3)
+    assert dot.shape == "point" and dot.length_m == pytest.approx(4e-4, abs=1e-12)
+    sheet = np.column_stack([x, (x - 0.025) ** 2 * 8, np.full(21, 0.1)])  # 50 × 5 mm, flat
+    assert fit_plane(sheet, line_width=1e-3).shape == "plane"
