@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import armctl
+from armctl import cli
 from armctl.cli import build_parser
 from armctl.deform import HierarchicalFFD, Lattice, MovingLattice, deform_poses
 from armctl.edit.deformation_file import GridFile, LatticeFile, load_deformation, parse_deformation
@@ -181,6 +182,26 @@ def test_the_example_grid_on_a_jog_path_says_its_ends_move_and_its_plane_is_a_li
     assert warnings[1].endswith("replay will first approach the moved start")
     if data["retime_factor"] > 1.0:
         assert "× at " in text.stdout.split("re-timed to keep within the joint limits: ")[1].splitlines()[0]
+
+
+def test_a_warp_of_the_last_sample_says_the_path_ends_elsewhere(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src, out = tmp_path / "a.csv", tmp_path / "w.csv"
+    arm, traj = planned("open_manipulator_x", src)
+    last = str(len(traj) - 1)
+    code = cli.main(
+        ["warp", config("open_manipulator_x"), str(src), "--sample", last, "--by", "0", "0", "3", "-o", str(out)]
+    )
+    assert code == 0
+    (line,) = capsys.readouterr().err.splitlines()
+    edited = read_trajectory(out, arm)
+    dq = np.degrees(edited.q[-1] - traj.q[-1])
+    j = int(np.argmax(np.abs(dq)))
+    assert line == (
+        f"armctl warp: warning: the edit moves the last sample's tool point by 3.00 mm ({arm.joints[j].name} "
+        f"{dq[j]:+.2f} deg): the path now ends elsewhere"
+    )
 
 
 def test_taper_and_twist_of_no_effect_give_the_path_back(tmp_path: Path) -> None:
