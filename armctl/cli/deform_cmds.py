@@ -247,7 +247,7 @@ def _finish(
     new = result.trajectory
     ends = moved_ends(arm, trajectory, result)
     if ends:
-        _warn(args, _ends_line(ends))
+        _warn(args, _ends_line(arm, ends))
     if args.json:
         rot = result.max_rotation_residual_rad
         print_json(
@@ -266,8 +266,8 @@ def _finish(
                         "end": e.end,
                         "sample": e.index,
                         "moved_m": e.moved_m,
-                        "joint": e.joint,
-                        "joint_change_deg": math.degrees(e.joint_change_rad),
+                        "joint": e.joint_name,
+                        f"joint_change_{arm.joints[e.joint].unit}": e.joint_change * arm.joints[e.joint].to_display,
                     }
                     for e in ends
                 ],
@@ -305,12 +305,14 @@ def _warn(args: argparse.Namespace, line: str) -> None:
     print(f"armctl {args.command}: warning: {line}", file=sys.stderr, flush=True)
 
 
-def _ends_line(ends: tuple[EndMove, ...]) -> str:
-    """The moved ends in one line: which, by how much (mm), the joint that changes most (deg), what replay does."""
-    parts = [
-        f"the {e.end} sample's tool point by {e.moved_m * 1000:.2f} mm ({e.joint} {math.degrees(e.joint_change_rad):+.2f} deg)"
-        for e in ends
-    ]
+def _ends_line(arm: Arm, ends: tuple[EndMove, ...]) -> str:
+    """The moved ends in one line: which, by how much (mm), the joint that changes most (deg or mm), what replay
+    does."""
+    parts = []
+    for e in ends:
+        joint = arm.joints[e.joint]
+        change = f"{e.joint_name} {e.joint_change * joint.to_display:+.2f} {joint.unit}"
+        parts.append(f"the {e.end} sample's tool point by {e.moved_m * 1000:.2f} mm ({change})")
     if ends[0].end == "first":
         after = "replay will first approach the moved start"
     else:

@@ -38,14 +38,16 @@ END_TOLERANCE = 1e-4
 @dataclass(frozen=True)
 class EndMove:
     """An end of the path the edit moved: ``end`` "first" or "last", its sample ``index``; ``moved_m`` the tool
-    point's displacement (m, as re-solved vs the original); ``joint`` the name of the joint that changes most
-    there and ``joint_change_rad`` its change (signed, rad)."""
+    point's displacement (m, as re-solved vs the original); ``joint`` the index of the joint that changes most
+    there (1 mm of a prismatic joint counting as 1 deg, :data:`armctl.model.arm.MM_PER_DEG`), ``joint_name``
+    its name and ``joint_change`` its change (signed; rad, or m for a prismatic joint)."""
 
     end: str
     index: int
     moved_m: float
-    joint: str
-    joint_change_rad: float
+    joint: int
+    joint_name: str
+    joint_change: float
 
 
 @dataclass(frozen=True)
@@ -69,8 +71,8 @@ def moved_ends(
         moved = float(result.changes_m[i])
         if moved > tolerance:
             dq = np.asarray(edited.q[i], dtype=float) - np.asarray(trajectory.q[i], dtype=float)
-            j = int(np.argmax(np.abs(dq)))
-            moves.append(EndMove(end, i, moved, arm.joints[j].name, float(dq[j])))
+            j = int(np.argmax(np.abs(dq) / arm.per_radian))
+            moves.append(EndMove(end, i, moved, j, arm.joints[j].name, float(dq[j])))
     return tuple(moves)
 
 

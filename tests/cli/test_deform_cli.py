@@ -204,6 +204,24 @@ def test_a_warp_of_the_last_sample_says_the_path_ends_elsewhere(
     )
 
 
+def test_a_prismatic_joint_s_change_is_said_in_mm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # the rail's carriage slides along world x: dragging the first sample 3 mm along x moves it 3 mm (hand)
+    src, out = tmp_path / "rail.csv", tmp_path / "w.csv"
+    arm = load("linear_rail")
+    s = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, 201))
+    write_trajectory(src, arm, Trajectory(np.linspace(0.0, 2.0, 201), (0.5 + 0.02 * s)[:, None]), rate_hz=100)
+    args = ["warp", config("linear_rail"), str(src), "--sample", "0", "--by", "3", "0", "0", "--neighbours", "40"]
+    assert cli.main([*args, "--retime", "-o", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    (end,) = json.loads(captured.out)["moved_ends"]
+    assert (end["end"], end["joint"]) == ("first", "carriage")
+    assert end["moved_m"] == pytest.approx(0.003, abs=1e-7) and end["joint_change_mm"] == pytest.approx(3.0, abs=1e-4)
+    assert captured.err.strip() == (
+        "armctl warp: warning: the edit moves the first sample's tool point by 3.00 mm (carriage +3.00 mm): "
+        "replay will first approach the moved start"
+    )
+
+
 def test_taper_and_twist_of_no_effect_give_the_path_back(tmp_path: Path) -> None:
     src, out = tmp_path / "a.csv", tmp_path / "d.csv"
     arm, traj = planned("wx250s", src)

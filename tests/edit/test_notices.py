@@ -44,8 +44,8 @@ def test_a_warp_of_an_end_moves_it_by_the_drag_and_the_joints_as_the_closed_form
     y = math.sin(q[0]) + math.sin(q[0] + q[1]) + by[1]
     dq = two_link_inverse(x, y) - q
     j = int(np.argmax(np.abs(dq)))
-    assert move.joint == arm.joints[j].name
-    assert move.joint_change_rad == pytest.approx(dq[j], abs=1e-6)
+    assert (move.joint, move.joint_name) == (j, arm.joints[j].name)
+    assert move.joint_change == pytest.approx(dq[j], abs=1e-6)
 
 
 def test_an_edit_that_keeps_the_ends_moves_none() -> None:
