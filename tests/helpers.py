@@ -197,3 +197,141 @@ def readout_idle_at(screen: str) -> np.ndarray | None:
     """The tool position (mm) when the teleop readout on ``screen`` shows the arm idle, else None."""
     lines = screen.splitlines()
     return readout_tool_mm(screen) if "idle" in lines and "moving" not in screen else None
+
+
+# ------------------------------------------------------------------------------- a hand moving the limp arm
+# (``armctl sim-bus --hand FILE`` and ``VirtualBus(..., hand=...)``: the file is the reference, read at the time
+# the servos were, known within the interval the read took)
+
+PRESENT_VELOCITY = 128  # X-series control table: Present Velocity (4 bytes), then Present Position (4 bytes)
+PRESENT_POSITION = 132
+TORQUE_ENABLE, GOAL_POSITION = 64, 116
+VELOCITY_UNIT = 0.229 * 4096 / 60.0  # ticks/s per Present Velocity unit (0.229 rev/min)
+
+
+def sweep(arm: armctl.Arm, duration: float = 2.0, rate: float = 100.0, amplitude_deg: float = 20.0) -> Trajectory:
+    """Every joint swinging ±``amplitude_deg`` about the middle of its range once over ``duration`` s (peak
+    63 deg/s for the defaults), joint k with phase k, and the gripper from closed to open."""
+    t = np.arange(0.0, duration + 1e-9, 1.0 / rate)
+    mid = np.array([0.5 * (j.lower + j.upper) for j in arm.joints])
+    phase = np.arange(arm.n)
+    q = mid + np.radians(amplitude_deg) * np.sin(2 * np.pi * t[:, None] / duration + phase)
+    g = arm.gripper
+    gripper = None if g is None else g.closed + (g.open - g.closed) * 0.5 * (1 - np.cos(np.pi * t / duration))
+    return armctl.Trajectory(t, q, gripper)
+
+
+def reference_servos(arm: armctl.Arm) -> dict[int, tuple[int, float, float]]:
+    """{servo id: (column of the file, zero tick, ticks per rad)} from the config: a joint's primary turns with its
+    direction, its secondary mirrored (against it), the gripper's with its own (XM/XL430: 4096 ticks a turn)."""
+    out: dict[int, tuple[int, float, float]] = {}
+    scale = 4096 / (2 * np.pi)
+    for k, joint in enumerate(arm.joints):
+        s = joint.servo
+        assert s is not None
+        out[s.id] = (k, s.zero_tick, s.direction * scale)
+        if s.secondary_id is not None:
+            out[s.secondary_id] = (k, s.secondary_zero_tick, -s.direction * scale)
+    if arm.gripper is not None and arm.gripper.servo is not None:
+        out[arm.gripper.servo.id] = (arm.n, arm.gripper.servo.zero_tick, arm.gripper.servo.direction * scale)
+    return out
+
+
+def file_columns(trajectory: Trajectory) -> np.ndarray:
+    return trajectory.q if trajectory.gripper is None else np.column_stack([trajectory.q, trajectory.gripper])
+
+
+def expected_range(
+    trajectory: Trajectory, column: int, zero: float, scale: float, t_from: float, t_to: float
+) -> tuple[float, float, float, float]:
+    """(lowest, highest tick, lowest, highest ticks/s) the file gives over file times [t_from, t_to] (clamped to
+    the file: before the start the hand is at rest at the first sample, after the end at the last)."""
+    t, v = trajectory.t, file_columns(trajectory)[:, column]
+    lo_t, hi_t = max(t_from, t[0]), min(max(t_to, t[0]), t[-1])
+    inside = t[(t > lo_t) & (t < hi_t)]
+    at = np.concatenate([[lo_t, hi_t], inside])
+    ticks = zero + scale * np.interp(at, t, v)
+    slopes = np.diff(v) / np.diff(t) * scale
+    first = int(np.clip(np.searchsorted(t, lo_t, side="right") - 1, 0, len(t) - 2))
+    last = int(np.clip(np.searchsorted(t, hi_t, side="left") - 1, 0, len(t) - 2))
+    rates = list(slopes[first : last + 1])
+    if t_to >= t[-1] or t_from <= t[0]:
+        rates.append(0.0)  # not started yet, or held at the end
+    return float(ticks.min()), float(ticks.max()), float(min(rates)), float(max(rates))
+
+
+class SdkReader:
+    """Present Velocity and Position of every servo in one Sync Read through dynamixel-sdk, with the client's
+    clock just before the packet goes out and just after the answer came."""
+
+    def __init__(self, port: str, ids: list[int]) -> None:
+        from dynamixel_sdk import GroupSyncRead, PacketHandler, PortHandler
+
+        self.port = PortHandler(port)
+        assert self.port.openPort() and self.port.setBaudRate(1_000_000)
+        self.packets = PacketHandler(2.0)
+        self.group = GroupSyncRead(self.port, self.packets, PRESENT_VELOCITY, 8)
+        self.ids = ids
+        for i in ids:
+            assert self.group.addParam(i)
+
+    def read(self, attempts: int = 5) -> tuple[float, float, dict[int, tuple[int, int]]]:
+        """(t before, t after, {id: (position tick, velocity units)}). A busy machine can hold the bus up past the
+        SDK's timeout: then the read is sent again, and ``before`` stays the first attempt's (whatever answer
+        comes, even a late one to that attempt, was sampled after it)."""
+        before = time.monotonic()
+        for attempt in range(attempts):
+            comm = self.group.txRxPacket()
+            if comm == 0:
+                break
+            assert attempt < attempts - 1, self.packets.getTxRxResult(comm)
+            time.sleep(0.05)
+        after = time.monotonic()
+        out = {}
+        for i in self.ids:
+            pos = self.group.getData(i, PRESENT_POSITION, 4)
+            vel = self.group.getData(i, PRESENT_VELOCITY, 4)
+            out[i] = (pos - (1 << 32) if pos >= 1 << 31 else pos, vel - (1 << 32) if vel >= 1 << 31 else vel)
+        return before, after, out
+
+    def ping(self, servo_id: int, attempts: int = 5) -> None:
+        """Ping ``servo_id`` until it answers (at most ``attempts`` times)."""
+        for attempt in range(attempts):
+            _, comm, _ = self.packets.ping(self.port, servo_id)
+            if comm == 0:
+                return
+            assert attempt < attempts - 1, self.packets.getTxRxResult(comm)
+            time.sleep(0.05)
+
+    def write(self, servo_id: int, address: int, value: int, size: int, attempts: int = 5) -> None:
+        """Write ``value`` (``size`` bytes: 1 or 4) until the servo acknowledges it without error."""
+        write = self.packets.write1ByteTxRx if size == 1 else self.packets.write4ByteTxRx
+        for attempt in range(attempts):
+            comm, error = write(self.port, servo_id, address, value)
+            if comm == 0:
+                assert error == 0, (servo_id, address, error)
+                return
+            assert attempt < attempts - 1, self.packets.getTxRxResult(comm)
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        self.port.closePort()
+
+
+def check_reads(
+    trajectory: Trajectory,
+    arm: armctl.Arm,
+    reads: list[tuple[float, float, dict[int, tuple[int, int]]]],
+    t0: tuple[float, float],
+) -> None:
+    """Every read matches the file at the hand's time, known to lie in [before - latest start, after - earliest
+    start] (``t0``: the interval the hand's start lies in), within one tick (one velocity unit)."""
+    servos = reference_servos(arm)
+    for before, after, values in reads:
+        s_from = trajectory.t[0] + before - t0[1]
+        s_to = trajectory.t[0] + after - t0[0]
+        for sid, (tick, vel) in values.items():
+            column, zero, scale = servos[sid]
+            lo, hi, vlo, vhi = expected_range(trajectory, column, zero, scale, s_from, s_to)
+            assert lo - 1.0 <= tick <= hi + 1.0, (sid, tick, lo, hi, s_from, s_to)
+            assert vlo / VELOCITY_UNIT - 1.0 <= vel <= vhi / VELOCITY_UNIT + 1.0, (sid, vel, vlo, vhi, s_from, s_to)

@@ -6,9 +6,10 @@
   (and turns their torque off: a servo holding the arm is refused without ``--force``).
 * ``calibrate CONFIG``: torque off, the user poses the arm at its zero pose, each servo's position is recorded as its
   zero tick in the calibration file next to the config (:mod:`armctl.dynamixel.calibration`).
-* ``sim-bus CONFIG [--physics twin|profile] [--start home|limp]``: a virtual bus with the arm's servos, holding
-  the home pose with torque on (``home``, as a real arm after its first torque-on) or limp; it answers only at
-  its baud rate. Prints its port (the first line of stdout, to use with ``--port``) and serves until Ctrl-C (or
+* ``sim-bus CONFIG [--physics twin|profile] [--start home|limp] [--hand FILE [--loop]]``: a virtual bus with the
+  arm's servos, holding the home pose with torque on (``home``, as a real arm after its first torque-on) or limp;
+  ``--hand``: limp, moved by a hand along a trajectory file (:mod:`armctl.dynamixel.virtual_bus.hand`); it
+  answers only at its baud rate. Prints its port (the first line of stdout, to use with ``--port``) and serves until Ctrl-C (or
   SIGTERM), then exits 0.
 """
 
@@ -29,6 +30,8 @@ from armctl.text import table
 
 if TYPE_CHECKING:
     from armctl.dynamixel.link import Link
+    from armctl.dynamixel.virtual_bus.hand import Hand
+    from armctl.model.arm import Arm
     from armctl.twin.bus_physics import TwinPhysics
 
 
@@ -91,10 +94,16 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--start",
         choices=("home", "limp"),
-        default="home",
-        help="home (default): the servos hold the home pose, torque on, as after a first torque-on; "
-        "limp: torque off, the arm falls where gravity takes it",
+        help="home (default without --hand): the servos hold the home pose, torque on, as after a first "
+        "torque-on; limp (with --hand, the only choice): torque off, the arm falls where gravity takes it",
     )
+    p.add_argument(
+        "--hand",
+        metavar="FILE",
+        help="a trajectory file: a hand moves the limp arm along it (positions imposed on every joint's servos, "
+        "the gripper too if the file has its column), starting at the first instruction the bus receives",
+    )
+    p.add_argument("--loop", action="store_true", help="with --hand: play the file forwards, then backwards, for ever")
     p.add_argument(
         "--baud",
         type=BAUD,
@@ -314,25 +323,45 @@ def _settle(physics: TwinPhysics, timeout: float = 3.0) -> None:
             return
 
 
+def _hand(args: argparse.Namespace, arm: Arm) -> Hand:
+    """The hand of ``--hand FILE`` (read and validated against ``arm``: a bad file raises TrajectoryError)."""
+    from armctl.dynamixel.servo_map import ServoMap
+    from armctl.dynamixel.virtual_bus.hand import Hand
+    from armctl.motion.trajectory_file import read_trajectory
+
+    return Hand(read_trajectory(args.hand, arm), ServoMap.from_arm(arm), loop=args.loop)
+
+
 def run_sim_bus(args: argparse.Namespace) -> int:
     from armctl.dynamixel.virtual_bus import VirtualBus
 
+    if args.loop and not args.hand:
+        raise UsageError("--loop plays a --hand FILE: give one")
+    if args.hand and args.start == "home":
+        raise UsageError("--hand moves a limp arm (torque off): it cannot start at home holding it (drop --start)")
+    start = args.start or ("limp" if args.hand else "home")
     arm = arm_from(args)
+    if all(joint.servo is None for joint in arm.joints):
+        raise UsageError(f"{arm.name} has no servos to emulate")
+    hand = _hand(args, arm) if args.hand else None
     physics = None
     if SimPhysics(args.physics) is SimPhysics.TWIN:
         from armctl.twin.bus_physics import TwinPhysics
 
-        physics = TwinPhysics(arm)
+        if hand is None:
+            physics = TwinPhysics(arm)
+        else:  # the twin powers up where the hand is
+            first = hand.trajectory
+            grip = None if first.gripper is None else float(first.gripper[0])
+            physics = TwinPhysics(arm, q0=first.q[0], gripper=grip)
     bus = VirtualBus.from_arm(
         arm,
         physics=physics,
-        powered=args.start == "home",
+        hand=hand,
+        powered=start == "home",
         emulate_byte_timing=args.byte_timing,
         baudrate=args.baud or arm.bus.baudrate,
     )
-    if not bus.ids:
-        bus.stop()
-        raise UsageError(f"{arm.name} has no servos to emulate")
 
     def stop(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -342,13 +371,18 @@ def run_sim_bus(args: argparse.Namespace) -> int:
     reported = False
     try:
         bus.start()
-        if physics is not None and args.start == "home":
+        if physics is not None and start == "home":
             _settle(physics)  # the port is given once the powered arm is at rest, as a real one long switched on
         print(bus.port, flush=True)
+        state = "holding the home pose, torque on" if start == "home" else "limp, torque off"
+        if hand is not None:
+            state += (
+                f", moved by hand along {args.hand} ({len(hand.trajectory)} samples, {hand.duration:.3f} s"
+                f"{', forwards and backwards for ever' if hand.loop else ''}) from the first instruction"
+            )
         print(
-            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}, "
-            f"{'holding the home pose, torque on' if args.start == 'home' else 'limp, torque off'}) answering at "
-            f"{bus.baudrate} bps only; use --port {bus.port}; Ctrl-C to stop",
+            f"armctl sim-bus: {arm.name}: servos {', '.join(map(str, bus.ids))} ({args.physics}, {state}) answering "
+            f"at {bus.baudrate} bps only; use --port {bus.port}; Ctrl-C to stop",
             file=sys.stderr,
             flush=True,
         )

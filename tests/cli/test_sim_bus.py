@@ -7,12 +7,26 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.helpers import config, load, readline, start_sim_bus, stop_process
+import armctl
+from armctl.dynamixel.servo_map import ServoMap
+from tests.helpers import (
+    SdkReader,
+    assert_clean_error,
+    check_reads,
+    config,
+    load,
+    readline,
+    start_sim_bus,
+    stop_process,
+    sweep,
+)
 from tests.helpers import run_armctl as run
 
 README_JOG = ("--to", "0.30", "0.10", "0.25", "--rpy", "0", "30", "0", "--path", "joint", "--json")
@@ -71,3 +85,44 @@ def test_start_limp_is_torque_off(sim_bus) -> None:
     assert result.returncode == 0, result.stderr
     port, _ = sim_bus(config("open_manipulator_x"), "--physics", "profile")
     assert run("reboot", config("open_manipulator_x"), "--port", port).returncode == 1  # home: torque on, refused
+
+
+def test_a_hand_moves_the_limp_arm_along_a_file_from_the_first_instruction(sim_bus, tmp_path: Path) -> None:
+    """Two processes, the real SDK between them: every servo of the wx250s (mirrored shoulder and elbow servos,
+    the gripper) reads the file at the hand's time, which starts at the first instruction (a ping here)."""
+    arm = load("wx250s")
+    trajectory = sweep(arm)
+    path = armctl.write_trajectory(tmp_path / "hand.csv", arm, trajectory, rate_hz=100)
+    port, banner = sim_bus(config("wx250s"), "--hand", str(path))  # the twin behind it, the default
+    assert "(twin, limp, torque off, moved by hand along" in banner and "201 samples, 2.000 s" in banner
+    reader = SdkReader(port, sorted(ServoMap.from_arm(arm).ids))
+    try:
+        before = time.monotonic()
+        reader.ping(1)  # the first instruction: the hand starts
+        after = time.monotonic()
+        reads = []
+        while time.monotonic() < after + trajectory.duration + 0.3:
+            reads.append(reader.read())
+            time.sleep(0.1)
+        check_reads(trajectory, arm, reads, (before, after))
+        assert max(abs(v) for _, _, r in reads for _, v in r.values()) > 20  # it moved (velocity units)
+    finally:
+        reader.close()
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (("--hand", "missing.csv"), ("missing.csv",)),
+        (("--hand", "BAD"), ("BAD", "line")),
+        (("--loop",), ("--loop", "--hand")),
+        (("--hand", "BAD", "--start", "home"), ("--hand", "--start")),
+    ],
+)
+def test_a_bad_hand_is_one_line_and_exit_2(tmp_path: Path, extra: tuple[str, ...], words: tuple[str, ...]) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,waist,shoulder,elbow,forearm_roll,wrist_angle,wrist_rotate\n0,0,0,0,0,0,zero\n")
+    args = [str(bad) if a == "BAD" else str(tmp_path / a) if a == "missing.csv" else a for a in extra]
+    words = tuple(str(bad) if w == "BAD" else w for w in words)
+    result = run("sim-bus", config("wx250s"), *args, timeout=60)
+    assert_clean_error(result, 2, *words)

@@ -25,6 +25,10 @@ as X-series servos do (ROBOTIS e-Manual, "DYNAMIXEL Protocol 2.0" and the model 
   Turning torque on makes the servo head for the Goal Position it holds (which starts equal to Present Position at
   power-up/reboot). Present Input Voltage reads the model's nominal voltage, Present Temperature 30 degC.
 
+* a hand (:class:`Hand`, ``VirtualBus(..., hand=...)``): the limp arm moved along a trajectory file from the first
+  instruction received, its servos reporting the positions (and velocities) it imposes
+  (:mod:`~armctl.dynamixel.virtual_bus.hand`; ``armctl sim-bus --hand FILE``).
+
 State advances lazily from ``time.monotonic()`` whenever a servo is touched (and the bus thread wakes for pending
 watchdog deadlines). An optional *physics* object (see :class:`PhysicsHook`) can replace the kinematic model.
 
@@ -46,7 +50,8 @@ Fault injection (thread-safe): :meth:`VirtualBus.drop_replies`, :meth:`~VirtualB
 :meth:`~VirtualBus.close_port`. Every valid instruction packet is logged in :attr:`VirtualBus.log`;
 :meth:`VirtualBus.writes_to` lists the writes that touched an address.
 
-Layout, bottom up (each module imports only those before it): :mod:`~armctl.dynamixel.virtual_bus.memory`
+Layout, bottom up (each module imports only those before it): :mod:`~armctl.dynamixel.virtual_bus.hand` (the
+hand's positions from a trajectory and the servo map), :mod:`~armctl.dynamixel.virtual_bus.memory`
 (control-table memory map and write checks), :mod:`~armctl.dynamixel.virtual_bus.profile` (``PhysicsHook`` and the
 profile model), :mod:`~armctl.dynamixel.virtual_bus.servo` (``VirtualServo``: power-up, errors, watchdog, write side
 effects), :mod:`~armctl.dynamixel.virtual_bus.registry` (which servos an instruction addresses),
@@ -56,6 +61,7 @@ effects), :mod:`~armctl.dynamixel.virtual_bus.registry` (which servos an instruc
 """
 
 from armctl.dynamixel.virtual_bus.bus import VirtualBus
+from armctl.dynamixel.virtual_bus.hand import Hand
 from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord
 from armctl.dynamixel.virtual_bus.profile import PhysicsHook
 from armctl.dynamixel.virtual_bus.servo import AMBIENT_TEMPERATURE_C, FIRMWARE_VERSION, VirtualServo, VirtualServoSpec
@@ -69,6 +75,7 @@ __all__ = [
     "WriteRecord",
     "VirtualServo",
     "VirtualBus",
+    "Hand",
     "FIRMWARE_VERSION",
     "AMBIENT_TEMPERATURE_C",
 ]

@@ -24,6 +24,7 @@ from armctl.dynamixel.control_table import ControlMode
 from armctl.dynamixel.packet_stream import CorruptPacket, PacketStreamParser, RawPacket
 from armctl.dynamixel.protocol2 import Instruction
 from armctl.dynamixel.servo_map import ServoMap
+from armctl.dynamixel.virtual_bus.hand import Hand
 from armctl.dynamixel.virtual_bus.instructions import Reply, answer, answer_corrupt
 from armctl.dynamixel.virtual_bus.line_speed import line_speed, set_line_speed
 from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord, write_spans
@@ -46,8 +47,9 @@ class VirtualBus:
     processing of each instruction by the instruction's wire time. ``emulate_baud_rate``: bytes sent while the
     client's port is set to another rate than ``baudrate`` are ignored, as servos at another rate cannot read
     them (:mod:`~armctl.dynamixel.virtual_bus.line_speed`; the pty starts at ``baudrate``). ``physics`` replaces
-    the kinematic profile model (see :class:`PhysicsHook`). The packet log keeps the last ``max_log``
-    instructions.
+    the kinematic profile model (see :class:`PhysicsHook`). ``hand`` (a :class:`Hand`) moves the servos it holds
+    as a hand moving the limp arm, from the first instruction received (:mod:`~armctl.dynamixel.virtual_bus.hand`).
+    The packet log keeps the last ``max_log`` instructions.
     """
 
     def __init__(
@@ -58,6 +60,7 @@ class VirtualBus:
         emulate_byte_timing: bool = False,
         emulate_baud_rate: bool = True,
         physics: PhysicsHook | None = None,
+        hand: Hand | None = None,
         max_log: int = 200_000,
     ):
         self.baudrate = baudrate
@@ -81,7 +84,11 @@ class VirtualBus:
             if "Torque Enable" in overrides:  # last: after the EEPROM items, which torque on locks
                 overrides["Torque Enable"] = overrides.pop("Torque Enable")
             full = VirtualServoSpec(spec.id, spec.model_name, spec.initial_position_tick, overrides)
-            self._registry.add(VirtualServo(full, now, lock=self._lock, physics=physics, silence=self._silence))
+            servo = VirtualServo(full, now, lock=self._lock, physics=physics, silence=self._silence)
+            if hand is not None and hand.holds(spec.id):
+                servo.attach_hand(hand, spec.id)
+            self._registry.add(servo)
+        self.hand = hand
         self._log: deque[LoggedPacket] = deque(maxlen=max_log)
         self._drop: dict[int | None, int] = {}
         self._corrupt: dict[int | None, int] = {}
@@ -376,6 +383,8 @@ class VirtualBus:
                 return self._finish(answer_corrupt(self._registry, packet, now))
             if packet.instruction == Instruction.STATUS:
                 return []  # another device's answer
+            if self.hand is not None:
+                self.hand.start(now)  # the hand starts moving at the first instruction
             self._log.append(LoggedPacket(now, packet.id, packet.instruction, packet.params))
             return self._finish(answer(self._registry, packet, now))
 

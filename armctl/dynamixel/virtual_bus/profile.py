@@ -13,6 +13,7 @@ from typing import Protocol, runtime_checkable
 
 from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.control_table import POSITION_CONTROL_MODES, ControlMode
+from armctl.dynamixel.virtual_bus.hand import Hand
 from armctl.dynamixel.virtual_bus.memory import ControlTableMemory
 from armctl.model.servos import ServoModel
 
@@ -63,6 +64,25 @@ class ProfileMotion(ControlTableMemory):
         self._ongoing = False  # a profile is under way
         self._profile_bits = 0  # Moving Status profile type
         self._phys_prev: tuple[float, float] | None = None  # (ticks, time) of the last physics read
+        self._hand: Hand | None = None  # a hand moving this servo (see attach_hand)
+        self._hand_id = 0  # the servo's id in the hand's servo map
+
+    def attach_hand(self, hand: Hand, servo_id: int) -> None:
+        """``hand`` moves this servo (its channel ``servo_id``): Present Position/Velocity are what it imposes,
+        always for a joint's servo, while torque is off for the gripper's (:mod:`~armctl.dynamixel.virtual_bus.hand`)."""
+        self._hand, self._hand_id = hand, servo_id
+
+    def _held(self) -> bool:
+        """Whether a hand imposes this servo's position now."""
+        hand = self._hand
+        if hand is None:
+            return False
+        return not (hand.yields_to_torque(self._hand_id) and self._raw("Torque Enable"))
+
+    def _hand_state(self, now: float) -> tuple[float, float]:
+        """(ticks, ticks/s) the hand imposes at ``now``."""
+        assert self._hand is not None
+        return self._hand.ticks(self._hand_id, now)
 
     def _no_load_tps(self) -> float:
         return self.model.no_load_speed * self.model.ticks_per_rad
@@ -75,6 +95,8 @@ class ProfileMotion(ControlTableMemory):
         return ctd.ACCELERATION_UNIT_RPM2 / 3600.0 * self.model.ticks_per_rev
 
     def _position(self, now: float) -> float:
+        if self._held():
+            return self._hand_state(now)[0]
         physics = self._physics
         if physics is None:
             return self._pos
@@ -91,6 +113,8 @@ class ProfileMotion(ControlTableMemory):
         self._pos += offset
 
     def _set_position(self, tick: float, now: float) -> None:
+        if self._held():  # the hand holding the shaft wins
+            return
         physics = self._physics
         if physics is not None:
             setter = getattr(physics, "set_ticks", None)
@@ -152,6 +176,10 @@ class ProfileMotion(ControlTableMemory):
         if dt <= 0:
             return
         self._t = t
+        if self._held():
+            self._pos, self._vel = self._hand_state(t)
+            self._ongoing = False
+            return
         if self._physics is not None:
             return
         if not self._raw("Torque Enable"):

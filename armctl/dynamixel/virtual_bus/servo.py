@@ -253,7 +253,11 @@ class VirtualServo(ProfileMotion):
     def _refresh(self, now: float) -> None:
         """Write the state into the read-only items."""
         physics = self._physics
-        if physics is not None:
+        if self._held():
+            self._pos, self._vel = self._hand_state(now)
+            self._ongoing = False
+            self._phys_prev = None
+        elif physics is not None:
             pos = float(physics.read_ticks(self.id))
             if self._phys_prev is not None and now > self._phys_prev[1]:
                 self._vel = (pos - self._phys_prev[0]) / (now - self._phys_prev[1])
@@ -308,6 +312,11 @@ class VirtualServo(ProfileMotion):
                     self._fold_position()
                 self._vel = 0.0
                 self._last_rx = now
+                if self._hand is not None and physics is not None:  # the servo takes over where the hand left it
+                    setter = getattr(physics, "set_ticks", None)
+                    if setter is not None:
+                        setter(self.id, self._pos)
+                    self._phys_prev = None
                 if physics is not None:
                     physics.set_torque(self.id, True)
                 if self._raw("Operating Mode") in POSITION_CONTROL_MODES:
