@@ -223,7 +223,7 @@ def sweep(arm: armctl.Arm, duration: float = 2.0, rate: float = 100.0, amplitude
 
 def reference_servos(arm: armctl.Arm) -> dict[int, tuple[int, float, float]]:
     """{servo id: (column of the file, zero tick, ticks per rad)} from the config: a joint's primary turns with its
-    direction, its secondary mirrored (against it), the gripper's with its own (XM/XL430: 4096 ticks a turn)."""
+    direction, its secondary with secondary_direction, the gripper's with its own (XM/XL430: 4096 ticks a turn)."""
     out: dict[int, tuple[int, float, float]] = {}
     scale = 4096 / (2 * np.pi)
     for k, joint in enumerate(arm.joints):
@@ -231,7 +231,7 @@ def reference_servos(arm: armctl.Arm) -> dict[int, tuple[int, float, float]]:
         assert s is not None
         out[s.id] = (k, s.zero_tick, s.direction * scale)
         if s.secondary_id is not None:
-            out[s.secondary_id] = (k, s.secondary_zero_tick, -s.direction * scale)
+            out[s.secondary_id] = (k, s.secondary_zero_tick, s.secondary_direction * scale)
     if arm.gripper is not None and arm.gripper.servo is not None:
         out[arm.gripper.servo.id] = (arm.n, arm.gripper.servo.zero_tick, arm.gripper.servo.direction * scale)
     return out

@@ -3,7 +3,8 @@
 In order: every configured servo answers Ping with the configured model (one error lists every missing id and every
 wrong model); a calibration file matches the servos it was recorded with (id, model, firmware); no servo has a
 latched Hardware Error Status; no configured servo shadows another (Secondary(Shadow) ID: armctl drives both servos
-of a joint itself). Then the EEPROM settings (writable only with torque off): Operating Mode (Position, or Extended
+of a joint itself); the Drive Mode reverse bits of a joint's two servos agree with the sense the servo map counts
+the secondary's ticks in (:func:`check_secondary_directions`). Then the EEPROM settings (writable only with torque off): Operating Mode (Position, or Extended
 Position only where the config asks), Drive Mode (velocity-based profile, no "torque on by goal update"), Return
 Delay Time, Min/Max Position Limit = the joint limits in ticks. A servo whose EEPROM disagrees is written when its
 torque is off and the backend may write EEPROM, and refused with a message otherwise (turning torque off to write
@@ -34,7 +35,7 @@ from armctl.dynamixel.control_table import ControlItem, ControlMode, Item, Regis
 from armctl.dynamixel.hints import Hint
 from armctl.dynamixel.link import Link, PingReply, describe_status
 from armctl.dynamixel.protocol2 import HardwareError
-from armctl.dynamixel.servo_map import Channel, ServoMap
+from armctl.dynamixel.servo_map import Channel, Role, ServoMap
 from armctl.dynamixel.units import feedforward_units, profile_units
 from armctl.errors import BackendError
 from armctl.model.servos import model_by_number
@@ -54,6 +55,7 @@ __all__ = [
     "GRIPPER_ACCELERATION_FACTOR",
     "SHUTDOWN_REQUIRED",
     "apply_protections",
+    "check_secondary_directions",
 ]
 
 GRIPPER_ACCELERATION_FACTOR = 4.0  # gripper profile acceleration = this × its max velocity per second
@@ -172,6 +174,7 @@ def apply_eeprom(
             + "; ".join(shadows)
             + " (Secondary(Shadow) ID): set it to 255 with torque off"
         )
+    check_secondary_directions(servo_map, settings)
     changes: list[tuple[Channel, Item, int, int]] = []
     for servo_id, current in settings.items():
         c = servo_map.channel(servo_id)
@@ -194,6 +197,33 @@ def apply_eeprom(
     for c, item, _, new in sorted(changes, key=lambda ch: (ch[0].servo_id, order[ch[1]])):
         _checked_write(link, regs, c, item, new)
     return text
+
+
+def check_secondary_directions(servo_map: ServoMap, settings: Mapping[int, Mapping[Item, int]]) -> None:
+    """Refuse a joint whose two servos would fight: mounted mirrored, a secondary with its primary's Drive Mode
+    reverse bit counts ticks against it, one with the opposite bit (Interbotix's factory setting) counts them the
+    same way, and the map's signs (``direction``, ``secondary_direction``) must say the same. Never written, even
+    where EEPROM may be: flipping the bit mirrors the servo's Present Position, so its zero tick (config or
+    calibration) would be wrong; which of the config and the servo is right is the user's call."""
+    for c in servo_map.channels:
+        if c.role is not Role.SECONDARY:
+            continue
+        primary = next(p for p in servo_map.channels if p.role is Role.PRIMARY and p.index == c.index)
+        bits = [settings[x.servo_id][Item.DRIVE_MODE] & ctd.DRIVE_MODE_REVERSE for x in (primary, c)]
+        counts_along = bits[0] != bits[1]
+        if counts_along == (c.sign == primary.sign):
+            continue
+        counted = "the same way as" if counts_along else "against"
+        said = "the same way" if c.sign == primary.sign else "against it"
+        raise BackendError(
+            f"{c.label} and {primary.label} would fight: their Drive Mode reverse bits are {bits[1]} and {bits[0]}, "
+            f"so, mounted mirrored, servo {c.servo_id} counts ticks {counted} servo {primary.servo_id}, but the "
+            f"config says {said} (secondary_direction = {c.sign}, direction = {primary.sign}): set "
+            f"secondary_direction = {-c.sign} in joint {c.name}'s [joints.servo] (the servos as they are), or "
+            f"write Drive Mode bit 0 of servo {c.servo_id} := {1 - bits[1]} with torque off and calibrate again",
+            servo_id=c.servo_id,
+            joint=c.name,
+        )
 
 
 def apply_ram(

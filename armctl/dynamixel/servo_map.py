@@ -5,12 +5,16 @@ A servo at joint angle ``q`` (rad) reads ::
     tick = zero_tick + sign · q · ticks_per_rev / 2π        (rounded to the nearest tick)
     q    = (tick − zero_tick) · 2π / (sign · ticks_per_rev)
 
-with ``sign = direction`` for a joint's primary servo and for the gripper servo, and ``sign = −direction`` for a
-joint's mirrored secondary servo (``secondary_id``: mounted facing the primary, it turns the other way in its own
-frame, e.g. the WidowX shoulder). Ticks are Present/Goal Position units, i.e. what the servo reports with its own
-Homing Offset and Drive Mode applied. The gripper's "q" is its servo angle in rad (``Gripper.open``/``closed``).
+with ``sign = direction`` for a joint's primary servo and for the gripper servo, and ``sign = secondary_direction``
+for a joint's mirrored secondary servo (``secondary_id``: mounted facing the primary, it turns the other way in its
+own frame, e.g. the WidowX shoulder). Ticks are Present/Goal Position units, i.e. what the servo reports with its
+own Homing Offset and Drive Mode applied, so ``secondary_direction`` defaults to ``−direction`` (the two servos with
+the same Drive Mode reverse bit) and is ``+direction`` when the secondary's reverse bit is the opposite of the
+primary's (Interbotix's factory setting: :mod:`armctl.dynamixel.preflight` checks the bits against the signs). The
+gripper's "q" is its servo angle in rad (``Gripper.open``/``closed``).
 
-Example (XM430-W350, 4096 ticks/rev, zero tick 2048): q = +90° → primary 3072, mirrored secondary 1024.
+Example (XM430-W350, 4096 ticks/rev, zero tick 2048): q = +90° → primary 3072, mirrored secondary 1024 (with the
+default ``secondary_direction``; 3072 with the opposite reverse bit).
 
 Range: in Position Control Mode a servo accepts 0 ~ ticks_per_rev − 1 only, so :attr:`Channel.tick_range` is the
 joint's limits in ticks, clipped to that range; a limit that falls at most one tick beyond it (±180° with zero
@@ -180,6 +184,7 @@ class ServoMap:
             )
             if s.secondary_id is not None:
                 zero = s.secondary_zero_tick if s.secondary_zero_tick is not None else s.model.center_tick
+                sign = s.secondary_direction if s.secondary_direction is not None else -s.direction
                 channels.append(
                     Channel(
                         s.secondary_id,
@@ -188,7 +193,7 @@ class ServoMap:
                         i,
                         s.model,
                         override.get(s.secondary_id, zero),
-                        -s.direction,
+                        sign,
                         joint.lower,
                         joint.upper,
                         extended,

@@ -54,7 +54,8 @@ class OperatingMode(Enum):
 class Servo:
     """The Dynamixel behind a joint. ``zero_tick`` is the reading at q = 0; ``direction`` the sign of ticks vs q.
 
-    A ``secondary_id`` names a second servo on the same joint, mounted mirrored (it turns the other way).
+    A ``secondary_id`` names a second servo on the same joint, mounted mirrored; ``secondary_direction`` is the sign
+    of its ticks vs q (default ``-direction``: mirrored, with the primary's Drive Mode, it counts the other way).
     """
 
     id: int
@@ -64,6 +65,7 @@ class Servo:
     secondary_id: int | None = None
     secondary_zero_tick: int | None = None
     operating_mode: OperatingMode = OperatingMode.POSITION
+    secondary_direction: int | None = None  # None without a secondary
 
     @property
     def ids(self) -> tuple[int, ...]:

@@ -160,6 +160,11 @@ def _parse_servo(t: _Table) -> Servo:
     secondary_zero_tick = t.integer("secondary_zero_tick", model.center_tick, lo=-(2**31), hi=2**31 - 1)
     if secondary_id is None and t.has("secondary_zero_tick"):
         raise t.error("secondary_zero_tick", "given without secondary_id")
+    secondary_direction = t.integer("secondary_direction", -direction, lo=-1, hi=1)
+    if secondary_direction == 0:
+        raise t.error("secondary_direction", "must be 1 or -1")
+    if secondary_id is None and t.has("secondary_direction"):
+        raise t.error("secondary_direction", "given without secondary_id")
     mode = t.choice("operating_mode", OperatingMode, OperatingMode.POSITION)
     t.finish()
     return Servo(
@@ -170,6 +175,7 @@ def _parse_servo(t: _Table) -> Servo:
         secondary_id,
         secondary_zero_tick if secondary_id is not None else None,
         mode,
+        secondary_direction=secondary_direction if secondary_id is not None else None,
     )
 
 

@@ -126,3 +126,22 @@ def test_a_bad_hand_is_one_line_and_exit_2(tmp_path: Path, extra: tuple[str, ...
     words = tuple(str(bad) if w == "BAD" else w for w in words)
     result = run("sim-bus", config("wx250s"), *args, timeout=60)
     assert_clean_error(result, 2, *words)
+
+
+def test_a_shadow_servo_that_would_fight_is_refused_in_one_line(sim_bus) -> None:
+    """The shoulder's shadow of an emulated wx250s reset to Drive Mode 0 (the factory's, not Interbotix's): a
+    motion command refuses to connect, one line naming the servo and the fix, exit 1, and nothing moves."""
+    port, _ = sim_bus(config("wx250s"), "--physics", "profile", "--start", "limp")
+    reader = SdkReader(port, [2, 3])
+    try:
+        reader.write(3, 10, 0, 1)  # Drive Mode (EEPROM, torque off): the reverse bit cleared
+        before = reader.read()[2]
+    finally:
+        reader.close()
+    result = run("go", config("wx250s"), "home", "--backend", "dynamixel", "--port", port)
+    assert_clean_error(result, 1, "servo 3 (shoulder, secondary)", "would fight", "secondary_direction = -1")
+    reader = SdkReader(port, [2, 3])
+    try:
+        assert reader.read()[2] == before  # limp and where it was
+    finally:
+        reader.close()

@@ -170,9 +170,8 @@ def test_connect_sets_up_every_servo(rig):
         assert first_write(bus, "Goal Position", c.servo_id) < first_write(bus, "Torque Enable", c.servo_id, b"\x01")
         assert int.from_bytes(goals[0].data, "little", signed=True) == c.zero_tick == s.read("Present Position")
     assert any("Min Position Limit" in change for change in backend.eeprom_changes)
-    # the secondary's limits are the mirror image of the primary's
-    lo2, hi2 = smap.channel(2).tick_range
-    assert smap.channel(3).tick_range == (4096 - hi2, 4096 - lo2)
+    # the shadow counts as its primary does (secondary_direction = +1): the same limits, Interbotix's own 819 ~ 3345
+    assert smap.channel(3).tick_range == smap.channel(2).tick_range == (819, 3345)
     np.testing.assert_allclose(backend.read_positions(), np.zeros(arm.n))
     n = len(bus.log)
     backend.connect()  # idempotent: nothing new on the bus
@@ -181,8 +180,9 @@ def test_connect_sets_up_every_servo(rig):
 
 def test_commanded_pose_arrives_in_ticks_as_the_servo_map_says(rig):
     arm = load("wx250s")
-    arm = replace_servo(arm, 1, zero_tick=2200, secondary_zero_tick=1900)  # shoulder: primary 2, mirrored 3
-    arm = replace_servo(arm, 2, direction=-1)  # elbow turns the other way: primary 4, mirrored 5
+    # shoulder: primary 2, secondary 3 counting against it (the default of a mirrored servo with the same Drive Mode)
+    arm = replace_servo(arm, 1, zero_tick=2200, secondary_zero_tick=1900, secondary_direction=-1)
+    arm = replace_servo(arm, 2, direction=-1)  # elbow turns the other way: primary 4, secondary 5 still +1
     bus, backend = rig(arm)
     target = np.radians([20.0, 15.0, -25.0, 30.0, 10.0, -40.0])
     grip = math.radians(30.0)

@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import armctl
 from armctl.dynamixel.servo_map import Channel, Role, ServoMap, rad_to_tick, tick_to_rad
+from armctl.errors import ConfigError
 from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
-from tests.helpers import load
+from tests.helpers import config, load
 
 XM = SERVO_MODELS["XM430-W350"]
 TPR = XM.ticks_per_rev
@@ -56,7 +59,8 @@ def test_wx250s_servo_map_roles_signs_and_order():
     assert smap.ids == (1, 2, 3, 4, 5, 6, 7, 8, 9)
     roles = {c.servo_id: c.role for c in smap.channels}
     assert roles[3] is Role.SECONDARY and roles[5] is Role.SECONDARY and roles[9] is Role.GRIPPER
-    assert smap.channel(2).sign == 1 and smap.channel(3).sign == -1
+    # Interbotix's factory shadows have the opposite Drive Mode of their primaries: they count the same way
+    assert smap.channel(2).sign == 1 and smap.channel(3).sign == 1
     assert smap.channel(3).name == "shoulder" and smap.channel(3).index == 1
     assert smap.channel(9).index == arm.n and smap.gripper is smap.channel(9)
     assert smap.channel(3).label == "servo 3 (shoulder, secondary)" and smap.channel(1).label == "servo 1 (waist)"
@@ -65,12 +69,9 @@ def test_wx250s_servo_map_roles_signs_and_order():
 
 def test_goal_ticks_follow_direction_zero_and_mirror():
     arm = load("wx250s")
-    joints = [
-        dataclasses.replace(j, servo=dataclasses.replace(j.servo, zero_tick=2000 + 10 * i, direction=-1))
-        if i == 2
-        else j
-        for i, j in enumerate(arm.joints)
-    ]
+    joints = list(arm.joints)
+    joints[1] = dataclasses.replace(joints[1], servo=dataclasses.replace(joints[1].servo, secondary_direction=-1))
+    joints[2] = dataclasses.replace(joints[2], servo=dataclasses.replace(joints[2].servo, zero_tick=2020, direction=-1))
     arm = dataclasses.replace(arm, joints=tuple(joints))
     smap = ServoMap.from_arm(arm)
     q = np.radians([10.0, 20.0, -30.0, 40.0, -50.0, 60.0])
@@ -79,7 +80,8 @@ def test_goal_ticks_follow_direction_zero_and_mirror():
     per_rad = TPR / (2 * math.pi)
     assert goal[1] == round(2048 + q[0] * per_rad)
     assert goal[2] == round(2048 + q[1] * per_rad) and goal[3] == round(2048 - q[1] * per_rad)  # mirrored
-    assert goal[4] == round(2020 - q[2] * per_rad) and goal[5] == round(2048 + q[2] * per_rad)  # direction -1
+    # direction -1, the secondary still +1 as configured
+    assert goal[4] == round(2020 - q[2] * per_rad) and goal[5] == round(2048 + q[2] * per_rad)
     assert goal[9] == round(2048 + math.radians(5.0) * per_rad)
     ids_no_gripper, _ = smap.goal_ticks(q)
     assert 9 not in ids_no_gripper and len(ids_no_gripper) == 8
@@ -109,7 +111,8 @@ def test_tick_range_clips_a_half_turn_limit_by_one_tick():
     assert waist.unclipped_range == (0, 4096) and waist.tick_range == (0, 4095)
     shoulder = smap.channel(2)
     assert shoulder.tick_range == (round(2048 - 108 / 360 * 4096), round(2048 + 114 / 360 * 4096))
-    assert smap.channel(3).tick_range == (round(2048 - 114 / 360 * 4096), round(2048 + 108 / 360 * 4096))
+    # the shadow counts as its primary: Interbotix's own limits for both, 819 ~ 3345 (wx250s.yaml)
+    assert smap.channel(3).tick_range == shoulder.tick_range == (819, 3345)
     assert smap.range_problems() == []
     ids, ticks = smap.goal_ticks(np.array([arm.upper[0], 0, 0, 0, 0, 0]))  # the limit: clipped by one tick
     assert ticks[0] == 4095
@@ -148,3 +151,45 @@ def test_zero_tick_overrides_and_missing_servos():
     with pytest.raises(ValueError, match="duplicate"):
         c = Channel(1, "a", Role.PRIMARY, 0, XM, 2048, 1, -1.0, 1.0)
         ServoMap((c, c), 1)
+
+
+def _wx250s_variant(tmp_path: Path, old: str, new: str) -> Path:
+    text = Path(config("wx250s")).read_text()
+    assert old in text, old
+    path = tmp_path / "wx250s.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_a_secondary_counts_against_its_primary_unless_the_config_says_otherwise(tmp_path: Path) -> None:
+    line = "secondary_direction = 1        # Drive_Mode 1 vs the primary's 0 [Y]: mirrored, it counts ticks as the primary does\n"
+    arm = armctl.load_arm(_wx250s_variant(tmp_path, line, ""))  # both shadows without the key
+    smap = ServoMap.from_arm(arm)
+    assert arm.joints[1].servo.secondary_direction == -1  # the default: -direction
+    assert [smap.channel(i).sign for i in (2, 3, 4, 5)] == [1, -1, 1, -1]
+    ids, ticks = smap.goal_ticks(np.radians([0.0, 90.0, 0.0, 0.0, 0.0, 0.0]))
+    goal = dict(zip(ids, ticks.tolist()))
+    assert (goal[2], goal[3]) == (3072, 1024)  # the module docstring's example
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        ("secondary_direction = 1 ", "secondary_direction = 0 ", ("secondary_direction", "1 or -1")),
+        ("secondary_direction = 1 ", "secondary_direction = 2 ", ("secondary_direction",)),
+        (
+            "secondary_id = 3               # shoulder_shadow: Secondary_ID = 2, Drive_Mode 1 (mirrored) [Y]\n"
+            "secondary_zero_tick = 2048\n",
+            "",
+            ("secondary_direction", "without secondary_id"),
+        ),
+    ],
+)
+def test_a_bad_secondary_direction_is_a_config_error(
+    tmp_path: Path, old: str, new: str, words: tuple[str, ...]
+) -> None:
+    path = _wx250s_variant(tmp_path, old, new)
+    with pytest.raises(ConfigError) as caught:
+        armctl.load_arm(path)
+    for word in words:
+        assert word in str(caught.value)

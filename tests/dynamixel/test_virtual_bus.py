@@ -610,6 +610,11 @@ def test_from_arm_builds_every_servo():
             assert bus.servo(c.servo_id).model is c.model
         shoulder = arm.joints[1].servo
         assert bus.servo(shoulder.secondary_id).read("Present Position") == 2200
+        # the wx250s's shadow counts as its primary does (secondary_direction = +1): the opposite reverse bit
+        assert (bus.servo(shoulder.id).read("Drive Mode"), bus.servo(shoulder.secondary_id).read("Drive Mode")) == (
+            0,
+            1,
+        )
         assert bus.servo(joints[0].servo.id).read("Goal Position") == 1900
         assert (
             bus.servo(extended.id).read("Operating Mode") == 4

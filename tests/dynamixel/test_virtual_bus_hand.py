@@ -68,13 +68,13 @@ def test_every_servo_reports_the_file_at_the_time_it_is_read(hand_bus) -> None:
         start = bus.hand.started_at
         assert start is not None and reads[0][0] <= start <= reads[0][1]  # the first instruction started it
         check_reads(trajectory, arm, reads, (start, start))
-        # the reads saw the arm move, the secondaries against their primaries
+        # the reads saw the arm move, each secondary as its secondary_direction says (wx250s: +1, as the primary)
         shoulder = arm.joints[1].servo
-        assert shoulder is not None and shoulder.secondary_id is not None
+        assert shoulder is not None and shoulder.secondary_id is not None and shoulder.secondary_direction == 1
         moved = [r[2][shoulder.id][0] - reads[0][2][shoulder.id][0] for r in reads]
         mirrored = [r[2][shoulder.secondary_id][0] - reads[0][2][shoulder.secondary_id][0] for r in reads]
         assert max(np.abs(moved)) > 200
-        np.testing.assert_allclose(mirrored, -np.array(moved), atol=2)
+        np.testing.assert_allclose(mirrored, np.array(moved), atol=2)
         last = reads[-1][2]
         assert all(vel == 0 for _, vel in last.values())  # held at the end
     finally:

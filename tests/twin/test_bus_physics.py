@@ -34,7 +34,10 @@ def test_the_servos_read_the_twin_through_the_servo_map(monkeypatch):
         # joint sagged since (a read steps the twin up to the wall clock: more on a busy machine) shows in both
         primary = physics.read_ticks(shoulder.id)
         secondary = physics.read_ticks(shoulder.secondary_id)
-        assert secondary - shoulder.secondary_zero_tick == pytest.approx(-(primary - shoulder.zero_tick), abs=0.05)
+        along = shoulder.secondary_direction * shoulder.direction  # +1 on the wx250s: its shadow counts as it does
+        assert secondary - shoulder.secondary_zero_tick == pytest.approx(
+            along * (primary - shoulder.zero_tick), abs=0.05
+        )
 
 
 def test_the_twin_behind_the_bus_answers_with_the_arm_as_it_is_now(monkeypatch):

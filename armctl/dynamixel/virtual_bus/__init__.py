@@ -14,6 +14,9 @@ as X-series servos do (ROBOTIS e-Manual, "DYNAMIXEL Protocol 2.0" and the model 
   partial writes of an item, data range / data limit errors (Goal Position outside the position limits in
   Position Control Mode is a data limit error and is not applied), result fail when torque cannot be enabled;
 * Status Return Level, Return Delay Time (2 us units), Secondary(Shadow) ID (acts, never answers, no EEPROM);
+* Homing Offset and Drive Mode bit 0 (reverse): Present Position (and every goal) shifted by the offset, mirrored
+  about it when reversed, within one turn in Position Control Mode; ``from_servo_map`` gives a joint's secondary
+  the reverse bit that makes its ticks count as the servo map says (mounted mirrored);
 * Hardware Error Status: latched, alert bit 0x80 in every status packet, torque forced off; only Reboot clears it;
 * Bus Watchdog (address 98, 20 ms units): with torque on, no instruction for the servo within the set time stops
   it (goal := present position / goal velocity := 0, immediately) and the item becomes -1; goal items then reject

@@ -23,7 +23,7 @@ from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.control_table import ControlMode
 from armctl.dynamixel.packet_stream import CorruptPacket, PacketStreamParser, RawPacket
 from armctl.dynamixel.protocol2 import Instruction
-from armctl.dynamixel.servo_map import ServoMap
+from armctl.dynamixel.servo_map import Role, ServoMap
 from armctl.dynamixel.virtual_bus.hand import Hand
 from armctl.dynamixel.virtual_bus.instructions import Reply, answer, answer_corrupt
 from armctl.dynamixel.virtual_bus.line_speed import line_speed, set_line_speed
@@ -112,14 +112,20 @@ class VirtualBus:
     def from_servo_map(cls, servo_map: ServoMap, *, powered_at: ArrayLike | None = None, **kwargs: Any) -> VirtualBus:
         """A bus holding every servo of ``servo_map``, each at its zero tick (the arm powers up at q = 0); a
         servo in Extended Position mode starts in Operating Mode 4. The direction of each servo is the
-        controller's business, not the servo's. Keyword arguments go to the constructor.
+        controller's business, not the servo's, except for a joint's secondary: mounted mirrored, it has its
+        primary's Drive Mode reverse bit (0) when the map counts its ticks against the primary's, the opposite
+        one (1, as Interbotix ships its shadow servos) when the map counts them the same way. Keyword arguments
+        go to the constructor.
 
         ``powered_at`` (joints (n,) rad, the gripper at 0): the servos stand there, set up as a controller's first
         connect leaves them (Position Limits = the joint limits' ticks, Return Delay Time 0), with torque on and
         Goal Position = Present Position, holding: an arm after its first torque-on."""
         specs = []
+        primary_sign = {c.index: c.sign for c in servo_map.channels if c.role is Role.PRIMARY}
         for c in servo_map.channels:
             overrides: dict[str, int] = {"Operating Mode": ControlMode.EXTENDED_POSITION} if c.extended else {}
+            if c.role is Role.SECONDARY and c.sign == primary_sign[c.index]:
+                overrides["Drive Mode"] = ctd.DRIVE_MODE_REVERSE
             tick = c.zero_tick
             if powered_at is not None:
                 q = np.asarray(powered_at, dtype=float)

@@ -30,7 +30,9 @@ SERVO_SETTINGS = ("Feedforward 1st Gain", "Feedforward 2nd Gain")
 class PhysicsHook(Protocol):
     """What a simulator (e.g. the MuJoCo twin) implements to drive the emulated servos instead of the profile model.
 
-    Ticks are in Present Position units (what the servo reports: homing offset and drive-mode direction applied).
+    Ticks are in Present Position units of the servo as built (what it reports with the Homing Offset and Drive Mode
+    it powered up with); a later write of either is applied by the servo on top (shift, or mirror for the reverse
+    bit), in both directions, so the hook never sees it.
     ``write_goal`` is called whenever a servo's goal becomes effective (Goal Position write with torque on, torque
     turned on, Action, watchdog stop); ``set_torque`` on every Torque Enable change (including the forced torque
     off of a hardware error, and Reboot). ``read_ticks`` is polled whenever Present Position is needed; Present
@@ -66,6 +68,11 @@ class ProfileMotion(ControlTableMemory):
         self._phys_prev: tuple[float, float] | None = None  # (ticks, time) of the last physics read
         self._hand: Hand | None = None  # a hand moving this servo (see attach_hand)
         self._hand_id = 0  # the servo's id in the hand's servo map
+        # Present Position = sign * t + shift for the ticks t of a physics hook or a hand: what the Drive Mode
+        # reverse bit and Homing Offset written since power-up do to them (the hook's and the hand's ticks are
+        # the servo as built)
+        self._frame_sign = 1
+        self._frame_shift = 0
 
     def attach_hand(self, hand: Hand, servo_id: int) -> None:
         """``hand`` moves this servo (its channel ``servo_id``): Present Position/Velocity are what it imposes,
@@ -80,9 +87,27 @@ class ProfileMotion(ControlTableMemory):
         return not (hand.yields_to_torque(self._hand_id) and self._raw("Torque Enable"))
 
     def _hand_state(self, now: float) -> tuple[float, float]:
-        """(ticks, ticks/s) the hand imposes at ``now``."""
+        """(ticks, ticks/s) the hand imposes at ``now``, in Present Position units."""
         assert self._hand is not None
-        return self._hand.ticks(self._hand_id, now)
+        tick, rate = self._hand.ticks(self._hand_id, now)
+        return self._to_present(tick), self._frame_sign * rate
+
+    def _to_present(self, tick: float) -> float:
+        """Present Position of a physics hook's or a hand's ``tick``."""
+        return self._frame_sign * tick + self._frame_shift
+
+    def _from_present(self, tick: float) -> float:
+        """A physics hook's tick of Present Position ``tick``."""
+        return self._frame_sign * (tick - self._frame_shift)
+
+    def _reframe(self, name: str, old: int, value: int) -> None:
+        """Homing Offset or Drive Mode changed from ``old`` to ``value``: the Present Position of a physics hook's
+        or a hand's ticks shifts by the offset's change, or mirrors about the Homing Offset (reverse bit)."""
+        if name == "Homing Offset":
+            self._frame_shift += value - old
+        elif name == "Drive Mode" and (old ^ value) & ctd.DRIVE_MODE_REVERSE:
+            self._frame_sign = -self._frame_sign
+            self._frame_shift = 2 * self._raw("Homing Offset") - self._frame_shift
 
     def _no_load_tps(self) -> float:
         return self.model.no_load_speed * self.model.ticks_per_rad
@@ -100,13 +125,17 @@ class ProfileMotion(ControlTableMemory):
         physics = self._physics
         if physics is None:
             return self._pos
-        return float(physics.read_ticks(self.id))
+        return self._to_present(float(physics.read_ticks(self.id)))
 
     def _fold_position(self) -> None:
         """Reset Present Position to an absolute value within one turn (homing offset still applied)."""
-        if self._physics is not None:
-            return
         offset = self._raw("Homing Offset")
+        if self._physics is not None or self._hand is not None:
+            if (self._frame_sign, self._frame_shift) != (1, 0):  # the hook's own ticks are folded by the hook
+                turns = math.floor((self._position(self._t) - offset) / self.model.ticks_per_rev)
+                self._frame_shift -= turns * self.model.ticks_per_rev
+            if self._physics is not None:
+                return
         self._pos = math.fmod(self._pos - offset, self.model.ticks_per_rev)
         if self._pos < 0:
             self._pos += self.model.ticks_per_rev
@@ -120,7 +149,7 @@ class ProfileMotion(ControlTableMemory):
             setter = getattr(physics, "set_ticks", None)
             if setter is None:
                 raise NotImplementedError("the physics hook has no set_ticks(servo_id, tick)")
-            setter(self.id, tick)
+            setter(self.id, self._from_present(tick))
             self._phys_prev = None
             return
         self._pos = float(tick)
@@ -134,7 +163,7 @@ class ProfileMotion(ControlTableMemory):
         physics = self._physics
         if physics is not None:
             self._send_settings()
-            physics.write_goal(self.id, goal)
+            physics.write_goal(self.id, round(self._from_present(goal)))
             self._ongoing = True
             return
         pv, pa = self._raw("Profile Velocity"), self._raw("Profile Acceleration")

@@ -155,9 +155,13 @@ class VirtualServo(ProfileMotion):
         self._refresh(now)
 
     def _apply_overrides(self, overrides: Mapping[str, int], now: float) -> None:
+        """The servo as found: a Homing Offset or Drive Mode override is how the start position is read (it does
+        not move it)."""
         for name, value in overrides.items():
             it = self.item(name)
-            if name == "Present Position":
+            if name in ("Homing Offset", "Drive Mode"):
+                self._store(name, value)
+            elif name == "Present Position":
                 self._set_position(float(value), now)
             elif name == "Hardware Error Status":
                 self.raise_hardware_error(int(value), now, respect_shutdown=False)
@@ -172,7 +176,13 @@ class VirtualServo(ProfileMotion):
     def factory_reset(self, option: int, now: float) -> None:
         keep = {0xFF: (), 0x01: ("ID",), 0x02: ("ID", "Baud Rate")}.get(option, ("ID",))
         self.update(now)
+        before = {name: self._raw(name) for name in ("Homing Offset", "Drive Mode")}
         self._factory_eeprom(keep)
+        for name, old in before.items():  # the reading changes as if each had been written back to its default
+            value = self._raw(name)
+            self._store(name, old)
+            self._reading_changed(name, old, value)
+            self._store(name, value)
         self._power_on(now)
 
     # ----- hardware errors, torque off
@@ -240,7 +250,7 @@ class VirtualServo(ProfileMotion):
             self._store("Goal Position", present)
             physics = self._physics
             if physics is not None:
-                physics.write_goal(self.id, present)
+                physics.write_goal(self.id, round(self._from_present(present)))
             else:
                 self._pos = float(present)
         elif mode == ControlMode.VELOCITY:
@@ -258,7 +268,7 @@ class VirtualServo(ProfileMotion):
             self._ongoing = False
             self._phys_prev = None
         elif physics is not None:
-            pos = float(physics.read_ticks(self.id))
+            pos = self._to_present(float(physics.read_ticks(self.id)))
             if self._phys_prev is not None and now > self._phys_prev[1]:
                 self._vel = (pos - self._phys_prev[0]) / (now - self._phys_prev[1])
             self._phys_prev = (pos, now)
@@ -297,11 +307,7 @@ class VirtualServo(ProfileMotion):
         name = it.name
         old = self._raw(name)
         physics = self._physics
-        if name == "Homing Offset" and physics is None:
-            self._pos += value - old
-        elif name == "Drive Mode" and physics is None and (old ^ value) & ctd.DRIVE_MODE_REVERSE:
-            offset = self._raw("Homing Offset")
-            self._pos = offset - (self._pos - offset)
+        self._reading_changed(name, old, value)
         self._store(name, value)
         if name == "Torque Enable":
             if value == 1 and old == 0:
@@ -315,7 +321,7 @@ class VirtualServo(ProfileMotion):
                 if self._hand is not None and physics is not None:  # the servo takes over where the hand left it
                     setter = getattr(physics, "set_ticks", None)
                     if setter is not None:
-                        setter(self.id, self._pos)
+                        setter(self.id, self._from_present(self._pos))
                     self._phys_prev = None
                 if physics is not None:
                     physics.set_torque(self.id, True)
@@ -340,6 +346,23 @@ class VirtualServo(ProfileMotion):
             self._last_rx = now
         if name in SERVO_SETTINGS and physics is not None:
             self._send_settings()
+
+    def _reading_changed(self, name: str, old: int, value: int) -> None:
+        """Homing Offset or Drive Mode goes from ``old`` to ``value`` (before it is stored): Present Position
+        shifts by the offset's change, or mirrors about the Homing Offset when the reverse bit changes (folded into
+        one turn in Position Control Mode, whose positions are absolute within a turn)."""
+        if name not in ("Homing Offset", "Drive Mode"):
+            return
+        self._reframe(name, old, value)
+        flipped = name == "Drive Mode" and (old ^ value) & ctd.DRIVE_MODE_REVERSE
+        if self._physics is None:
+            if name == "Homing Offset":
+                self._pos += value - old
+            elif flipped:
+                offset = self._raw("Homing Offset")
+                self._pos = offset - (self._pos - offset)
+        if flipped and self._raw("Operating Mode") == ControlMode.POSITION:
+            self._fold_position()
 
     def register_write(self, address: int, data: bytes) -> None:
         self._registered = (address, bytes(data))
