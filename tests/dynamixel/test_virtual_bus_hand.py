@@ -11,6 +11,7 @@ loaded one."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 
@@ -144,7 +145,7 @@ def test_torque_on_does_not_beat_the_hand_on_a_joint_and_the_gripper_obeys_it(ha
         for sid in (waist.id, gripper.id):  # a controller's torque on: Goal Position := Present Position first
             reader.write(sid, GOAL_POSITION, now[sid][0], 4)
             reader.write(sid, TORQUE_ENABLE, 1, 1)
-        held = reader.read()[2][gripper.id][0]
+        goal = now[gripper.id][0]
         reads = []
         for _ in range(6):
             time.sleep(0.2)
@@ -152,9 +153,11 @@ def test_torque_on_does_not_beat_the_hand_on_a_joint_and_the_gripper_obeys_it(ha
         assert hand.started_at is not None
         start = (hand.started_at, hand.started_at)
         check_reads(trajectory, arm, [(b, a, {waist.id: v[waist.id]}) for b, a, v in reads], start)
-        # the gripper holds where it was when torque came on, while the file opens it
-        assert all(abs(v[gripper.id][0] - held) <= 1 for _, _, v in reads)
-        assert trajectory.gripper is not None and abs(trajectory.gripper[-1] - trajectory.gripper[0]) > 1.0
+        # the gripper holds its goal, within 0.5 deg (the twin's servo loop under load), while the file opens it by
+        # far more (the 1.2 s after torque on open it by 600+ ticks)
+        assert all(abs(v[gripper.id][0] - goal) <= 6 for _, _, v in reads), [v[gripper.id] for _, _, v in reads]
+        g = trajectory.gripper
+        assert g is not None and np.interp(1.2, trajectory.t, g) - g[0] > math.radians(50)
         reader.write(gripper.id, TORQUE_ENABLE, 0, 1)  # torque off: the hand has it again, where the file is
         check_reads(trajectory, arm, [reader.read()], start)
     finally:
