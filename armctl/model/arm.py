@@ -69,7 +69,8 @@ class OperatingMode(Enum):
 class Servo:
     """The Dynamixel behind a joint. ``zero_tick`` is the reading at q = 0; ``direction`` the sign of ticks vs q.
 
-    A ``secondary_id`` names a second servo on the same joint, mounted mirrored (it turns the other way).
+    A ``secondary_id`` names a second servo on the same joint, mounted mirrored; ``secondary_direction`` is the sign
+    of its ticks vs q (default ``-direction``: mirrored, with the primary's Drive Mode, it counts the other way).
     ``lead`` (m per servo revolution; a lead screw or a belt pulley) is set exactly for a prismatic joint's servo:
     its ticks count shaft turns, and q (m) = turns · lead.
     """
@@ -82,6 +83,7 @@ class Servo:
     secondary_zero_tick: int | None = None
     operating_mode: OperatingMode = OperatingMode.POSITION
     lead: float | None = None
+    secondary_direction: int | None = None  # None without a secondary
 
     @property
     def ids(self) -> tuple[int, ...]:

@@ -14,6 +14,9 @@ as X-series servos do (ROBOTIS e-Manual, "DYNAMIXEL Protocol 2.0" and the model 
   partial writes of an item, data range / data limit errors (Goal Position outside the position limits in
   Position Control Mode is a data limit error and is not applied), result fail when torque cannot be enabled;
 * Status Return Level, Return Delay Time (2 us units), Secondary(Shadow) ID (acts, never answers, no EEPROM);
+* Homing Offset and Drive Mode bit 0 (reverse): Present Position (and every goal) shifted by the offset, mirrored
+  about it when reversed, within one turn in Position Control Mode; ``from_servo_map`` gives a joint's secondary
+  the reverse bit that makes its ticks count as the servo map says (mounted mirrored);
 * Hardware Error Status: latched, alert bit 0x80 in every status packet, torque forced off; only Reboot clears it;
 * Bus Watchdog (address 98, 20 ms units): with torque on, no instruction for the servo within the set time stops
   it (goal := present position / goal velocity := 0, immediately) and the item becomes -1; goal items then reject
@@ -24,6 +27,10 @@ as X-series servos do (ROBOTIS e-Manual, "DYNAMIXEL Protocol 2.0" and the model 
   Profile Acceleration; Present Position/Velocity, Position/Velocity Trajectory, Moving and Moving Status follow.
   Turning torque on makes the servo head for the Goal Position it holds (which starts equal to Present Position at
   power-up/reboot). Present Input Voltage reads the model's nominal voltage, Present Temperature 30 degC.
+
+* a hand (:class:`Hand`, ``VirtualBus(..., hand=...)``): the limp arm moved along a trajectory file from the first
+  instruction received, its servos reporting the positions (and velocities) it imposes
+  (:mod:`~armctl.dynamixel.virtual_bus.hand`; ``armctl sim-bus --hand FILE``).
 
 State advances lazily from ``time.monotonic()`` whenever a servo is touched (and the bus thread wakes for pending
 watchdog deadlines). An optional *physics* object (see :class:`PhysicsHook`) can replace the kinematic model.
@@ -46,7 +53,8 @@ Fault injection (thread-safe): :meth:`VirtualBus.drop_replies`, :meth:`~VirtualB
 :meth:`~VirtualBus.close_port`. Every valid instruction packet is logged in :attr:`VirtualBus.log`;
 :meth:`VirtualBus.writes_to` lists the writes that touched an address.
 
-Layout, bottom up (each module imports only those before it): :mod:`~armctl.dynamixel.virtual_bus.memory`
+Layout, bottom up (each module imports only those before it): :mod:`~armctl.dynamixel.virtual_bus.hand` (the
+hand's positions from a trajectory and the servo map), :mod:`~armctl.dynamixel.virtual_bus.memory`
 (control-table memory map and write checks), :mod:`~armctl.dynamixel.virtual_bus.profile` (``PhysicsHook`` and the
 profile model), :mod:`~armctl.dynamixel.virtual_bus.servo` (``VirtualServo``: power-up, errors, watchdog, write side
 effects), :mod:`~armctl.dynamixel.virtual_bus.registry` (which servos an instruction addresses),
@@ -56,6 +64,7 @@ effects), :mod:`~armctl.dynamixel.virtual_bus.registry` (which servos an instruc
 """
 
 from armctl.dynamixel.virtual_bus.bus import VirtualBus
+from armctl.dynamixel.virtual_bus.hand import Hand
 from armctl.dynamixel.virtual_bus.log import LoggedPacket, WriteRecord
 from armctl.dynamixel.virtual_bus.profile import PhysicsHook
 from armctl.dynamixel.virtual_bus.servo import AMBIENT_TEMPERATURE_C, FIRMWARE_VERSION, VirtualServo, VirtualServoSpec
@@ -69,6 +78,7 @@ __all__ = [
     "WriteRecord",
     "VirtualServo",
     "VirtualBus",
+    "Hand",
     "FIRMWARE_VERSION",
     "AMBIENT_TEMPERATURE_C",
 ]
