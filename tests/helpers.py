@@ -151,6 +151,26 @@ def align(recorded: Trajectory, replayed: Trajectory, resolution: float = 0.001)
     return best
 
 
+# ------------------------------------------------------------------------------------- timing references
+
+CONTROL_DT = 0.01  # s: the default control period (100 Hz)
+ENCODER_TICK = 2.0 * np.pi / 4096  # rad: one tick of a 4096-tick X-series encoder
+
+
+def assert_feasible(arm: armctl.Arm, trajectory: Trajectory, dt: float = CONTROL_DT) -> None:
+    """Within ``arm``'s limits at every sample as the gate sees a stream of period ``dt`` s, as armctl's file
+    check sees it, and passed unchanged by a dry run of the safety gate."""
+    from armctl.edit.path_edit import gate_dry_run
+    from armctl.motion.timing import arm_limits, tick_usage
+    from armctl.motion.trajectory import limit_usage
+
+    v, a = arm_limits(arm)
+    assert tick_usage(trajectory.q, dt, v, a) <= 1.0 + 1e-6
+    assert limit_usage(arm, trajectory) <= 1.0 + 1e-6
+    assert np.all(trajectory.q >= arm.lower - 1e-12) and np.all(trajectory.q <= arm.upper + 1e-12)
+    gate_dry_run(arm, trajectory, dt=dt)
+
+
 # ----------------------------------------------------------------------------------------- a real terminal
 
 

@@ -19,7 +19,12 @@ from armctl.motion.planning import joint_move, quintic
 from armctl.motion.retiming import measurement_tolerance, retime_local, retime_measured
 from armctl.motion.timing import arm_limits, tick_usage
 from armctl.motion.trajectory import Trajectory, limit_usage, retime
-from tests.motion.test_timing import ARM, DT, OMX, TICK, A, V, assert_feasible
+from tests.helpers import CONTROL_DT, ENCODER_TICK, assert_feasible, load
+
+ARM = load("wx250s")
+OMX = load("open_manipulator_x")
+DT, TICK = CONTROL_DT, ENCODER_TICK
+V, A = arm_limits(ARM)
 
 
 def test_a_path_with_a_jump_is_refused_naming_the_file_sample_and_joint() -> None:

@@ -12,7 +12,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armctl.edit.path_edit import gate_dry_run
 from armctl.errors import PlanningError
 from armctl.motion.joint_path import JointPath
 from armctl.motion.planning import JERK_WINDOW, joint_move
@@ -21,33 +20,22 @@ from armctl.motion.timing import (
     joint_line,
     joint_line_duration,
     parameterize,
-    tick_usage,
     time_optimal,
 )
 from armctl.motion.trajectory import Trajectory, limit_usage, retime
-from tests.helpers import load
+from tests.helpers import CONTROL_DT, ENCODER_TICK, assert_feasible, load
 
 ARM = load("wx250s")
 OMX = load("open_manipulator_x")
-DT = 0.01
+DT = CONTROL_DT
 V, A = arm_limits(ARM)
-TICK = 2.0 * math.pi / 4096
+TICK = ENCODER_TICK
 
 
 def bang_bang(distance: float, v: float, a: float) -> float:
     """The textbook minimum rest-to-rest time of one joint: a triangle below v²/a, else a trapezoid."""
     d = abs(distance)
     return 2.0 * math.sqrt(d / a) if d <= v * v / a else d / v + v / a
-
-
-def assert_feasible(arm, trajectory: Trajectory, dt: float = DT) -> None:
-    """Within the limits at every sample as the gate sees a stream, as armctl's file check sees it, and
-    passed unchanged by a dry run of the safety gate."""
-    v, a = arm_limits(arm)
-    assert tick_usage(trajectory.q, dt, v, a) <= 1.0 + 1e-6
-    assert limit_usage(arm, trajectory) <= 1.0 + 1e-6
-    assert np.all(trajectory.q >= arm.lower - 1e-12) and np.all(trajectory.q <= arm.upper + 1e-12)
-    gate_dry_run(arm, trajectory, dt=dt)
 
 
 def line_samples(q0, q1, count: int = 60, warp=lambda u: u) -> tuple[np.ndarray, np.ndarray]:
