@@ -16,6 +16,13 @@ LIMIT_TOLERANCE` of the joint limits. :func:`condition` then
    with default settings; beyond it the file is refused as too fast, and the error names the factor that asking
    for re-timing (``retime=True``) then applies — the same computation, so the same factor.
 
+Before timing is judged, a file whose arm **comes to rest against the workspace** (the table, the base
+keep-out: :mod:`armctl.motion.collision`) — clear of it at first, inside it at its end, as a limp arm (record,
+torque off) falls onto the table, bounces and lies there, its link capsules read a millimetre or more into it
+(the twin's contact, a real arm's capsules drawn round it) — is **cut** before the first sample that touches:
+replay follows the fall up to the table and stops there, never commanding the arm into it. A file that ends
+clear of the keep-out but passes through it is no resting arm: replay refuses it, naming the sample.
+
 A jump between samples (more than :data:`~armctl.motion.joint_path.MAX_STEP`) is refused with the file's line
 and column. :meth:`Conditioned.summary` says in one line what was done. SI units: rad, s.
 """
@@ -38,7 +45,15 @@ from armctl.motion.trajectory import RETIME_HINT, Trajectory, limit_usage
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Conditioned", "clamp_into_limits", "condition", "sample_lines", "AUTO_RETIME", "MEASURED_USAGE"]
+__all__ = [
+    "Conditioned",
+    "clamp_into_limits",
+    "condition",
+    "cut_at_rest_contact",
+    "sample_lines",
+    "AUTO_RETIME",
+    "MEASURED_USAGE",
+]
 
 # A file whose local re-timing makes it at most this much longer is re-timed without being asked. Measured
 # files exceed the limits where the arm was not driven by a plan: a position loop overshoots a plan at its
@@ -58,16 +73,18 @@ MEASURED_USAGE = math.sqrt(1.08)
 class Conditioned:
     """A trajectory ready to replay (``trajectory``) and what was done to the file's samples: ``clamped``
     samples moved into the limits, by at most ``clamped_max`` rad; ``retiming``: the local re-timing applied
-    (None: the timing is the file's own)."""
+    (None: the timing is the file's own); ``cut``: where (file time, s) and why a file coming to rest against
+    the workspace was cut (None: not cut)."""
 
     trajectory: Trajectory
     clamped: int = 0
     clamped_max: float = 0.0
     retiming: Retiming | None = None
+    cut: tuple[float, str] | None = None
 
     @property
     def changed(self) -> bool:
-        return self.clamped > 0 or self.retiming is not None
+        return self.clamped > 0 or self.retiming is not None or self.cut is not None
 
     def summary(self) -> str:
         """One line: ``"3 samples clamped ≤ 0.47 deg into the limits; 2.0 % slower (...): 1.30× at 1.20–1.40 s"``
@@ -77,6 +94,10 @@ class Conditioned:
             parts.append(
                 f"{self.clamped} sample{'s' if self.clamped != 1 else ''} clamped "
                 f"≤ {math.degrees(self.clamped_max):.2f} deg into the limits"
+            )
+        if self.cut is not None:
+            parts.append(
+                f"cut at {self.cut[0]:.2f} s, where the arm comes to rest against the workspace ({self.cut[1]})"
             )
         if self.retiming is not None:
             parts.append(self.retiming.summary())
@@ -100,10 +121,11 @@ def condition(
     Raises :class:`TrajectoryError`: a jump between samples (``file:line:column``); too fast by more than
     :data:`AUTO_RETIME` without ``retime`` (naming the factor ``retime=True`` applies)."""
     clamped = clamp_into_limits(arm, trajectory, source=source)
-    result = clamped.trajectory
+    result, cut = cut_at_rest_contact(arm, clamped.trajectory)
     count, largest = clamped.clamped, clamped.clamped_max
-    if len(result) < 3 or limit_usage(arm, result.scaled(1.0 / speed)) <= 1.0:
-        return Conditioned(result, count, largest)
+    # (a cut file ends in motion: re-timed, it comes to rest within the limits)
+    if len(result) < 3 or (cut is None and limit_usage(arm, result.scaled(1.0 / speed)) <= 1.0):
+        return Conditioned(result, count, largest, cut=cut)
     period = None if dt is None else dt * speed
     retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)
     if retiming.factor > AUTO_RETIME and not retime:
@@ -113,7 +135,24 @@ def condition(
             f"{source}: too fast for the joint limits: re-timing would slow it {retiming.factor:.2f}×{where}",
             hint=RETIME_HINT,
         )
-    return Conditioned(retiming.trajectory, count, largest, retiming)
+    return Conditioned(retiming.trajectory, count, largest, retiming, cut)
+
+
+def cut_at_rest_contact(arm: Arm, trajectory: Trajectory) -> tuple[Trajectory, tuple[float, str] | None]:
+    """``trajectory`` up to the sample before it first touches the workspace's keep-outs when it ends inside
+    them, having been clear at first (an arm come to rest against the table, see the module docstring), with
+    where (the time of that first touch from the start, s) and why; else ``trajectory`` itself and None. One
+    that ends clear is returned unchanged (replay's workspace check refuses it if it passes through them)."""
+    from armctl.motion.collision import first_violation, outside
+
+    if len(trajectory) < 3 or not outside(arm, trajectory.q[-1:])[0]:
+        return trajectory, None
+    found = first_violation(arm, trajectory)
+    if found is None or found[0] < 2:
+        return trajectory, None
+    k, why = found
+    g = None if trajectory.gripper is None else trajectory.gripper[:k]
+    return Trajectory(trajectory.t[:k], trajectory.q[:k], g), (float(trajectory.t[k] - trajectory.t[0]), why)
 
 
 def clamp_into_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajectory") -> Conditioned:

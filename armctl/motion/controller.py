@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from armctl.errors import Interrupted, ParameterError
 from armctl.motion.gate import GatedCommand, SafetyGate, check_margin
 from armctl.motion.planning import check_workspace, goal_joints, joint_move, line_move
+from armctl.motion.retiming import measurement_tolerance
 from armctl.motion.trajectory import Trajectory, check_limits, limit_usage
 
 if TYPE_CHECKING:
@@ -43,6 +44,7 @@ APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's f
 MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
 GRIPPER_TOLERANCE = math.radians(2.0)  # rad: a gripper this close to its target got there
 GRIPPER_SETTLE = 0.5  # s a gripper move may take beyond what its velocity limit needs
+SETTLE_TICKS = 1.01  # encoder ticks: the finest settle tolerance a servo's reading can meet (see Controller)
 REPORT_HISTORY = 4096  # ticks a RunReport keeps (41 s at 100 Hz); older ticks are counted, not kept
 Progress = Callable[[float], None]
 Notice = Callable[[str], None]
@@ -136,8 +138,11 @@ class Controller:
         self.plan_arm: Arm = self.arm if margin == 0 else _narrowed(self.arm, margin)
         self.recorder = recorder
         # settled when every joint is this close (rad): 0.05°, or less on a long arm, so that the tool ends
-        # within ~0.2 mm of the plan
-        self.settle_tolerance = min(math.radians(0.05), 2e-4 / max(self.arm.reach, 1e-3))
+        # within ~0.2 mm of the plan — but never closer than the servos can tell: a reading is rounded to an
+        # encoder tick (0.088° on an X-series servo), and a servo resting one tick off its goal (its integral
+        # settled within the deadband) would otherwise hold every move for the whole settle timeout
+        fine = min(math.radians(0.05), 2e-4 / max(self.arm.reach, 1e-3))
+        self.settle_tolerance = max(fine, SETTLE_TICKS * float(np.max(measurement_tolerance(self.arm))))
         self._t0: float | None = None
         self._q = self.backend.read_positions()
         self._stops_seen = backend.protective_stops
@@ -176,7 +181,11 @@ class Controller:
 
     def tick(self, q_desired: ArrayLike, gripper: float | None = None) -> GatedCommand:
         """One control period: gate the desired joints (n,) rad, send what the gate returns, wait ``dt``, read
-        the arm back (and record it)."""
+        the arm back (and record it). A recording starts with the arm as measured before its first command
+        (at rest, where a motion starts), so that it does not begin in motion."""
+        if self.recorder is not None and self._t0 is None:
+            self._t0 = self.backend.measured_at
+            self.recorder.write(0.0, self._q, self.backend.read_gripper())
         command = self.gate(q_desired, gripper)
         self.backend.command_positions(command)
         self.backend.wait(self.dt)
@@ -185,9 +194,7 @@ class Controller:
             self._stops_seen = self.backend.protective_stops
             if self.on_notice is not None:
                 self.on_notice(self.backend.last_notice)
-        if self.recorder is not None:
-            if self._t0 is None:
-                self._t0 = self.backend.measured_at
+        if self.recorder is not None and self._t0 is not None:
             self.recorder.write(self.backend.measured_at - self._t0, self._q, self.backend.read_gripper())
         return command
 

@@ -198,7 +198,7 @@ def test_a_sample_is_stamped_when_it_was_measured_not_when_the_loop_got_to_it(tm
     reference, _, _ = _recorded_move(tmp_path, None)
     stall_at = 41  # the read of tick 39 (the first two reads start the backend's gate and the controller)
     stalled, _, _ = _recorded_move(tmp_path, stall_at, STALL)
-    k = stall_at - 3  # that sample's row (rows start at tick 1)
+    k = stall_at - 2  # that sample's row (row 0: the arm before the first command; then one per tick)
     # lockstep physics is deterministic: up to and including the stalled sample, both runs are the same motion
     assert np.array_equal(stalled.q[: k + 1], reference.q[: k + 1])
     assert np.allclose(stalled.t[: k + 1], reference.t[: k + 1], atol=1e-9)
