@@ -1,4 +1,5 @@
-"""``armctl jog``, ``record``, ``replay``, ``gripper``: the user's jobs, on the twin (default) or on servos.
+"""``armctl jog``, ``record``, ``replay``, ``gripper``: the user's jobs, on the twin (default) or on servos; each
+motion's measured joints (and gripper) can be kept with ``--record FILE``.
 
 Every motion goes through :class:`armctl.motion.controller.Controller` and so through the safety gate. Human output is
 in degrees and millimetres; ``--json`` prints one object. ``--backend sim`` runs a fresh twin inside the
@@ -128,7 +129,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("gripper", help="open or close the gripper, or set its servo angle")
     add_config_argument(p)
     p.add_argument("position", metavar="open|close|DEG", help="'open', 'close', or a servo angle in degrees")
-    add_motion_options(p, record=False)
+    add_motion_options(p)
     p.set_defaults(run=run_gripper)
 
 
@@ -332,7 +333,8 @@ def run_replay(args: argparse.Namespace) -> int:
             with ProgressBar("approach") as bar:  # slowly to the first sample, from wherever the arm is
                 controller.follow(approach, progress=bar)
             with ProgressBar("replay") as bar:
-                report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar)
+                lead = gripper_lag(arm)
+                report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar, gripper_lead=lead)
         except Interrupted as stop:  # the partial report on stdout; the one-line "interrupted" is main()'s
             ticks = stop.report.ticks if stop.report is not None else 0
             if args.json:
@@ -379,6 +381,19 @@ def run_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def gripper_lag(arm: Arm) -> float:
+    """How far (s) the gripper servo trails a target moving at constant speed: a PID position loop without
+    feed-forward (armctl writes none to the gripper) lags a ramp by (kv + damping + friction) / kp of its
+    nominal drive (:func:`armctl.dynamics.drives.gripper_drive`; the twin's and sim-bus's gripper: 78 ms on
+    the OM-X, 68 ms on the wx250s; measured on the twin: ~70 ms). 0 for an arm without a gripper."""
+    if arm.gripper is None:
+        return 0.0
+    from armctl.dynamics.drives import gripper_drive
+
+    d = gripper_drive(arm)
+    return (d.kv + d.damping + d.friction) / d.kp if d.kp > 0 else 0.0
+
+
 def _approach(arm: Arm, q: NDArray[np.float64], trajectory: Trajectory, speed: float, dt: float) -> Trajectory:
     """A gentle (minimum-jerk quintic) joint move from ``q`` (n,) rad to the first sample of ``trajectory`` at
     ``speed`` × the limits, sampled every ``dt`` s: a slow approach whose stop, if interrupted, is soft."""
@@ -414,7 +429,7 @@ def run_gripper(args: argparse.Namespace) -> int:
                 f"{math.degrees(g.upper):.1f}] deg"
             )
     speed = args.speed
-    with motion_session(args, arm, controller_speed=speed) as controller:
+    with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
         measured = controller.move_gripper(target)
     reached = controller.gripper_reached(measured, target)
     at = "unknown" if measured is None else f"{math.degrees(measured):.1f} deg"

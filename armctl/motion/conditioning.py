@@ -17,11 +17,12 @@ LIMIT_TOLERANCE` of the joint limits. :func:`condition` then
    for re-timing (``retime=True``) then applies — the same computation, so the same factor.
 
 Before timing is judged, a file whose arm **comes to rest against the workspace** (the table, the base
-keep-out: :mod:`armctl.motion.collision`) — clear of it at first, inside it at its end, as a limp arm (record,
+keep-out: :mod:`armctl.motion.collision`) — clear of it at first, inside it near its end, as a limp arm (record,
 torque off) falls onto the table, bounces and lies there, its link capsules read a millimetre or more into it
-(the twin's contact, a real arm's capsules drawn round it) — is **cut** before the first sample that touches:
-replay follows the fall up to the table and stops there, never commanding the arm into it. A file that ends
-clear of the keep-out but passes through it is no resting arm: replay refuses it, naming the sample.
+(the twin's contact, a real arm's capsules drawn round it) — is **cut** before the first sample that touches
+(earlier if its smoothed path grazes it): replay follows the fall up to the table and stops there, never
+commanding the arm into it. A file that passes through the keep-out and ends clear of it (by more than
+:data:`CONTACT_END`) is no resting arm: replay refuses it, naming the sample.
 
 A jump between samples (more than :data:`~armctl.motion.joint_path.MAX_STEP`) is refused with the file's line
 and column. :meth:`Conditioned.summary` says in one line what was done. SI units: rad, s.
@@ -62,6 +63,12 @@ __all__ = [
 # twin). A file that needs more than 1.5× was not played on this arm within its limits (another arm's limits, a
 # hand-made file): it is refused, naming the factor re-timing would apply.
 AUTO_RETIME = 1.5
+# A file inside the workspace's keep-outs this close (s) to its end has come to rest against them (a limp arm on
+# the table bounces clear for a few samples: the OM-X through sim-bus for 0.06 s) and is cut at its first touch;
+# one that passes through them and ends farther clear is refused.
+CONTACT_END = 0.5
+# Times a cut file is cut again, earlier, when its re-timed (smoothed) path grazes what the samples touched.
+_CUT_PASSES = 5
 # An edit of a measured file keeps its timing while its limit usage (armctl.motion.trajectory.limit_usage) is at
 # most this: a position loop tracking a plan at its limits overshoots the plan's acceleration by 3-8 % (issue 11:
 # 847 deg/s² for 720 on sim-bus), i.e. √1.08 = 1.04 in time; the edit adds nothing to re-time, and replay's own
@@ -120,6 +127,8 @@ def condition(
 
     Raises :class:`TrajectoryError`: a jump between samples (``file:line:column``); too fast by more than
     :data:`AUTO_RETIME` without ``retime`` (naming the factor ``retime=True`` applies)."""
+    from armctl.motion.collision import first_violation
+
     clamped = clamp_into_limits(arm, trajectory, source=source)
     result, cut = cut_at_rest_contact(arm, clamped.trajectory)
     count, largest = clamped.clamped, clamped.clamped_max
@@ -128,6 +137,19 @@ def condition(
         return Conditioned(result, count, largest, cut=cut)
     period = None if dt is None else dt * speed
     retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)
+    for _ in range(_CUT_PASSES if cut is not None else 0):
+        # smoothed within the measurement's noise, the path near the cut may still graze what it touched:
+        # cut before the sample (file time) where the re-timed path first does, and time it again
+        found = first_violation(arm, retiming.trajectory)
+        if found is None or retiming.timing is None:
+            break
+        touched = float(retiming.timing.at(retiming.trajectory.t[found[0]] - retiming.trajectory.t[0]))
+        k = int(np.searchsorted(result.t, touched)) - 1
+        if k < 2:
+            break
+        g = None if result.gripper is None else result.gripper[:k]
+        result = Trajectory(result.t[:k], result.q[:k], g)
+        retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)
     if retiming.factor > AUTO_RETIME and not retime:
         worst = max(retiming.slowed, key=lambda r: r.factor, default=None)
         where = "" if worst is None else f" ({worst.factor:.2f}× at {worst.start:.2f}–{worst.end:.2f} s)"
@@ -139,13 +161,17 @@ def condition(
 
 
 def cut_at_rest_contact(arm: Arm, trajectory: Trajectory) -> tuple[Trajectory, tuple[float, str] | None]:
-    """``trajectory`` up to the sample before it first touches the workspace's keep-outs when it ends inside
-    them, having been clear at first (an arm come to rest against the table, see the module docstring), with
+    """``trajectory`` up to the sample before it first touches the workspace's keep-outs when it is inside them
+    within :data:`CONTACT_END` of its end, having been clear at first (an arm come to rest against the table,
+    bounced or not, see the module docstring), with
     where (the time of that first touch from the start, s) and why; else ``trajectory`` itself and None. One
     that ends clear is returned unchanged (replay's workspace check refuses it if it passes through them)."""
     from armctl.motion.collision import first_violation, outside
 
-    if len(trajectory) < 3 or not outside(arm, trajectory.q[-1:])[0]:
+    if len(trajectory) < 3:
+        return trajectory, None
+    inside = np.flatnonzero(outside(arm, trajectory.q))
+    if not len(inside) or trajectory.t[-1] - trajectory.t[inside[-1]] > CONTACT_END:
         return trajectory, None
     found = first_violation(arm, trajectory)
     if found is None or found[0] < 2:

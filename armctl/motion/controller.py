@@ -198,17 +198,28 @@ class Controller:
             self.recorder.write(self.backend.measured_at - self._t0, self._q, self.backend.read_gripper())
         return command
 
-    def follow(self, trajectory: Trajectory, *, progress: Progress | None = None, settle: bool = True) -> RunReport:
+    def follow(
+        self,
+        trajectory: Trajectory,
+        *,
+        progress: Progress | None = None,
+        settle: bool = True,
+        gripper_lead: float = 0.0,
+    ) -> RunReport:
         """Stream ``trajectory`` (times relative to its first sample) through the gate, one sample per tick of
         ``dt``, on its own clock. A tick that comes late (a busy machine) sends the next sample, not the one then
         due — skipping ahead would make the arm chase a plan ahead of it, overshooting one that already brakes at
         the limits — and the stream then catches up by playing faster, within the room the plan leaves under the
         speed and acceleration limits (see :data:`MAX_CATCH_UP`); with no room it stays late, on the same path.
+        ``gripper_lead`` (s): the gripper servo's tracking lag, when it has no feed-forward (see :meth:`replay`),
+        made up by commanding the gripper that much ahead of the joints.
 
         Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
         once (the backend sends nothing more after a fault).
         """
         report = RunReport(self.arm.n)
+        if gripper_lead > 0.0:
+            trajectory = self._gripper_led(trajectory, gripper_lead)
         stops_before = self.backend.protective_stops
         gc.collect()
         gc.freeze()  # what exists now is never scanned again: collections during the stream stay short
@@ -238,7 +249,8 @@ class Controller:
                 if tau >= duration:
                     break
             if settle:
-                self._settle(trajectory.q[-1], report, tau)
+                g_final = None if trajectory.gripper is None else float(trajectory.gripper[-1])
+                self._settle(trajectory.q[-1], report, tau, g_final)
         except KeyboardInterrupt:
             self.stop()
             raise Interrupted(report) from None
@@ -246,17 +258,45 @@ class Controller:
             report.resumed_stops = self.backend.protective_stops - stops_before
         return report
 
+    @staticmethod
+    def _gripper_led(trajectory: Trajectory, lead: float) -> Trajectory:
+        """``trajectory`` with its gripper played ``lead`` s early (its last sample held): the same path and
+        speeds, so within the same limits. (Commanding ``g + lead·ġ``, the inverse of a first-order lag, asks
+        more than the gripper's acceleration limit at the start of a close: the gate then cuts it.)"""
+        g = trajectory.gripper
+        if g is None or len(trajectory) < 2:
+            return trajectory
+        led = np.interp(np.minimum(trajectory.t + lead, trajectory.t[-1]), trajectory.t, g)
+        return Trajectory(trajectory.t, trajectory.q, led)
+
     def _log(self, report: RunReport, command: GatedCommand, t: float) -> None:
         report.log(t, command.q, self._q, command.limited)
 
-    def _settle(self, q_final: NDArray[np.float64], report: RunReport, t: float, *, timeout: float = 2.0) -> None:
-        """Hold the final command until every measured joint is within ``settle_tolerance`` rad of it (or
-        ``timeout`` s)."""
+    def _settle(
+        self,
+        q_final: NDArray[np.float64],
+        report: RunReport,
+        t: float,
+        gripper: float | None = None,
+        *,
+        timeout: float = 2.0,
+    ) -> None:
+        """Hold the final command until every measured joint is within ``settle_tolerance`` rad of it and the
+        gripper, given its final command ``gripper`` rad, within :data:`GRIPPER_TOLERANCE` of it or still (closed
+        on something) — or ``timeout`` s. (A gripper servo trails a streamed target further than the joints,
+        which have feed-forward: a stream ends before the gripper has got there.)"""
         tolerance = self.settle_tolerance
+        previous: float | None = None  # the gripper one tick earlier
         for k in range(int(timeout / self.dt)):
+            measured = self.backend.read_gripper() if gripper is not None else None
             if np.max(np.abs(self._q - q_final)) <= tolerance:
-                return
-            self._log(report, self.tick(q_final), t + (k + 1) * self.dt)
+                if gripper is None or measured is None:
+                    return
+                still = previous is not None and abs(measured - previous) <= 1e-4
+                if abs(measured - gripper) <= GRIPPER_TOLERANCE or still:
+                    return
+            previous = measured
+            self._log(report, self.tick(q_final, gripper), t + (k + 1) * self.dt)
 
     def stop(self) -> None:
         """Bring the arm to rest as fast as the acceleration limits allow, then hold there."""
@@ -321,9 +361,12 @@ class Controller:
         speed: float = 1.0,
         source: str = "trajectory",
         progress: Progress | None = None,
+        gripper_lead: float = 0.0,
     ) -> RunReport:
         """Approach the first sample slowly from wherever the arm is, then stream ``trajectory`` at its recorded
-        timing played ``speed`` times as fast. Checked against the limits before anything moves."""
+        timing played ``speed`` times as fast. Checked against the limits before anything moves. The gripper
+        is led by ``gripper_lead`` s (its servo's tracking lag: a recorded gripper is where the servo was, and a
+        position servo without feed-forward trails a moving target by that much; see :meth:`follow`)."""
         if not speed > 0:
             raise ParameterError(f"speed must be positive, got {speed}")
         check_limits(self.arm, trajectory, source=source, speed=speed)
@@ -331,7 +374,7 @@ class Controller:
         first = trajectory.q[0]
         g0 = None if trajectory.gripper is None else float(trajectory.gripper[0])
         self.move_joints(first, speed=APPROACH_SPEED * self.speed, gripper=g0)
-        return self.follow(trajectory.scaled(1.0 / speed), progress=progress)
+        return self.follow(trajectory.scaled(1.0 / speed), progress=progress, gripper_lead=gripper_lead)
 
     def move_gripper(self, target: float, *, speed: float | None = None) -> float | None:
         """Move the gripper to ``target`` rad at ``speed`` (default the controller's) × its velocity limit, the

@@ -2,22 +2,22 @@
 
 For the OpenMANIPULATOR-X and the wx250s, on the twin (``--backend sim``) and through ``armctl sim-bus`` (one
 emulated bus per arm, shared by its cases), every way of writing a trajectory file — ``record`` with torque off
-and on, ``jog --record``, ``replay --record``, ``teleop --record`` driven in a real terminal (tmux) with a gripper
-close, and ``warp``/``deform`` output — is replayed with default flags (exit 0, the replayed motion within 1 deg
-of the file as conditioned: clamped into the limits, re-timed where too fast) and plotted (exit 0). A
-``warp --by 0 0 0.0001`` of a sim-bus recording changes its duration by less than 1 %.
+and on, ``jog --record``, ``replay --record``, ``gripper --record``, ``teleop --record`` driven in a real terminal
+(tmux) with a gripper close, and ``warp``/``deform`` output — is replayed with default flags (exit 0, the replayed
+joints within 1 deg (the gripper within 6 deg, ending within 2 deg) of the file as conditioned: clamped into the limits, cut where a limp arm comes
+to rest on the table, re-timed where too fast; compared at the time shift that fits best, ``align``) and plotted
+(exit 0). A ``warp --by 0 0 0.0001`` of a sim-bus recording changes its duration by less than 1 %.
 
-Short recordings keep it quick; every wait polls with a timeout, none is a wall-clock bound.
-
-Not yet part of the default run (set ``ARMCTL_ROUND_TRIPS=1``): on sim-bus a replay of a torque-off recording
-(the limp arm falling) lags the file by up to 6.5 deg, a ``replay --record`` file by 2.5 deg, and on a loaded host
-jobs stop short (Bus Watchdog, late Sync Reads; issue 11 item 4). On the twin both arms pass.
+Teleop runs the installed command in a terminal; the other jobs run ``armctl``'s own entry point in this process
+(the same parser, handler and exit codes, without a second of interpreter start-up each). Short recordings keep
+it quick; every wait polls with a timeout, none is a wall-clock bound.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
-import os
 import re
 import shlex
 import shutil
@@ -28,7 +28,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armctl import cli
 from armctl.motion.conditioning import condition
+from armctl.motion.controller import GRIPPER_TOLERANCE
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import read_trajectory
 from tests.helpers import (
@@ -38,16 +40,14 @@ from tests.helpers import (
     config,
     load,
     readout_idle_at,
+    run_armctl,
     start_sim_bus,
     stop_process,
 )
-from tests.helpers import run_armctl as run
 
 ARMS = ("open_manipulator_x", "wx250s")
-pytestmark = pytest.mark.skipif(
-    os.environ.get("ARMCTL_ROUND_TRIPS") != "1", reason="the round-trip matrix runs with ARMCTL_ROUND_TRIPS=1"
-)
 TIMEOUT = 120.0  # s: for any one wait, on a loaded machine
+GRIPPER_BOUND = 6.0  # deg: the gripper servo has no feed-forward (see assert_comes_back)
 
 
 @pytest.fixture(scope="module", params=ARMS)
@@ -74,10 +74,18 @@ HOST_STALLS = ("no answer (timeout)", "by the Bus Watchdog")
 RETRIES = 2
 
 
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    """``armctl ARGS`` through its entry point in this process: exit code, stdout and stderr."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.main(list(args))
+    return subprocess.CompletedProcess(["armctl", *args], code, out.getvalue(), err.getvalue())
+
+
 def run_ok(*args: str) -> subprocess.CompletedProcess[str]:
     """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS)."""
     for _ in range(RETRIES):
-        result = run(*args, timeout=TIMEOUT)
+        result = run(*args)
         if result.returncode == 0 or not any(stall in result.stderr for stall in HOST_STALLS):
             break
     return ok(result)
@@ -118,14 +126,31 @@ def _near(value: float | None, target: float, within: float = 1.0) -> bool:
     return value is not None and abs(value - target) <= within
 
 
+def gripper_of(trajectory: Trajectory) -> Trajectory:
+    """The gripper (rad) of a trajectory that recorded one, as a one-column trajectory."""
+    assert trajectory.gripper is not None
+    return Trajectory(trajectory.t, trajectory.gripper[:, None])
+
+
 def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Path) -> None:
-    """``replay`` (default flags) exits 0 and follows the file within 1 deg; ``plot`` exits 0."""
+    """``replay`` (default flags) exits 0 and follows the file as conditioned within 1 deg; ``plot`` exits 0."""
     arm = load(arm_name)
     replayed = tmp_path / f"{path.stem}-replayed.csv"
     result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed))
     expected = condition(arm, read_trajectory(path, arm), source=str(path)).trajectory
-    error = align(Trajectory(expected.t, expected.q), read_trajectory(replayed, arm))
+    played = read_trajectory(replayed, arm)
+    error = align(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q))
     assert math.degrees(error.max()) < 1.0, (path.name, math.degrees(error.max()), result.stdout)
+    if expected.gripper is not None and played.gripper is not None:
+        # the gripper ends where the file does (replay's own criterion, GRIPPER_TOLERANCE) and follows it at its
+        # own best shift (replay leads it by its servo's lag, armctl.cli.motion_cmds.gripper_lag) within
+        # GRIPPER_BOUND: its servo has no feed-forward, a recorded close is a P servo's response to a step, and
+        # replayed it is rounded a second time where it starts and stops (measured: 0.9-2.8 deg on the twin,
+        # 4.2 deg through sim-bus, at 250 deg/s); the joints, with feed-forward, are held to 1 deg
+        end = abs(float(played.gripper[-1]) - float(expected.gripper[-1]))
+        assert end <= GRIPPER_TOLERANCE + 1e-9, (path.name, "gripper end", math.degrees(end))
+        error = align(gripper_of(expected), gripper_of(played))
+        assert math.degrees(error.max()) < GRIPPER_BOUND, (path.name, "gripper", math.degrees(error.max()))
     run_ok("plot", config(arm_name), str(path), "-o", str(tmp_path / f"{path.stem}.png"))
 
 
@@ -133,30 +158,41 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
 def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str, bus: str, tmp_path: Path) -> None:
     flags = backend_flags(backend, bus)
     name = config(arm_name)
+    arm = load(arm_name)
     home = ["jog", name, "--to", *(["0.20", "0.0", "0.15"]), "--path", "joint", *flags]
     if backend == "sim-bus":  # the shared arm starts where the previous case left it
         run_ok(*home)
-    files: dict[str, Path] = {k: tmp_path / f"{k}.csv" for k in ("jog", "on", "off", "teleop", "replay")}
+    files: dict[str, Path] = {k: tmp_path / f"{k}.csv" for k in ("jog", "on", "teleop", "gripper", "replay")}
     run_ok("jog", name, "--dx", "0.03", "--dz", "0.02", *flags, "--record", str(files["jog"]))
-    run_ok("record", name, "--out", str(files["on"]), "--duration", "0.5", "--torque", "on", *flags)
-    teleop_recording(arm_name, flags, files["teleop"])
+    # (as a user runs it, a second after the jog: a connection opened within milliseconds of the jog's close
+    # finds the emulated arm sagging by up to 10 deg for 0.1 s — a sim-bus transition, reported in issue 11)
+    ok(run_armctl("record", name, "--out", str(files["on"]), "--duration", "0.3", "--torque", "on", *flags))
+    teleop_recording(arm_name, flags, files["teleop"])  # ends with the gripper closed
+    assert arm.gripper is not None
+    half_open = math.degrees(0.5 * (arm.gripper.open + arm.gripper.closed))
+    run_ok("gripper", name, f"{half_open:.1f}", *flags, "--record", str(files["gripper"]))
     run_ok("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"]))
-    mid = str(len(read_trajectory(files["jog"], load(arm_name))) // 2)
-    run_ok("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(tmp_path / "warp.csv"))
-    run_ok("deform", name, str(files["jog"]), "--twist", "20", "-o", str(tmp_path / "deform.csv"))
+    mid = str(len(read_trajectory(files["jog"], arm)) // 2)
     files["warp"], files["deform"] = tmp_path / "warp.csv", tmp_path / "deform.csv"
-    # torque off last: the limp arm falls onto its stops (where the twin lets it pass a limit a little)
-    run_ok("record", name, "--out", str(files["off"]), "--duration", "1.0", "--torque", "off", *flags)
+    run_ok("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(files["warp"]))
+    # the twist turns the tool frames too, which the wx250s's home (a wrist singularity) follows only slowly
+    run_ok("deform", name, str(files["jog"]), "--twist", "20", "--retime", "-o", str(files["deform"]))
+    # torque off last: the limp arm falls onto the table (replay follows it up to the first touch)
+    files["off"] = tmp_path / "off.csv"
+    run_ok("record", name, "--out", str(files["off"]), "--duration", "0.6", "--torque", "off", *flags)
     if backend == "sim-bus":
-        run_ok(*home)  # torque back on, out of the stops
+        run_ok(*home)  # torque back on, off the table
     for path in files.values():
         assert_comes_back(arm_name, flags, path, tmp_path)
 
 
 def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bus: str, tmp_path: Path) -> None:
+    """1 % of a recording's duration must be more than its sample period for the bound to mean anything: the
+    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick)."""
     flags = backend_flags("sim-bus", bus)
     name, rec, warped = config(arm_name), tmp_path / "jog.csv", tmp_path / "warped.csv"
-    run_ok("jog", name, "--dx", "0.03", "--dz", "-0.02", *flags, "--record", str(rec))
+    run_ok("jog", name, "--to", "0.20", "0.0", "0.15", "--path", "joint", *flags)  # from where the last case left it
+    run_ok("jog", name, "--dx", "0.03", "--dz", "-0.02", "--duration", "1.5", *flags, "--record", str(rec))
     arm = load(arm_name)
     mid = str(len(read_trajectory(rec, arm)) // 2)
     result = run_ok("warp", name, str(rec), "--sample", mid, "--by", "0", "0", "0.0001", "-o", str(warped))
