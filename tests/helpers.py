@@ -217,3 +217,39 @@ def readout_idle_at(screen: str) -> np.ndarray | None:
     """The tool position (mm) when the teleop readout on ``screen`` shows the arm idle, else None."""
     lines = screen.splitlines()
     return readout_tool_mm(screen) if "idle" in lines and "moving" not in screen else None
+
+
+def best_shift(recorded: Trajectory, replayed: Trajectory, resolution: float = 0.001) -> float:
+    """The time shift (s) of ``replayed`` against ``recorded`` that :func:`align` finds best."""
+    best, shift = None, 0.0
+    for s in np.arange(0.0, replayed.t[-1] - recorded.duration + 1e-9, resolution):
+        at = recorded.t + s
+        q = np.column_stack([np.interp(at, replayed.t, replayed.q[:, j]) for j in range(replayed.q.shape[1])])
+        err = float(np.abs(q - recorded.q).max())
+        if best is None or err < best:
+            best, shift = err, float(s)
+    return shift
+
+
+def path_distance(recorded: Trajectory, replayed: Trajectory, step: float = 1e-4) -> float:
+    """How far (rad, the largest joint) the joint path of ``replayed`` and that of ``recorded`` lie from each
+    other *in space*, whatever the timing: of the replayed samples those within ``recorded``'s duration after
+    the best time shift (:func:`best_shift`; the approach before and the settling after are not the file's),
+    the largest distance of a sample of either path from the other path (polylines resampled every ``step`` rad
+    at most). A replay that a busy machine made late by a few ticks and then caught up (a timing that varies)
+    follows the same path: ``align``'s one shift would count that as error, this does not."""
+    shift = best_shift(recorded, replayed)
+    inside = (replayed.t >= replayed.t[0] + shift - 1e-9) & (replayed.t <= shift + recorded.t[-1] + 1e-9)
+    played = replayed.q[inside]
+
+    def dense(q: np.ndarray) -> np.ndarray:
+        pieces = [q[:1]]
+        for a, b in zip(q[:-1], q[1:]):
+            k = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+            pieces.append(a + np.outer(np.arange(1, k + 1) / k, b - a))
+        return np.vstack(pieces)
+
+    def one_way(points: np.ndarray, path: np.ndarray) -> float:
+        return max(float(np.abs(path - p).max(axis=1).min()) for p in points)
+
+    return max(one_way(recorded.q, dense(played)), one_way(played, dense(recorded.q)))

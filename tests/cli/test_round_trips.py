@@ -4,7 +4,7 @@ For the OpenMANIPULATOR-X and the wx250s, on the twin (``--backend sim``) and th
 emulated bus per arm, shared by its cases), every way of writing a trajectory file — ``record`` with torque off
 and on, ``jog --record``, ``replay --record``, ``gripper --record``, ``teleop --record`` driven in a real terminal
 (tmux) with a gripper close, and ``warp``/``deform`` output — is replayed with default flags (exit 0, the replayed
-joints within 1 deg (the gripper within 6 deg, ending within 2 deg) of the file as conditioned: clamped into the limits, cut where a limp arm comes
+joints' path within 1 deg (the gripper within 6 deg, ending within 2 deg) of the file as conditioned: clamped into the limits, cut where a limp arm comes
 to rest on the table, re-timed where too fast; compared at the time shift that fits best, ``align``) and plotted
 (exit 0). A ``warp --by 0 0 0.0001`` of a sim-bus recording changes its duration by less than 1 %.
 
@@ -39,6 +39,7 @@ from tests.helpers import (
     command_line,
     config,
     load,
+    path_distance,
     readout_idle_at,
     run_armctl,
     start_sim_bus,
@@ -139,8 +140,10 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
     result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed))
     expected = condition(arm, read_trajectory(path, arm), source=str(path)).trajectory
     played = read_trajectory(replayed, arm)
-    error = align(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q))
-    assert math.degrees(error.max()) < 1.0, (path.name, math.degrees(error.max()), result.stdout)
+    # in space, along the path: a busy machine delays ticks and the stream then catches up (a timing that
+    # varies, up to 1.7 deg at one best shift on a loaded host), not a path that differs
+    error = path_distance(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q))
+    assert math.degrees(error) < 1.0, (path.name, math.degrees(error), result.stdout)
     if expected.gripper is not None and played.gripper is not None:
         # the gripper ends where the file does (replay's own criterion, GRIPPER_TOLERANCE) and follows it at its
         # own best shift (replay leads it by its servo's lag, armctl.cli.motion_cmds.gripper_lag) within
