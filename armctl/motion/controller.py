@@ -140,9 +140,11 @@ class Controller:
         # settled when every joint is this close (rad): 0.05°, or less on a long arm, so that the tool ends
         # within ~0.2 mm of the plan — but never closer than the servos can tell: a reading is rounded to an
         # encoder tick (0.088° on an X-series servo), and a servo resting one tick off its goal (its integral
-        # settled within the deadband) would otherwise hold every move for the whole settle timeout
+        # settled within the deadband) would otherwise hold every move for the whole settle timeout (joints
+        # without a servo model are not read through an encoder: no floor)
         fine = min(math.radians(0.05), 2e-4 / max(self.arm.reach, 1e-3))
-        self.settle_tolerance = max(fine, SETTLE_TICKS * float(np.max(measurement_tolerance(self.arm))))
+        ticks = [tick for j, tick in zip(self.arm.joints, measurement_tolerance(self.arm)) if j.servo is not None]
+        self.settle_tolerance = max(fine, SETTLE_TICKS * max(ticks, default=0.0))
         self._t0: float | None = None
         self._q = self.backend.read_positions()
         self._stops_seen = backend.protective_stops
