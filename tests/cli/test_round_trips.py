@@ -69,10 +69,10 @@ def backend_flags(backend: str, port: str) -> list[str]:
 
 
 # What a busy host does to a job on sim-bus (issue 11, item 4, handled apart): the emulator, another process,
-# answers late or armctl's loop stalls past the Bus Watchdog. Such a job is run again, at most this many times;
-# any other failure fails the test at once.
-HOST_STALLS = ("no answer (timeout)", "by the Bus Watchdog")
-RETRIES = 2
+# answers late (a Ping or a read unanswered) or armctl's loop stalls past the Bus Watchdog. Such a job is run
+# again, at most RETRIES times in all; any other failure fails the test at once.
+HOST_STALLS = ("no answer (timeout)", "no answer to Ping", "by the Bus Watchdog")
+RETRIES = 3
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -84,7 +84,8 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def run_ok(*args: str) -> subprocess.CompletedProcess[str]:
-    """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS)."""
+    """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS: jobs that write a
+    file are given ``--force``, since the stalled attempt may have begun it)."""
     for _ in range(RETRIES):
         result = run(*args)
         if result.returncode == 0 or not any(stall in result.stderr for stall in HOST_STALLS):
@@ -137,7 +138,7 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
     """``replay`` (default flags) exits 0 and follows the file as conditioned within 1 deg; ``plot`` exits 0."""
     arm = load(arm_name)
     replayed = tmp_path / f"{path.stem}-replayed.csv"
-    result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed))
+    result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed), "--force")
     expected = condition(arm, read_trajectory(path, arm), source=str(path)).trajectory
     played = read_trajectory(replayed, arm)
     # in space, along the path: a busy machine delays ticks and the stream then catches up (a timing that
@@ -166,15 +167,15 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
     if backend == "sim-bus":  # the shared arm starts where the previous case left it
         run_ok(*home)
     files: dict[str, Path] = {k: tmp_path / f"{k}.csv" for k in ("jog", "on", "teleop", "gripper", "replay")}
-    run_ok("jog", name, "--dx", "0.03", "--dz", "0.02", *flags, "--record", str(files["jog"]))
+    run_ok("jog", name, "--dx", "0.03", "--dz", "0.02", *flags, "--record", str(files["jog"]), "--force")
     # (as a user runs it, a second after the jog: a connection opened within milliseconds of the jog's close
     # finds the emulated arm sagging by up to 10 deg for 0.1 s — a sim-bus transition, reported in issue 11)
-    ok(run_armctl("record", name, "--out", str(files["on"]), "--duration", "0.3", "--torque", "on", *flags))
+    ok(run_armctl("record", name, "--out", str(files["on"]), "--duration", "0.3", "--torque", "on", *flags, "--force"))
     teleop_recording(arm_name, flags, files["teleop"])  # ends with the gripper closed
     assert arm.gripper is not None
     half_open = math.degrees(0.5 * (arm.gripper.open + arm.gripper.closed))
-    run_ok("gripper", name, f"{half_open:.1f}", *flags, "--record", str(files["gripper"]))
-    run_ok("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"]))
+    run_ok("gripper", name, f"{half_open:.1f}", *flags, "--record", str(files["gripper"]), "--force")
+    run_ok("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"]), "--force")
     mid = str(len(read_trajectory(files["jog"], arm)) // 2)
     files["warp"], files["deform"] = tmp_path / "warp.csv", tmp_path / "deform.csv"
     run_ok("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(files["warp"]))
@@ -182,7 +183,7 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
     run_ok("deform", name, str(files["jog"]), "--twist", "20", "--retime", "-o", str(files["deform"]))
     # torque off last: the limp arm falls onto the table (replay follows it up to the first touch)
     files["off"] = tmp_path / "off.csv"
-    run_ok("record", name, "--out", str(files["off"]), "--duration", "0.6", "--torque", "off", *flags)
+    run_ok("record", name, "--out", str(files["off"]), "--duration", "0.6", "--torque", "off", *flags, "--force")
     if backend == "sim-bus":
         run_ok(*home)  # torque back on, off the table
     for path in files.values():
@@ -191,14 +192,20 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
 
 def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bus: str, tmp_path: Path) -> None:
     """1 % of a recording's duration must be more than its sample period for the bound to mean anything: the
-    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick)."""
+    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick). The
+    duration compared is the recording's as replay would play it (its own conditioning): on an idle host that
+    is the file's own; a host that stalled the jog's loop leaves kinks in the recording that replay re-times
+    whether it is edited or not (measured beside two busy loops: 1.9 % for the raw file), and the edit must add
+    nothing to that."""
     flags = backend_flags("sim-bus", bus)
     name, rec, warped = config(arm_name), tmp_path / "jog.csv", tmp_path / "warped.csv"
     run_ok("jog", name, "--to", "0.20", "0.0", "0.15", "--path", "joint", *flags)  # from where the last case left it
-    run_ok("jog", name, "--dx", "0.03", "--dz", "-0.02", "--duration", "1.5", *flags, "--record", str(rec))
+    run_ok("jog", name, "--dx", "0.03", "--dz", "-0.02", "--duration", "1.5", *flags, "--record", str(rec), "--force")
     arm = load(arm_name)
-    mid = str(len(read_trajectory(rec, arm)) // 2)
+    recording = read_trajectory(rec, arm)
+    mid = str(len(recording) // 2)
     result = run_ok("warp", name, str(rec), "--sample", mid, "--by", "0", "0", "0.0001", "-o", str(warped))
-    before, after = read_trajectory(rec, arm).duration, read_trajectory(warped, arm).duration
-    assert abs(after / before - 1.0) < 0.01, (before, after, result.stdout)
+    before = condition(arm, recording, source=str(rec)).trajectory.duration
+    after = read_trajectory(warped, arm).duration
+    assert abs(after / before - 1.0) < 0.01, (recording.duration, before, after, result.stdout)
     assert np.isfinite(after)
