@@ -83,11 +83,12 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.CompletedProcess(["armctl", *args], code, out.getvalue(), err.getvalue())
 
 
-def run_ok(*args: str) -> subprocess.CompletedProcess[str]:
+def run_ok(*args: str, subprocess_run: bool = False) -> subprocess.CompletedProcess[str]:
     """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS: jobs that write a
-    file are given ``--force``, since the stalled attempt may have begun it)."""
+    file are given ``--force``, since the stalled attempt may have begun it); ``subprocess_run``: the installed
+    command in a process of its own, as a user runs it."""
     for _ in range(RETRIES):
-        result = run(*args)
+        result = run_armctl(*args, timeout=TIMEOUT) if subprocess_run else run(*args)
         if result.returncode == 0 or not any(stall in result.stderr for stall in HOST_STALLS):
             break
     return ok(result)
@@ -170,7 +171,8 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
     run_ok("jog", name, "--dx", "0.03", "--dz", "0.02", *flags, "--record", str(files["jog"]), "--force")
     # (as a user runs it, a second after the jog: a connection opened within milliseconds of the jog's close
     # finds the emulated arm sagging by up to 10 deg for 0.1 s — a sim-bus transition, reported in issue 11)
-    ok(run_armctl("record", name, "--out", str(files["on"]), "--duration", "0.3", "--torque", "on", *flags, "--force"))
+    on = ["record", name, "--out", str(files["on"]), "--duration", "0.3", "--torque", "on", *flags, "--force"]
+    run_ok(*on, subprocess_run=True)
     teleop_recording(arm_name, flags, files["teleop"])  # ends with the gripper closed
     assert arm.gripper is not None
     half_open = math.degrees(0.5 * (arm.gripper.open + arm.gripper.closed))
