@@ -32,6 +32,8 @@ __all__ = [
     "workspace_violation",
     "first_violation",
     "outside",
+    "outside_now",
+    "checks_anything",
     "Violation",
 ]
 
@@ -304,6 +306,59 @@ def outside(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
                     q0, q1 = world[j][:, b], world[j][:, min(b + 1, len(paths[j]) - 1)]
                     bad |= _segment_distances(p0, p1, q0, q1) < 2.0 * r - 1e-9
     return bad
+
+
+def checks_anything(arm: Arm) -> bool:
+    """Whether ``arm``'s workspace has anything to check: a table, boxes, or self-collision (a keep-out cylinder
+    comes only with a table)."""
+    ws = arm.workspace
+    return ws.table_z is not None or bool(ws.boxes) or ws.self_collision
+
+
+def outside_now(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
+    """:func:`outside` for the few configurations ``Q`` (M, n) rad of one control tick, compiled (numba): the same
+    tests, ~100× faster for one configuration. The first call in a fresh environment compiles for a few seconds."""
+    from armctl.motion._collision_kernel import outside_many
+
+    Q = np.array(Q, dtype=float, order="C", ndmin=2)  # a writable copy: one compiled signature, whatever the input
+    return outside_many(Q, *_packed(arm))
+
+
+_PACKED: dict[int, tuple[object, tuple[object, ...]]] = {}
+
+
+def _packed(arm: Arm) -> tuple[object, ...]:
+    """The arm's capsules and workspace as the compiled screen's plain arrays (see its module), kept per arm."""
+    hit = _PACKED.get(id(arm))
+    if hit is None or hit[0] is not arm:
+        offsets, paths = _geometry(arm)
+        ws = arm.workspace
+        dense = [_dense_cached(arm, i) for i in range(arm.n)]
+        starts = np.cumsum([0] + [len(p) for p in paths]).astype(np.int64)
+        dense_starts = np.cumsum([0] + [len(d) for d in dense]).astype(np.int64)
+        boxes = ws.boxes
+        box_lo = np.array([b.lo for b in boxes], dtype=float).reshape(-1, 3)
+        box_hi = np.array([b.hi for b in boxes], dtype=float).reshape(-1, 3)
+        pairs = np.array(_neighbours(paths) if ws.self_collision else [], dtype=np.int64).reshape(-1, 2)
+        arrays = (
+            np.ascontiguousarray(np.array(offsets, dtype=float)),
+            np.ascontiguousarray(np.concatenate(paths), dtype=float),
+            starts,
+            np.ascontiguousarray(np.concatenate(dense), dtype=float),
+            dense_starts,
+            float(link_radius(arm)),
+            math.nan if ws.table_z is None else float(ws.table_z),
+            float(arm.base[0, 3]),
+            float(arm.base[1, 3]),
+            float(ws.base_radius),
+            float(ws.base_height),
+            np.ascontiguousarray(box_lo),
+            np.ascontiguousarray(box_hi),
+            pairs,
+        )
+        hit = (arm, arrays)
+        _PACKED[id(arm)] = hit
+    return hit[1]
 
 
 def _segment_distances(

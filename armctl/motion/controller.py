@@ -107,7 +107,8 @@ class Controller:
 
     ``margin`` (rad) keeps commands inside the joint limits; ``speed`` (0, 1] scales every planned motion's
     speed and acceleration. ``recorder``: measured joints are written to it at every tick. ``on_notice`` is
-    called with one line when the backend resumed after a protective stop at rest. A rate, speed or margin out
+    called with one line when the backend resumed after a protective stop at rest, and when the gate holds a
+    stream back at the edge of the workspace (once per stop). A rate, speed or margin out
     of range is a :class:`~armctl.errors.ParameterError` (a ValueError), and so is a rate or margin other than
     those of a controller already driving the same backend (they share its one gate).
     """
@@ -141,6 +142,7 @@ class Controller:
         self._t0: float | None = None
         self._q = self.backend.read_positions()
         self._stops_seen = backend.protective_stops
+        self._workspace_stops_seen = self.gate.workspace_stops
 
     # ------------------------------------------------------------------------------------- measurement
 
@@ -185,6 +187,10 @@ class Controller:
             self._stops_seen = self.backend.protective_stops
             if self.on_notice is not None:
                 self.on_notice(self.backend.last_notice)
+        if self.gate.workspace_stops != self._workspace_stops_seen:  # once per stop at the workspace's edge
+            self._workspace_stops_seen = self.gate.workspace_stops
+            if self.on_notice is not None and self.gate.workspace_stop is not None:
+                self.on_notice(self.gate.workspace_stop)
         if self.recorder is not None:
             if self._t0 is None:
                 self._t0 = self.backend.measured_at

@@ -22,16 +22,28 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import ParameterError
+from armctl.motion.collision import checks_anything, outside_now
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
     from armctl.model.arm import Arm
 
-__all__ = ["GatedCommand", "SafetyGate", "check_margin", "MAX_PERIOD", "MIN_PERIOD", "ForgedCommand"]
+__all__ = [
+    "GatedCommand",
+    "SafetyGate",
+    "check_margin",
+    "MAX_PERIOD",
+    "MIN_PERIOD",
+    "ForgedCommand",
+    "WORKSPACE_RELEASE",
+]
 
 MAX_PERIOD = 1.0  # s: the longest control period a gate takes (a servo interpolates between ticks, not across 1e6 s)
 MIN_PERIOD = 1e-4  # s: 10 kHz, far beyond any bus
+# s: a workspace stop counts as over once commands have passed the workspace check this long (a stream creeping
+# along the edge, passing and failing by turns, is one stop, announced once)
+WORKSPACE_RELEASE = 0.25
 
 
 class ForgedCommand(TypeError):
@@ -138,6 +150,21 @@ def _finite_positive(name: str, values: NDArray[np.float64], unit: str, names: t
         raise ParameterError(f"{names[j]}: {name} must be finite and positive, got {values[j]} {unit}")
 
 
+def _braking_path(
+    q: NDArray[np.float64], v: NDArray[np.float64], a: NDArray[np.float64], dt: float
+) -> NDArray[np.float64]:
+    """(3, n) rad: where joints at ``q`` (n,) rad moving at ``v`` (n,) rad/s are after a third, two thirds and all
+    of the ticks of ``dt`` s they need to stop, each braking by ``a`` (n,) rad/s² × dt a tick (as the gate does)."""
+    speed, step = np.abs(v), a * dt
+    last = np.floor(speed / step + 1e-12)  # per joint: the ticks that still move it
+    total = float(last.max()) if len(last) else 0.0
+    out = np.empty((3, len(q)))
+    for row, k in enumerate((math.ceil(total / 3.0), math.ceil(2.0 * total / 3.0), total)):
+        m = np.minimum(last, k)
+        out[row] = q + np.sign(v) * dt * (m * speed - step * m * (m + 1.0) / 2.0)
+    return out
+
+
 def check_margin(arm: Arm, margin: float) -> float:
     """``margin`` (rad) if it is one the gate can keep: finite, non-negative, and leaving every joint of ``arm``
     some range; else :class:`~armctl.errors.ParameterError` (a ValueError) naming the narrowest joint, in degrees."""
@@ -209,6 +236,12 @@ class SafetyGate:
         self._t = 0.0
         self._seq = 0
         self._issued: GatedCommand | None = None  # the latest command, until a backend takes it
+        # the workspace (table, keep-outs, self-collision) on every command: see _keep_in_workspace
+        self._screened = checks_anything(arm)
+        self._clear = True  # the last command was inside the workspace (a stream that starts outside may leave)
+        self._workspace_stop: str | None = None
+        self._workspace_stops = 0
+        self._clear_ticks = 0  # commands in a row that passed the workspace check
 
     @property
     def last(self) -> NDArray[np.float64] | None:
@@ -266,6 +299,9 @@ class SafetyGate:
         self._gripper = None if gripper is None or g is None else min(max(gripper, g[0]), g[1])
         self._t = float(t)
         self._issued = None
+        if self._screened:
+            self._clear = not bool(outside_now(self.arm, self._q)[0])
+            self._workspace_stop = None
 
     def _low(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lower clamp: the margin's limit, or where a joint outside it already is (it is not pushed further)."""
@@ -301,6 +337,8 @@ class SafetyGate:
         low = np.maximum.reduce([-brake_lower, self._v - dv, -self.max_velocity, -self.max_step / dt])
         high = np.minimum.reduce([brake_upper, self._v + dv, self.max_velocity, self.max_step / dt])
         q = np.clip(q_prev + np.clip(v, low, high) * dt, low_clamp, high_clamp)
+        if self._screened:
+            q = self._keep_in_workspace(q_prev, q, low_clamp, high_clamp)
         gripper_cmd = self._gate_gripper(gripper)
         if not np.all(np.isfinite(q)) or np.any(q < low_clamp) or np.any(q > high_clamp):  # pragma: no cover
             raise RuntimeError(f"the gate computed a command outside the limits or not finite: {q}")
@@ -334,6 +372,51 @@ class SafetyGate:
             raise ForgedCommand("a command changed after it was gated")
         self._issued = None
         return self._q.copy(), self._gripper, self._seq
+
+    @property
+    def workspace_stop(self) -> str | None:
+        """Why the gate is holding the arm back at the edge of its workspace (in words, with where), or None."""
+        return self._workspace_stop
+
+    @property
+    def workspace_stops(self) -> int:
+        """How many times the gate has stopped a stream at the edge of the workspace: one per stop, not per tick."""
+        return self._workspace_stops
+
+    def _keep_in_workspace(
+        self,
+        q_prev: NDArray[np.float64],
+        q: NDArray[np.float64],
+        low_clamp: NDArray[np.float64],
+        high_clamp: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """``q`` (n,) rad if the arm stays inside its workspace (:func:`armctl.motion.collision.outside_now`) there
+        and on the way to rest from it — braking every joint at its acceleration limit from the velocity ``q``
+        implies, sampled at a third, two thirds and the end of the stop — else the command that brakes from
+        ``q_prev`` along the path checked a tick earlier, so that a stream into the table stops above it within
+        the acceleration limits. A stream whose last command was outside (an arm resting on its table) is not held
+        back until it is clear; once clear it stays clear. Plans are checked in full first and pass unchanged."""
+        if not self._clear:
+            self._clear = not bool(outside_now(self.arm, q)[0])
+            return q
+        dt, a = self.dt, self.max_acceleration
+        samples = np.vstack([q, _braking_path(q, (q - q_prev) / dt, a, dt)])
+        bad = outside_now(self.arm, samples)
+        if not bad.any():
+            self._clear_ticks += 1
+            if self._clear_ticks * dt >= WORKSPACE_RELEASE:
+                self._workspace_stop = None
+            return q
+        self._clear_ticks = 0
+        if self._workspace_stop is None:
+            from armctl.motion.collision import workspace_violation
+
+            why = workspace_violation(self.arm, samples[int(np.argmax(bad))])
+            self._workspace_stop = f"held at the edge of the workspace: going on, {why}"
+            self._workspace_stops += 1
+        v = self._v
+        braked = np.sign(v) * np.maximum(np.abs(v) - a * dt, 0.0)
+        return np.clip(q_prev + braked * dt, low_clamp, high_clamp)
 
     def _braking_speed(self, distance: NDArray[np.float64]) -> NDArray[np.float64]:
         """The fastest speed (n,) rad/s for this tick from which a joint, slowing by a·dt per tick, stops within

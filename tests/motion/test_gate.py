@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.errors import EXIT_USAGE, ParameterError
+from armctl.model.workspace import Workspace
 from armctl.motion.gate import GatedCommand, SafetyGate, check_margin
 from tests.helpers import CONFIG_IDS, load
 
@@ -62,7 +63,8 @@ def test_gate_reaches_a_reachable_target_exactly_and_reports_limiting() -> None:
 
 
 def test_gate_clamps_beyond_limits_with_margin() -> None:
-    arm = load("open_manipulator_x")
+    # every joint at its upper limit folds the OM-X into itself: without its workspace, the joint limits alone
+    arm = dataclasses.replace(load("open_manipulator_x"), workspace=Workspace())
     margin = np.radians(2.0)
     gate = SafetyGate(arm, 0.01, margin=margin)
     gate.reset(arm.home)

@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from armctl.errors import BackendError, ParameterError, PlanningError, TrajectoryError
+from armctl.model.workspace import Workspace
 from armctl.motion.controller import Controller
 from armctl.motion.gate import MAX_PERIOD, GatedCommand, SafetyGate
 from armctl.motion.trajectory import Trajectory
@@ -142,7 +143,8 @@ def test_two_controllers_ticking_alternately_share_the_gate_and_keep_the_limits(
 
 
 def test_resync_while_moving_brakes_within_the_limits_first() -> None:
-    arm = load("wx250s")
+    # without its table: the line to home + 1 rad on every joint goes through it (the gate would stop it there)
+    arm = dataclasses.replace(load("wx250s"), workspace=Workspace())
     with StubBackend(arm) as backend:
         c = Controller(backend)
         goal = np.clip(arm.home + 1.0, arm.lower, arm.upper)

@@ -5,6 +5,7 @@ and a dry run of the safety gate)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from hypothesis import strategies as st
 
 from armctl.edit.path_edit import gate_dry_run
 from armctl.errors import PlanningError
+from armctl.model.workspace import Workspace
 from armctl.motion.joint_path import JointPath
 from armctl.motion.planning import JERK_WINDOW, joint_move
 from armctl.motion.timing import (
@@ -27,8 +29,10 @@ from armctl.motion.timing import (
 from armctl.motion.trajectory import Trajectory, limit_usage, retime
 from tests.helpers import load
 
-ARM = load("wx250s")
-OMX = load("open_manipulator_x")
+# timing alone: the random lines and moves here may pass through the table, which the gate (dry run included)
+# would stop them at
+ARM = dataclasses.replace(load("wx250s"), workspace=Workspace())
+OMX = dataclasses.replace(load("open_manipulator_x"), workspace=Workspace())
 DT = 0.01
 V, A = arm_limits(ARM)
 TICK = 2.0 * math.pi / 4096
