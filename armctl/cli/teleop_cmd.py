@@ -3,7 +3,8 @@
 The terminal is put in cbreak mode (keys arrive one by one, unechoed; Ctrl-C still interrupts, Ctrl-Z is
 disabled) and the readout is drawn in place on the alternate screen with ANSI escapes; both are undone on every
 way out (q, Ctrl-C, SIGTERM, SIGHUP, an error). Keys are read with ``select`` between control ticks, so the controller
-keeps ticking (holding, or streaming a step) at ``--rate`` on the wall clock whatever the keyboard does. The logic
+keeps ticking (holding, or streaming a step or a held key's motion) at ``--rate`` on the wall clock whatever the
+keyboard does; a key's arrival time is what the continuous mode's release timeouts measure. The logic
 (what a key does) is :class:`armctl.motion.teleop.Teleop`; this module is only the terminal.
 """
 
@@ -25,7 +26,7 @@ from typing import TextIO
 from armctl.cli.common import add_config_argument, arm_from, print_json
 from armctl.cli.session import add_motion_options, describe_pose, motion_session, pose_json
 from armctl.errors import UsageError
-from armctl.motion.teleop import HELP, Status, Teleop, help_lines
+from armctl.motion.teleop import HELP, Mode, Status, Teleop, help_lines
 
 __all__ = ["register", "run_teleop", "readout", "decode_keys"]
 
@@ -50,6 +51,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("teleop", help="jog the tool from the keyboard, with a live readout")
     add_config_argument(p)
     add_motion_options(p)
+    p.add_argument(
+        "--step",
+        action="store_true",
+        help="start in step mode (a key moves the tool one step; m toggles) instead of continuous (a held key "
+        "moves it at the set speed, letting go stops it)",
+    )
     p.set_defaults(run=run_teleop)
 
 
@@ -61,7 +68,7 @@ def run_teleop(args: argparse.Namespace) -> int:
     where = "the twin" if args.backend == "sim" else f"servos on {args.port or arm.bus.port}"
     title = f"armctl teleop: {arm.name} on {where}" + (f", recording to {args.record}" if args.record else "")
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
-        teleop = Teleop(controller)
+        teleop = Teleop(controller, mode=Mode.STEP if args.step else Mode.CONTINUOUS)
         # IK's first call may load or compile its kernel: do it now, so that the first key answers at once
         arm.ik(controller.pose(), q0=controller.q, max_searches=1)
         with _raw_terminal(sys.stdin, sys.stdout) as screen:
@@ -112,13 +119,17 @@ def readout(status: Status, title: str, width: int = 80, keys: tuple[str, ...] =
     joints = "  ".join(f"{name} {_tidy(deg):+.1f}" for name, deg in status.joints_deg)
     gripper = "none" if status.gripper_deg is None else f"{status.gripper_deg:.1f} deg"
     state = f"moving: {status.moving}" if status.moving else "idle"
+    if status.mode is Mode.STEP:
+        size = f"step {status.step_mm:g} mm / {status.step_deg:g} deg"
+    else:
+        size = f"continuous {status.speed_mm_s:g} mm/s / {status.speed_deg_s:g} deg/s"
     return [
         title,
         "",
         f"tool [mm]    x {x:+8.1f}   y {y:+8.1f}   z {z:+8.1f}",
         f"tool [deg]   roll {roll:+7.1f}   pitch {pitch:+7.1f}   yaw {yaw:+7.1f}",
         *textwrap.wrap(f"joints [deg] {joints}", width, subsequent_indent=" " * 13),
-        f"gripper {gripper}   frame {status.frame.value}   step {status.step_mm:g} mm / {status.step_deg:g} deg",
+        f"gripper {gripper}   frame {status.frame.value}   {size}",
         state,
         *textwrap.wrap(f"> {status.message}", width, subsequent_indent="  ", max_lines=3),
         "",

@@ -1,18 +1,26 @@
 """Keyboard teleoperation logic: key names → actions on a :class:`~armctl.motion.controller.Controller`, no terminal I/O.
 
-A :class:`Teleop` turns one key at a time into a step of the tool (±x/y/z in m, ±roll/pitch/yaw in rad, in the
-base or the tool frame), a step-size change, a gripper command, a joint move home, a stop or quit. Each tool step
-is planned in full as a short straight Cartesian line (:meth:`Controller.plan_move`, ``path="line"``) before
-anything moves; a step that cannot be planned leaves the arm holding and says why in :attr:`Status.message`.
-Motions are streamed one sample per :meth:`Teleop.update` through :meth:`Controller.tick`, so every command passes
-the safety gate, and the caller stays free to read keys between ticks; while idle, ``update`` holds the last
-target. Motion keys that arrive while a motion runs are ignored (a held key then repeats one step at a time,
-with no backlog once it is released). Units: SI in the API; mm and degrees in :class:`Status`.
+A :class:`Teleop` has two modes (``m`` toggles them). **Continuous** (the default): a motion key starts the tool
+moving at the set speed along/about an axis of the base or the tool frame (:class:`~armctl.motion.cartesian_jog.
+CartesianJog`: the target re-targeted every tick, IK each tick, ``ruckig`` joint motion, stopping in that direction,
+with the reason, at a joint limit, the edge of the reach or the workspace, or a singularity); every repeat of the
+key keeps it moving, another key blends into the new direction, and once no repeat has come for a release timeout
+the tool decelerates to a stop. A terminal sends no key-up: a held key arrives as auto-repeat, the first repeat
+after the terminal's repeat delay, so the timeout is :data:`FIRST_RELEASE` until the key has repeated, then
+:data:`REPEAT_RELEASE`. **Step**: one key is one step of the tool (±x/y/z in m, ±roll/pitch/yaw in rad), planned in
+full as a short straight Cartesian line (:meth:`Controller.plan_move`, ``path="line"``) before anything moves; a
+step that cannot be planned leaves the arm holding and says why; motion keys that arrive during a step are
+ignored. Both modes, the home and sleep joint moves and the gripper stream through :meth:`Controller.tick` (the
+safety gate), one tick per :meth:`Teleop.update`, so the caller stays free to read keys between ticks; while idle,
+``update`` holds the last target. ``-``/``+`` change the speed (continuous) or the step (step mode) along one
+ladder. Units: SI in the API; mm and degrees in :class:`Status`.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from typing import TYPE_CHECKING, NamedTuple
@@ -23,8 +31,9 @@ from numpy.typing import NDArray
 from armctl.errors import PlanningError, UsageError
 from armctl.kinematics.ik import arm_task, pose_error
 from armctl.model.poses import named_pose
+from armctl.motion.cartesian_jog import RAMP_TIME, CartesianJog
 from armctl.motion.planning import joint_move, relative_goal
-from armctl.transforms import rpy_from_matrix
+from armctl.transforms import rotation_angle, rpy_from_matrix
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -35,8 +44,12 @@ __all__ = [
     "Action",
     "Binding",
     "Frame",
+    "Mode",
     "KEYMAP",
     "STEP_LADDER",
+    "SPEED_LADDER",
+    "FIRST_RELEASE",
+    "REPEAT_RELEASE",
     "DEFAULT_STEP",
     "SETTLE_TIMEOUT",
     "Status",
@@ -51,6 +64,7 @@ class Action(Enum):
     STEP_UP = "step size up"
     STEP_DOWN = "step size down"
     FRAME = "toggle frame"
+    MODE = "toggle step/continuous"
     GRIPPER_OPEN = "open gripper"
     GRIPPER_CLOSE = "close gripper"
     HOME = "home"
@@ -63,6 +77,11 @@ class Action(Enum):
 class Frame(Enum):
     BASE = "base"  # steps along/about the base axes, turning about the tool point
     TOOL = "tool"  # steps along/about the tool's own axes
+
+
+class Mode(Enum):
+    CONTINUOUS = "continuous"  # a held key moves the tool at the set speed; releasing stops it
+    STEP = "step"  # one key, one planned step
 
 
 class Binding(NamedTuple):
@@ -103,6 +122,7 @@ KEYMAP: dict[str, Binding] = {
     "-": Binding(Action.STEP_DOWN),
     "_": Binding(Action.STEP_DOWN),
     "t": Binding(Action.FRAME),
+    "m": Binding(Action.MODE),
     "v": Binding(Action.GRIPPER_OPEN),
     "c": Binding(Action.GRIPPER_CLOSE),
     "h": Binding(Action.HOME),
@@ -113,7 +133,7 @@ KEYMAP: dict[str, Binding] = {
 }
 HELP = (
     "w/s ±x  a/d ±y  r/f ±z  u/j ±roll  i/k ±pitch  o/l ±yaw  arrows, PgUp/PgDn: xyz",
-    "t frame  -/+ step  v/c gripper open/close  h home  z sleep  space stop  q quit",
+    "t frame  m mode  -/+ speed  v/c gripper  h home  z sleep  space stop  q quit",
 )
 _AXIS_KEYS = ("w/s", "a/d", "r/f", "u/j", "i/k", "o/l")
 
@@ -141,7 +161,24 @@ STEP_LADDER: tuple[tuple[float, float], ...] = (
     (20.0, 10.0),
     (50.0, 15.0),
 )
-DEFAULT_STEP = 3  # 10 mm / 5 deg
+# (translation mm/s, rotation deg/s) per level in continuous mode, on the same level as the step ladder
+SPEED_LADDER: tuple[tuple[float, float], ...] = (
+    (2.0, 1.0),
+    (5.0, 2.0),
+    (10.0, 5.0),
+    (20.0, 10.0),
+    (50.0, 20.0),
+    (100.0, 30.0),
+)
+DEFAULT_STEP = 3  # 10 mm / 5 deg; 20 mm/s / 10 deg/s
+# Release timeouts (s): a held key arrives as auto-repeat; the tool stops once no repeat has come for this long.
+# Until the key has repeated once the wait must outlast the terminal's repeat delay: 660 ms is the X server's
+# default (xset), 500 ms GNOME's and Windows', 250-600 ms most others; 0.75 s covers them all with room for a
+# busy machine, so a single tap moves the tool for 0.75 s (15 mm at the default speed; step mode is for taps).
+# Once repeats come, they come at 25-40 Hz (25-40 ms apart; X: 25 Hz): 0.15 s is 3-6 repeats missed, short enough
+# that the tool stops within a few mm of where the key was let go (20 mm/s · 0.15 s = 3 mm, then the ramp down).
+FIRST_RELEASE = 0.75
+REPEAT_RELEASE = 0.15
 SETTLE_TIMEOUT = 1.0  # s: a finished motion holds its last sample this long at most, waiting for the arm to settle
 # the last goal stands in for the measured pose as the next step's start when the arm is this close to it (m,
 # rad), so that settling errors do not add up over many steps
@@ -151,7 +188,8 @@ _SNAP_POSITION, _SNAP_ROTATION = 1e-3, math.radians(0.5)
 @dataclass(frozen=True)
 class Status:
     """What the readout shows: the measured tool pose in mm and deg, the joints in deg, the gripper servo angle in
-    deg (None without one), the step frame and size, the motion running (None when idle) and the last message."""
+    deg (None without one), the frame and step size, the motion running (None when idle), the last message, the
+    mode and the continuous speed (mm/s, deg/s)."""
 
     xyz_mm: tuple[float, float, float]
     rpy_deg: tuple[float, float, float]
@@ -162,6 +200,9 @@ class Status:
     step_deg: float
     moving: str | None
     message: str
+    mode: Mode = Mode.STEP
+    speed_mm_s: float = 0.0
+    speed_deg_s: float = 0.0
 
 
 @dataclass
@@ -174,14 +215,43 @@ class _Motion:
     settle_ticks: int = 0
 
 
+@dataclass
+class _Jog:
+    """The continuous motion running: the jog, its start (measured pose), the key held and when it last came."""
+
+    jog: CartesianJog
+    start: NDArray[np.float64]
+    axis: int | None  # the key held (None: released)
+    sign: int
+    last_key: float  # clock time (s) of its last arrival
+    repeats: int = 0
+    settle_ticks: int = 0
+    first_axis: int = 0  # the axis the label names once the key is let go
+    why: str | None = None  # the line that said why it stopped in a direction
+
+
 class Teleop:
-    """Keyboard teleoperation of the arm behind ``controller``; start at step level ``step`` of ``ladder``."""
+    """Keyboard teleoperation of the arm behind ``controller`` in ``mode``; start at level ``step`` of ``ladder``
+    (and of :data:`SPEED_LADDER`). ``clock`` (s, monotonic) times the key arrivals for the release timeouts."""
 
     def __init__(
-        self, controller: Controller, *, ladder: tuple[tuple[float, float], ...] = STEP_LADDER, step: int = DEFAULT_STEP
+        self,
+        controller: Controller,
+        *,
+        ladder: tuple[tuple[float, float], ...] = STEP_LADDER,
+        step: int = DEFAULT_STEP,
+        mode: Mode = Mode.CONTINUOUS,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not ladder or not 0 <= step < len(ladder):
             raise ValueError(f"step level must index the ladder (0..{len(ladder) - 1}), got {step}")
+        if len(ladder) != len(SPEED_LADDER):
+            raise ValueError(f"the step ladder must have {len(SPEED_LADDER)} levels, as the speed ladder")
+        self.mode = mode
+        self.clock = clock
+        self._jog: _Jog | None = None
+        self._blocked: tuple[int, int] | None = None  # the direction a jog stopped in, until another key or a release
+        self._planar_axis = _planar_axis(controller.arm)
         self.controller = controller
         self.arm = controller.arm
         self.axes = offered_axes(self.arm)  # the step axes of the arm's task
@@ -206,9 +276,25 @@ class Teleop:
         return math.radians(self.ladder[self.level][1])
 
     @property
+    def speed_m_s(self) -> float:
+        return SPEED_LADDER[self.level][0] / 1000.0
+
+    @property
+    def speed_rad_s(self) -> float:
+        return math.radians(SPEED_LADDER[self.level][1])
+
+    @property
     def busy(self) -> bool:
         """True while a motion is streaming or settling."""
-        return self._motion is not None
+        return self._motion is not None or self._jog is not None
+
+    def _activity(self) -> str | None:
+        if self._motion is not None:
+            return self._motion.label
+        if self._jog is not None:
+            j = self._jog
+            return self._jog_label(j.first_axis if j.axis is None else j.axis, j.sign)
+        return None
 
     def status(self) -> Status:
         q = self.controller.q
@@ -225,8 +311,10 @@ class Teleop:
             self.frame,
             mm,
             deg,
-            None if self._motion is None else self._motion.label,
+            self._activity(),
             self.message,
+            self.mode,
+            *SPEED_LADDER[self.level],
         )
 
     # ------------------------------------------------------------------------------------------- keys
@@ -243,23 +331,38 @@ class Teleop:
                     f"{arm_task(self.arm).describe()}"
                 )
                 return Action.NONE
-            self._step(binding.axis, binding.sign)
+            if self.mode is Mode.STEP:
+                self._step(binding.axis, binding.sign)
+            else:
+                self._hold_key(binding.axis, binding.sign)
         elif action in (Action.STEP_UP, Action.STEP_DOWN):
             level = self.level + (1 if action is Action.STEP_UP else -1)
+            what = "step" if self.mode is Mode.STEP else "speed"
             if 0 <= level < len(self.ladder):
                 self.level = level
-                self.message = f"step {self._step_text()}"
+                self.message = f"{what} {self._step_text()}"
             else:
-                self.message = f"step {self._step_text()} is the {'largest' if level > 0 else 'smallest'}"
+                self.message = f"{what} {self._step_text()} is the {'largest' if level > 0 else 'smallest'}"
         elif action is Action.FRAME:
+            if self._jog is not None:
+                self.message = "frame change ignored while moving (space stops)"
+                return Action.NONE
             self.frame = Frame.TOOL if self.frame is Frame.BASE else Frame.BASE
-            self.message = f"steps in the {self.frame.value} frame"
+            self.message = f"{'steps' if self.mode is Mode.STEP else 'moves'} in the {self.frame.value} frame"
+        elif action is Action.MODE:
+            if self.busy:
+                self.message = f"mode change ignored: busy with {self._activity()} (space stops)"
+                return Action.NONE
+            self.mode = Mode.CONTINUOUS if self.mode is Mode.STEP else Mode.STEP
+            self.message = f"{self.mode.value} mode: {self._step_text()}" + (
+                "" if self.mode is Mode.STEP else " (hold a key to move, let go to stop)"
+            )
         elif action in (Action.GRIPPER_OPEN, Action.GRIPPER_CLOSE):
             self._set_gripper(action is Action.GRIPPER_OPEN)
         elif action in (Action.HOME, Action.SLEEP):
             self._home(action.value)
         elif action is Action.STOP:
-            if self._motion is None:
+            if not self.busy:
                 self.message = "nothing to stop: holding"
             self.stop()
         elif action is Action.QUIT:
@@ -271,8 +374,81 @@ class Teleop:
         return action
 
     def _step_text(self) -> str:
+        if self.mode is Mode.CONTINUOUS:
+            mm_s, deg_s = SPEED_LADDER[self.level]
+            return f"{mm_s:g} mm/s / {deg_s:g} deg/s"
         mm, deg = self.ladder[self.level]
         return f"{mm:g} mm / {deg:g} deg"
+
+    # ------------------------------------------------------------------------------------- continuous
+
+    def _jog_label(self, axis: int, sign: int) -> str:
+        mm_s, deg_s = SPEED_LADDER[self.level]
+        speed = f"{mm_s:g} mm/s" if axis < 3 else f"{deg_s:g} deg/s"
+        return f"{'+' if sign > 0 else '-'}{AXES[axis]} {speed} ({self.frame.value})"
+
+    def _hold_key(self, axis: int, sign: int) -> None:
+        """A motion key in continuous mode: start moving, keep moving (a repeat), or turn to a new direction."""
+        now = self.clock()
+        jog = self._jog
+        if self._motion is not None:
+            self.message = f"{self._jog_label(axis, sign)} ignored: busy with {self._motion.label} (space stops)"
+            return
+        if jog is not None and jog.axis == axis and jog.sign == sign:
+            jog.repeats += 1  # the same key again within its release timeout (else update() let it go)
+            jog.last_key = now
+            return
+        if self._blocked != (axis, sign):
+            self._blocked = None
+        if jog is None:
+            values = np.zeros(6)
+            values[axis] = sign * 1e-3  # only its mask is used: the task weights of a move along this axis
+            _, mask = relative_goal(
+                self.arm, self.controller.pose(), values[:3], values[3:], self.frame.value, self.controller.q
+            )
+            cj = CartesianJog(self.controller, self.frame.value, mask, self._planar_axis)
+            self._jog = jog = _Jog(cj, self.controller.pose(), axis, sign, now, first_axis=axis)
+        else:
+            jog.axis, jog.sign, jog.last_key, jog.repeats, jog.settle_ticks = axis, sign, now, 0, 0
+            jog.first_axis, jog.why = axis, None
+        self._last_goal = None
+        if self._blocked is None:
+            self.message = f"{self._jog_label(axis, sign)}..."
+
+    def _update_jog(self, jog: _Jog) -> None:
+        c = self.controller
+        if jog.axis is not None:
+            timeout = REPEAT_RELEASE if jog.repeats else FIRST_RELEASE
+            if self.clock() - jog.last_key > timeout:
+                if self._blocked == (jog.axis, jog.sign):
+                    self._blocked = None  # let go: the next press tries that direction again
+                jog.axis = None
+        desired = np.zeros(6)
+        if jog.axis is not None and self._blocked != (jog.axis, jog.sign):
+            desired[jog.axis] = jog.sign * (self.speed_m_s if jog.axis < 3 else self.speed_rad_s)
+        accel = (self.speed_m_s / RAMP_TIME, self.speed_rad_s / RAMP_TIME)
+        label = self._jog_label(jog.first_axis if jog.axis is None else jog.axis, jog.sign)
+        command, why = jog.jog.tick(desired, accel, self._gripper)
+        if why is not None and self._blocked is None:
+            self._blocked = (jog.first_axis if jog.axis is None else jog.axis, jog.sign)
+            jog.why = f"{label} stopped at {why}"
+            self.message = jog.why
+        if jog.axis is not None or not jog.jog.at_rest:
+            jog.settle_ticks = 0
+            return
+        self._hold = command
+        jog.settle_ticks += 1
+        settled = float(np.max(np.abs(c.q - command))) <= c.settle_tolerance
+        if settled or jog.settle_ticks * c.dt >= SETTLE_TIMEOUT:
+            self._jog = None
+            T = c.pose()
+            moved = float(np.linalg.norm(T[:3, 3] - jog.start[:3, 3])) * 1000.0
+            turned = math.degrees(rotation_angle(T[:3, :3] @ jog.start[:3, :3].T))
+            summary = f"moved {moved:.1f} mm" + (f", turned {turned:.1f} deg" if turned >= 0.05 else "")
+            if jog.why is not None:
+                self.message = f"{jog.why}; {summary}"
+            else:
+                self.message = f"{label}: done, {summary}" + ("" if settled else " (still settling)")
 
     def _step(self, axis: int, sign: int) -> None:
         label = (
@@ -311,8 +487,8 @@ class Teleop:
         return reference
 
     def _home(self, pose: str = "home") -> None:
-        if self._motion is not None:
-            self.message = f"{pose} ignored: busy with {self._motion.label} (space stops)"
+        if self.busy:
+            self.message = f"{pose} ignored: busy with {self._activity()} (space stops)"
             return
         c = self.controller
         try:
@@ -342,6 +518,9 @@ class Teleop:
         motion = self._motion
         c = self.controller
         if motion is None:
+            if self._jog is not None:
+                self._update_jog(self._jog)
+                return
             c.tick(self._hold, gripper=self._gripper)
             return
         plan = motion.plan
@@ -371,12 +550,21 @@ class Teleop:
 
     def stop(self) -> None:
         """Abandon the running motion (if any): brake within the limits, then hold where the arm came to rest."""
-        motion = self._motion
-        if motion is None:
+        label = self._activity()
+        if label is None:
             return
-        self._motion = None
+        self._motion = self._jog = None
+        self._blocked = None
         self.controller.stop()
         last = self.controller.gate.last
         self._hold = self.controller.q if last is None else last
         self._last_goal = None
-        self.message = f"stopped {motion.label}"
+        self.message = f"stopped {label}"
+
+
+def _planar_axis(arm: Arm) -> NDArray[np.float64] | None:
+    """For a planar-wrist arm (task: position + pitch, OM-X) the (x, y) m of its vertical first joint, else None."""
+    task = arm_task(arm)
+    if task.full or "pitch" not in task.components or "yaw" in task.components:
+        return None
+    return np.array(arm.chain_constants[0][:2, 3])

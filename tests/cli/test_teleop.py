@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -17,7 +18,7 @@ import pytest
 from armctl.cli.teleop_cmd import decode_keys, readout
 from armctl.motion.backend import make_backend
 from armctl.motion.controller import Controller
-from armctl.motion.teleop import STEP_LADDER, Frame, Teleop
+from armctl.motion.teleop import STEP_LADDER, Frame, Mode, Teleop
 from armctl.transforms import rotation_angle, rpy_to_matrix
 from tests.helpers import ROOT, Tmux, assert_clean_error, command_line, load, readout_idle_at
 from tests.helpers import run_armctl as run
@@ -38,7 +39,7 @@ def session(request: pytest.FixtureRequest) -> Iterator[Callable[..., Teleop]]:
         backends.append(backend)
         if q is not None:
             backend.place(q)
-        return Teleop(Controller(backend))
+        return Teleop(Controller(backend), mode=Mode.STEP)
 
     yield make
     for backend in backends:
@@ -300,7 +301,9 @@ def test_teleop_in_a_real_terminal_steps_redraws_and_quits(terminal: Callable[..
     tmux = terminal("quit")
     # a long first wait: on a cold cache armctl compiles its IK kernel before the first readout
     screen = tmux.wait_for(lambda s: readout_idle_at(s) is not None and "> ready" in s, "the first readout", 60.0)
-    assert "w/s ±x" in screen and "q quit" in screen
+    assert "w/s ±x" in screen and "q quit" in screen and "continuous 20 mm/s / 10 deg/s" in screen
+    tmux.keys("m")
+    screen = tmux.wait_for(lambda s: "step mode" in s and "step 10 mm / 5 deg" in s, "step mode")
     x0 = readout_idle_at(screen)
     tmux.keys("w")
     screen = tmux.wait_for(lambda s: "+x 10 mm (base): done" in s and readout_idle_at(s) is not None, "the +x step")
@@ -318,3 +321,24 @@ def test_teleop_in_a_real_terminal_steps_redraws_and_quits(terminal: Callable[..
     assert "icanon" in screen.split() and "echo" in screen.split(), screen  # the terminal was restored
     assert "tool xyz [mm]:" in screen  # the final pose, printed on the normal screen
     assert "w/s ±x" not in screen  # the readout went with the alternate screen
+
+
+def test_holding_a_key_in_a_real_terminal_moves_the_tool_and_letting_go_stops_it(terminal: Callable[..., Tmux]) -> None:
+    tmux = terminal("hold")
+    screen = tmux.wait_for(lambda s: readout_idle_at(s) is not None and "> ready" in s, "the first readout", 60.0)
+    start = readout_idle_at(screen)
+    for _ in range(40):  # a held key as a terminal sends it: auto-repeat, here ~30 Hz for ~1.2 s
+        tmux.keys("r")
+        time.sleep(0.03)
+    screen = tmux.wait_for(
+        lambda s: "+z 20 mm/s (base): done" in s and readout_idle_at(s) is not None, "the arm to stop", 30.0
+    )
+    end = readout_idle_at(screen)
+    moved = end - start
+    # up only; at least the 15 mm a single press moves (a busy machine may thin the repeats out), at most the
+    # 1.2 s held plus the release timeout and the ramp down at 20 mm/s (and the readout's rounding)
+    assert 14.0 <= moved[2] <= 20.0 * (1.2 + 0.75 + 0.2) + 5.0, (start, end)
+    assert np.abs(moved[:2]).max() <= 1.0, (start, end)
+    tmux.keys("q")
+    screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit")
+    assert "teleop-exit=0" in screen

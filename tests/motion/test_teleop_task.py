@@ -8,7 +8,7 @@ import numpy as np
 
 from armctl.motion.backend import make_backend
 from armctl.motion.controller import Controller
-from armctl.motion.teleop import Action, Teleop, help_lines, offered_axes
+from armctl.motion.teleop import Action, Mode, Teleop, help_lines, offered_axes
 from tests.helpers import load
 
 
@@ -24,7 +24,7 @@ def test_the_om_x_is_offered_position_and_pitch_keys_only() -> None:
 def test_a_roll_key_on_the_om_x_says_why_and_a_pitch_key_pitches() -> None:
     arm = load("open_manipulator_x")
     with make_backend(arm, "sim") as backend:
-        teleop = Teleop(Controller(backend))
+        teleop = Teleop(Controller(backend), mode=Mode.STEP)
         assert teleop.press("u") is Action.NONE and "controls x, y, z, pitch" in teleop.message
         before = teleop.controller.q
         assert teleop.press("i") is Action.STEP  # +pitch, 5 deg at the default step
