@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["outside_many"]
+__all__ = ["outside_many", "braking_screen"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -65,6 +65,21 @@ def _transform(T, points, out):
 
 
 @_jit
+def _chain_step(T, offset, c, s, tmp):
+    """T := T · offset · Rz(θ) in place (c, s = cos θ, sin θ), through the scratch matrix ``tmp`` (4, 4)."""
+    for i in range(4):
+        for j in range(4):
+            tmp[i, j] = (
+                T[i, 0] * offset[0, j] + T[i, 1] * offset[1, j] + T[i, 2] * offset[2, j] + T[i, 3] * offset[3, j]
+            )
+    for i in range(4):
+        T[i, 0] = c * tmp[i, 0] + s * tmp[i, 1]
+        T[i, 1] = -s * tmp[i, 0] + c * tmp[i, 1]
+        T[i, 2] = tmp[i, 2]
+        T[i, 3] = tmp[i, 3]
+
+
+@_jit
 def outside_many(
     Q,
     offsets,
@@ -87,18 +102,19 @@ def outside_many(
     bad = np.zeros(M, dtype=np.bool_)
     world = np.empty((paths.shape[0], 3))
     dense_world = np.empty((dense.shape[0], 3))
-    Rz = np.eye(4)
+    T = np.empty((4, 4))
+    tmp = np.empty((4, 4))
     has_table = not math.isnan(table_z)
     has_base = base_height > 0.0 and has_table
     bottom = np.array([base_x, base_y, table_z if has_table else 0.0])
     top = np.array([base_x, base_y, (table_z if has_table else 0.0) + base_height])
     for m in range(M):
-        T = np.eye(4)
+        T[:] = 0.0
+        for i in range(4):
+            T[i, i] = 1.0
         hit = False
         for i in range(n):
-            c, s = math.cos(Q[m, i]), math.sin(Q[m, i])
-            Rz[0, 0], Rz[0, 1], Rz[1, 0], Rz[1, 1] = c, -s, s, c
-            T = T @ offsets[i] @ Rz
+            _chain_step(T, offsets[i], math.cos(Q[m, i]), math.sin(Q[m, i]), tmp)
             p0, p1 = path_start[i], path_start[i + 1]
             pts = world[p0:p1]
             _transform(T, paths[p0:p1], pts)
@@ -167,3 +183,28 @@ def outside_many(
                     break
         bad[m] = hit
     return bad
+
+
+@_jit
+def braking_screen(q, v, a, dt, *packed):
+    """The first of ``q`` (n,) rad and the ticks of its stop — each joint braking from ``v`` (n,) rad/s by ``a``
+    (n,) rad/s² × ``dt`` s a tick, as the gate brakes — that leaves the workspace (its index: 0 is ``q``), or -1
+    for none; and the points (k + 1, n) checked, one per tick until every joint is at rest."""
+    n = q.shape[0]
+    last = np.empty(n)
+    total = 0
+    for j in range(n):
+        last[j] = math.floor(abs(v[j]) / (a[j] * dt) + 1e-12)  # the ticks that still move joint j
+        total = max(total, int(last[j]))
+    samples = np.empty((total + 1, n))
+    samples[0] = q
+    for k in range(1, total + 1):
+        for j in range(n):
+            m = min(last[j], float(k))
+            speed, step = abs(v[j]), a[j] * dt
+            samples[k, j] = q[j] + math.copysign(1.0, v[j]) * dt * (m * speed - step * m * (m + 1.0) / 2.0)
+    bad = outside_many(samples, *packed)
+    for k in range(total + 1):
+        if bad[k]:
+            return k, samples
+    return -1, samples

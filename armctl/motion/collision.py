@@ -33,6 +33,7 @@ __all__ = [
     "first_violation",
     "outside",
     "outside_now",
+    "braking_outside",
     "checks_anything",
     "Violation",
 ]
@@ -322,6 +323,20 @@ def outside_now(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
 
     Q = np.array(Q, dtype=float, order="C", ndmin=2)  # a writable copy: one compiled signature, whatever the input
     return outside_many(Q, *_packed(arm))
+
+
+def braking_outside(
+    arm: Arm, q: NDArray[np.float64], v: NDArray[np.float64], a: NDArray[np.float64], dt: float
+) -> NDArray[np.float64] | None:
+    """The first configuration (n,) rad of joints at ``q`` (n,) rad and of their stop from ``v`` (n,) rad/s —
+    each joint braking by ``a`` (n,) rad/s² × ``dt`` s a tick, every tick until all are at rest — that leaves
+    ``arm``'s workspace (as :func:`outside`), or None: one compiled call a tick."""
+    from armctl.motion._collision_kernel import braking_screen
+
+    k, samples = braking_screen(
+        np.array(q, dtype=float), np.array(v, dtype=float), np.array(a, dtype=float), float(dt), *_packed(arm)
+    )
+    return None if k < 0 else samples[k]
 
 
 _PACKED: dict[int, tuple[object, tuple[object, ...]]] = {}

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import ParameterError
-from armctl.motion.collision import checks_anything, outside_now
+from armctl.motion.collision import braking_outside, checks_anything
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -148,21 +148,6 @@ def _finite_positive(name: str, values: NDArray[np.float64], unit: str, names: t
     if np.any(bad):
         j = int(np.argmax(bad))
         raise ParameterError(f"{names[j]}: {name} must be finite and positive, got {values[j]} {unit}")
-
-
-def _braking_path(
-    q: NDArray[np.float64], v: NDArray[np.float64], a: NDArray[np.float64], dt: float
-) -> NDArray[np.float64]:
-    """(3, n) rad: where joints at ``q`` (n,) rad moving at ``v`` (n,) rad/s are after a third, two thirds and all
-    of the ticks of ``dt`` s they need to stop, each braking by ``a`` (n,) rad/s² × dt a tick (as the gate does)."""
-    speed, step = np.abs(v), a * dt
-    last = np.floor(speed / step + 1e-12)  # per joint: the ticks that still move it
-    total = float(last.max()) if len(last) else 0.0
-    out = np.empty((3, len(q)))
-    for row, k in enumerate((math.ceil(total / 3.0), math.ceil(2.0 * total / 3.0), total)):
-        m = np.minimum(last, k)
-        out[row] = q + np.sign(v) * dt * (m * speed - step * m * (m + 1.0) / 2.0)
-    return out
 
 
 def check_margin(arm: Arm, margin: float) -> float:
@@ -300,7 +285,8 @@ class SafetyGate:
         self._t = float(t)
         self._issued = None
         if self._screened:
-            self._clear = not bool(outside_now(self.arm, self._q)[0])
+            # at rest: the configuration alone (and the compiled screen loaded now, not at the first command)
+            self._clear = braking_outside(self.arm, self._q, self._v, self.max_acceleration, self.dt) is None
             self._workspace_stop = None
 
     def _low(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -390,19 +376,18 @@ class SafetyGate:
         low_clamp: NDArray[np.float64],
         high_clamp: NDArray[np.float64],
     ) -> NDArray[np.float64]:
-        """``q`` (n,) rad if the arm stays inside its workspace (:func:`armctl.motion.collision.outside_now`) there
-        and on the way to rest from it — braking every joint at its acceleration limit from the velocity ``q``
-        implies, sampled at a third, two thirds and the end of the stop — else the command that brakes from
-        ``q_prev`` along the path checked a tick earlier, so that a stream into the table stops above it within
-        the acceleration limits. A stream whose last command was outside (an arm resting on its table) is not held
+        """``q`` (n,) rad if the arm stays inside its workspace there and on the way to rest from it — every tick
+        of braking each joint at its acceleration limit from the velocity ``q`` implies
+        (:func:`armctl.motion.collision.braking_outside`) — else the command that brakes from ``q_prev``: the
+        next tick of the stop checked a tick earlier, so that every command sent is one that was checked, and a
+        stream into the table stops above it within the acceleration limits. A stream whose last command was outside (an arm resting on its table) is not held
         back until it is clear; once clear it stays clear. Plans are checked in full first and pass unchanged."""
         if not self._clear:
-            self._clear = not bool(outside_now(self.arm, q)[0])
+            self._clear = braking_outside(self.arm, q, np.zeros_like(q), self.max_acceleration, self.dt) is None
             return q
         dt, a = self.dt, self.max_acceleration
-        samples = np.vstack([q, _braking_path(q, (q - q_prev) / dt, a, dt)])
-        bad = outside_now(self.arm, samples)
-        if not bad.any():
+        first_out = braking_outside(self.arm, q, (q - q_prev) / dt, a, dt)
+        if first_out is None:
             self._clear_ticks += 1
             if self._clear_ticks * dt >= WORKSPACE_RELEASE:
                 self._workspace_stop = None
@@ -411,7 +396,7 @@ class SafetyGate:
         if self._workspace_stop is None:
             from armctl.motion.collision import workspace_violation
 
-            why = workspace_violation(self.arm, samples[int(np.argmax(bad))])
+            why = workspace_violation(self.arm, first_out)
             self._workspace_stop = f"held at the edge of the workspace: going on, {why}"
             self._workspace_stops += 1
         v = self._v
