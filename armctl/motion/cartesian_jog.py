@@ -34,6 +34,7 @@ __all__ = ["CartesianJog", "RAMP_TIME"]
 RAMP_TIME = 0.2  # s: the tool goes from rest to the set speed (and back) in this long: decel distance = v·RAMP_TIME/2
 TRACK_TIME = 0.05  # s: the time constant in which the joints close a lag behind the IK target
 _REST_POSITION, _REST_SPEED = 1e-6, 1e-4  # rad, rad/s: the joints are on the target and at rest
+_AT_LIMIT = math.radians(1.0)  # rad: a joint this close to a limit is at it
 _SINGULAR = 1e-3  # a task Jacobian whose singular values span more than 1000:1 is (near) singular
 
 
@@ -139,7 +140,7 @@ class CartesianJog:
             self._settled_generator = False
             stop = c.gate.workspace_stop
             if stop is not None:
-                why = why or stop
+                why = why or f"the edge of the workspace (going on, {stop})"
                 self.velocity = np.zeros(6)
                 self.q_goal = c.gate.stopping_point()
                 self.target = self.arm.fk(self.q_goal)
@@ -174,6 +175,9 @@ class CartesianJog:
         speed = np.abs(q - self.q_goal) / self.controller.dt / self.vmax
         j = int(np.argmax(speed))
         if speed[j] > 1.0:
+            room = min(self.q_goal[j] - arm.lower[j], arm.upper[j] - self.q_goal[j])
+            if room < _AT_LIMIT:  # a joint of a full turn, wrapped to its other end: it is at its limit
+                return f"a joint limit ({names[j]} at {math.degrees(float(self.q_goal[j])):.1f} deg)"
             return (
                 f"a singularity ({names[j]} would have to turn {math.degrees(float(speed[j] * self.vmax[j])):.0f} "
                 f"deg/s, over its {math.degrees(float(self.vmax[j])):.0f})"

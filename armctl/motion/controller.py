@@ -190,7 +190,7 @@ class Controller:
         if self.gate.workspace_stops != self._workspace_stops_seen:  # once per stop at the workspace's edge
             self._workspace_stops_seen = self.gate.workspace_stops
             if self.on_notice is not None and self.gate.workspace_stop is not None:
-                self.on_notice(self.gate.workspace_stop)
+                self.on_notice(f"held at the edge of the workspace: going on, {self.gate.workspace_stop}")
         if self.recorder is not None:
             if self._t0 is None:
                 self._t0 = self.backend.measured_at

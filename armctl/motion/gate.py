@@ -361,7 +361,8 @@ class SafetyGate:
 
     @property
     def workspace_stop(self) -> str | None:
-        """Why the gate is holding the arm back at the edge of its workspace (in words, with where), or None."""
+        """Why the gate is holding the arm back at the edge of its workspace, or None: where going on would take
+        it, in words (the tool ... is 0.4 mm into the table ... at (x, y, z) mm)."""
         return self._workspace_stop
 
     @property
@@ -397,7 +398,7 @@ class SafetyGate:
             from armctl.motion.collision import workspace_violation
 
             why = workspace_violation(self.arm, first_out)
-            self._workspace_stop = f"held at the edge of the workspace: going on, {why}"
+            self._workspace_stop = why
             self._workspace_stops += 1
         v = self._v
         braked = np.sign(v) * np.maximum(np.abs(v) - a * dt, 0.0)

@@ -438,7 +438,7 @@ class Teleop:
             return
         self._hold = command
         jog.settle_ticks += 1
-        settled = float(np.max(np.abs(c.q - command))) <= c.settle_tolerance
+        settled = float(np.max(np.abs(c.q - command))) <= c.settle_tolerance and not c.gate.moving
         if settled or jog.settle_ticks * c.dt >= SETTLE_TIMEOUT:
             self._jog = None
             T = c.pose()
