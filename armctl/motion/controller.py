@@ -262,7 +262,10 @@ class Controller:
         rest = self.gate.stopping_point()
         for _ in range(int(5.0 / self.dt)):
             command = self.tick(rest)
-            if np.all(self.gate.velocity == 0.0) and np.array_equal(command.q, rest):
+            # at rest where it was going, or where the gate holds it at the edge of the workspace
+            if np.all(self.gate.velocity == 0.0) and (
+                np.array_equal(command.q, rest) or self.gate.workspace_stop is not None
+            ):
                 return
 
     # ------------------------------------------------------------------------------------------ motions

@@ -138,3 +138,22 @@ def test_the_controller_announces_a_workspace_stop_once() -> None:
         controller.tick(arm.ik(goal, q0=controller.q, max_searches=1).q)
     assert len(notices) == 1 and "held at the edge of the workspace" in notices[0] and "table" in notices[0]
     assert not outside(arm, np.array([q for _, q, _, _ in backend.sent])).any()
+
+
+def test_a_stop_while_the_gate_brakes_at_the_edge_ends_at_rest_there() -> None:
+    arm = load("wx250s")
+    backend = StubBackend(arm)
+    backend.connect()
+    controller = Controller(backend, rate_hz=1.0 / DT)
+    goal = arm.fk(arm.home)
+    for _ in range(400):
+        goal[2, 3] -= 0.004
+        controller.tick(arm.ik(goal, q0=controller.q, max_searches=1).q)
+        if controller.gate.workspace_stop is not None and controller.gate.moving:
+            break
+    assert controller.gate.moving, "the stream never reached the table"
+    before = len(backend.sent)
+    controller.stop()
+    # at rest within the braking time (a joint at 3 rad/s stops in 25 ticks), not after stop()'s 5 s budget
+    assert not controller.gate.moving and len(backend.sent) - before <= 30
+    assert not outside(arm, np.array([q for _, q, _, _ in backend.sent])).any()
