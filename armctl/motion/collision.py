@@ -6,7 +6,9 @@ body i's polyline runs from its joint origin along the DH row (standard: ``Tz(d)
 ``Tx(a)`` then the twisted ``Tz(d)`` of the next row), the last one on to the tool point. Checked against the
 arm's :class:`~armctl.model.workspace.Workspace`: the table plane and the base keep-out apply to every body but
 the first (the column standing on the base), boxes to every body; with ``self_collision`` two bodies that are
-not neighbours (bodies of zero length between them count as joints) must not touch. Units: m, rad.
+not neighbours (bodies of zero length between them count as joints) must not touch. :func:`outside` (numpy,
+vectorised over samples) screens plans; :func:`outside_now` and :func:`braking_outside` run the same tests compiled
+(:mod:`armctl.motion._collision_kernel`, numba) for the safety gate's every command. Units: m, rad.
 """
 
 from __future__ import annotations

@@ -4,7 +4,9 @@ Per control tick of ``dt`` seconds the gate (1) clamps the desired position into
 (2) limits the velocity so that the joint can always brake in time before each limit, and before a target that
 holds still (a moving target is tracked as a stream of samples),
 (3) limits the change of velocity by the acceleration limit, (4) caps the velocity and the step per tick, and
-(5) clamps once more (a joint that starts outside the margin is brought in at those limits, never pushed out). It
+(5) clamps once more (a joint that starts outside the margin is brought in at those limits, never pushed out), and
+(6) keeps the arm inside its workspace (the table, the keep-outs, self-collision: :mod:`armctl.motion.collision`),
+the command and every tick of braking to rest from it, else it brakes along the stop checked a tick earlier. It
 returns a :class:`GatedCommand`: exactly what will be sent, checked finite and inside the limits first.
 
 One gate per arm: a backend hands out its own gate (:meth:`armctl.motion.backend.Backend.safety_gate`) and accepts
@@ -22,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import ParameterError
-from armctl.motion.collision import braking_outside, checks_anything
+from armctl.motion.collision import braking_outside, checks_anything, workspace_violation
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -381,8 +383,9 @@ class SafetyGate:
         of braking each joint at its acceleration limit from the velocity ``q`` implies
         (:func:`armctl.motion.collision.braking_outside`) — else the command that brakes from ``q_prev``: the
         next tick of the stop checked a tick earlier, so that every command sent is one that was checked, and a
-        stream into the table stops above it within the acceleration limits. A stream whose last command was outside (an arm resting on its table) is not held
-        back until it is clear; once clear it stays clear. Plans are checked in full first and pass unchanged."""
+        stream into the table stops above it within the acceleration limits. A stream whose last command was
+        outside (an arm resting on its table) is not held back until it is clear; once clear it stays clear.
+        Plans are checked in full first and pass unchanged."""
         if not self._clear:
             self._clear = braking_outside(self.arm, q, np.zeros_like(q), self.max_acceleration, self.dt) is None
             return q
@@ -395,10 +398,7 @@ class SafetyGate:
             return q
         self._clear_ticks = 0
         if self._workspace_stop is None:
-            from armctl.motion.collision import workspace_violation
-
-            why = workspace_violation(self.arm, first_out)
-            self._workspace_stop = why
+            self._workspace_stop = workspace_violation(self.arm, first_out)
             self._workspace_stops += 1
         v = self._v
         braked = np.sign(v) * np.maximum(np.abs(v) - a * dt, 0.0)
