@@ -69,6 +69,7 @@ def run_teleop(args: argparse.Namespace) -> int:
     title = f"armctl teleop: {arm.name} on {where}" + (f", recording to {args.record}" if args.record else "")
     with motion_session(args, arm, record_to=args.record, controller_speed=speed) as controller:
         teleop = Teleop(controller, mode=Mode.STEP if args.step else Mode.CONTINUOUS)
+        controller.on_notice = teleop.notice  # on the readout's message line: a stderr line would tear the screen
         # IK's first call may load or compile its kernel: do it now, so that the first key answers at once
         arm.ik(controller.pose(), q0=controller.q, max_searches=1)
         with _raw_terminal(sys.stdin, sys.stdout) as screen:

@@ -46,6 +46,7 @@ MIN_PERIOD = 1e-4  # s: 10 kHz, far beyond any bus
 # s: a workspace stop counts as over once commands have passed the workspace check this long (a stream creeping
 # along the edge, passing and failing by turns, is one stop, announced once)
 WORKSPACE_RELEASE = 0.25
+_CREEP = 1e-12  # rad a tick: below this a joint's stopping point is where it is
 
 
 class ForgedCommand(TypeError):
@@ -256,6 +257,9 @@ class SafetyGate:
             raise RuntimeError("SafetyGate.reset(measured joints) must come before stopping_point()")
         v = self._v
         distance = v * v / (2.0 * self.max_acceleration) + np.abs(v) * self.dt / 2.0
+        # a joint creeping by less than a picometre a tick is at rest here: chasing a point half its step ahead
+        # would halve the step each tick down to rounding and never reach zero
+        distance[np.abs(v) * self.dt < _CREEP] = 0.0
         return np.clip(self._q + np.sign(v) * distance, self._low(self._q), self._high(self._q))
 
     def reset(self, q_measured: ArrayLike, t: float = 0.0, gripper: float | None = None) -> None:

@@ -548,6 +548,11 @@ class Teleop:
         turn = f", {math.degrees(float(np.linalg.norm(e[3:]))):.2f} deg" if np.any(motion.mask[3:] > 0) else ""
         self.message = f"{motion.label}: done, {np.linalg.norm(e[:3]) * 1000:.2f} mm{turn} from the goal{note}"
 
+    def notice(self, text: str) -> None:
+        """Show ``text`` (one line: a protective stop resumed, the gate holding the arm at the workspace's edge)
+        as the message."""
+        self.message = text
+
     def stop(self) -> None:
         """Abandon the running motion (if any): brake within the limits, then hold where the arm came to rest."""
         label = self._activity()

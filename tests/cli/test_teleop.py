@@ -327,17 +327,19 @@ def test_holding_a_key_in_a_real_terminal_moves_the_tool_and_letting_go_stops_it
     tmux = terminal("hold")
     screen = tmux.wait_for(lambda s: readout_idle_at(s) is not None and "> ready" in s, "the first readout", 60.0)
     start = readout_idle_at(screen)
+    began = time.monotonic()
     for _ in range(40):  # a held key as a terminal sends it: auto-repeat, here ~30 Hz for ~1.2 s
         tmux.keys("r")
         time.sleep(0.03)
     screen = tmux.wait_for(
         lambda s: "+z 20 mm/s (base): done" in s and readout_idle_at(s) is not None, "the arm to stop", 30.0
     )
+    elapsed = time.monotonic() - began
     end = readout_idle_at(screen)
     moved = end - start
-    # up only; at least the 15 mm a single press moves (a busy machine may thin the repeats out), at most the
-    # 1.2 s held plus the release timeout and the ramp down at 20 mm/s (and the readout's rounding)
-    assert 14.0 <= moved[2] <= 20.0 * (1.2 + 0.75 + 0.2) + 5.0, (start, end)
+    # up only; at least the 15 mm a single press moves (a busy machine may thin the repeats out), and no faster
+    # than 20 mm/s while it was watched (a bound, not a timing: the readout rounds to 0.1 mm)
+    assert 14.0 <= moved[2] <= 20.0 * elapsed + 0.2, (start, end, elapsed)
     assert np.abs(moved[:2]).max() <= 1.0, (start, end)
     tmux.keys("q")
     screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit")
