@@ -164,7 +164,7 @@ def test_ctrl_c_in_teleop_restores_the_terminal_and_exits_130(terminal: Callable
     errors = tmp_path / "stderr.txt"
     tmux = terminal("interrupt", stderr_to=errors)
     tmux.wait_for(lambda s: readout_idle_at(s) is not None, "the first readout", TIMEOUT)
-    tmux.keys("+", "+", "s")
+    tmux.keys("m", "+", "+", "s")  # step mode: a 50 mm step
     tmux.wait_for(lambda s: "moving: -x 50 mm" in s, "the step to start", TIMEOUT)
     tmux.keys("C-c")
     screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit", TIMEOUT)
@@ -188,7 +188,7 @@ def test_sigterm_in_teleop_restores_the_terminal_and_exits_143(terminal: Callabl
     errors = tmp_path / "stderr.txt"
     tmux = terminal("terminate", stderr_to=errors)
     tmux.wait_for(lambda s: readout_idle_at(s) is not None, "the first readout", TIMEOUT)
-    tmux.keys("+", "+", "s")
+    tmux.keys("m", "+", "+", "s")  # step mode: a 50 mm step
     tmux.wait_for(lambda s: "moving: -x 50 mm" in s, "the step to start", TIMEOUT)
     os.kill(_armctl_pid(tmux), signal.SIGTERM)
     screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit", TIMEOUT)
