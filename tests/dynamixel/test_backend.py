@@ -30,6 +30,7 @@ from armctl.dynamixel.virtual_bus import VirtualBus
 from armctl.errors import BackendError, CommunicationError, PortLost
 from armctl.model.arm import OperatingMode
 from armctl.model.servos import SERVO_MODELS
+from armctl.model.workspace import Workspace
 from tests.backend_contract import CONTROL_DT, BackendContract
 from tests.helpers import load
 
@@ -438,7 +439,8 @@ def test_wait_feeds_the_watchdog_and_a_silence_at_rest_is_rearmed(rig):
 
 
 def test_a_watchdog_stop_while_moving_is_a_fault(rig):
-    arm = load("open_manipulator_x")
+    # without its table: home + 0.8 rad on every joint puts the tool into it (the gate would hold it back)
+    arm = dataclasses.replace(load("open_manipulator_x"), workspace=Workspace())
     bus, backend = rig(arm)
     gate = backend.safety_gate(1.0)  # one long step: the servos need a while to get there
     backend.command_positions(gate(arm.home + 0.8))
@@ -573,7 +575,8 @@ def test_joints_and_gripper_of_one_tick_come_from_one_sync_read(rig):
 
 
 def test_full_feedback_reads_velocity_in_the_same_sync_read(rig):
-    arm = load("open_manipulator_x")
+    # without its table: home + 0.8 rad on every joint puts the tool into it (the gate would hold it back)
+    arm = dataclasses.replace(load("open_manipulator_x"), workspace=Workspace())
     bus, backend = rig(arm, feedback=Feedback.FULL)
     t = time.monotonic()
     gate = backend.safety_gate(1.0)  # one long step: the servos accelerate along their profiles
