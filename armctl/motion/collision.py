@@ -6,7 +6,9 @@ body i's polyline runs from its joint origin along the DH row (standard: ``Tz(d)
 ``Tx(a)`` then the twisted ``Tz(d)`` of the next row), the last one on to the tool point. Checked against the
 arm's :class:`~armctl.model.workspace.Workspace`: the table plane and the base keep-out apply to every body but
 the first (the column standing on the base), boxes to every body; with ``self_collision`` two bodies that are
-not neighbours (bodies of zero length between them count as joints) must not touch. Units: m, rad.
+not neighbours (bodies of zero length between them count as joints) must not touch. :func:`outside` (numpy,
+vectorised over samples) screens plans; :func:`outside_now` and :func:`braking_outside` run the same tests compiled
+(:mod:`armctl.motion._collision_kernel`, numba) for the safety gate's every command. Units: m, rad.
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ __all__ = [
     "workspace_violation",
     "first_violation",
     "outside",
+    "outside_now",
+    "braking_outside",
+    "checks_anything",
     "Violation",
 ]
 
@@ -304,6 +309,73 @@ def outside(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
                     q0, q1 = world[j][:, b], world[j][:, min(b + 1, len(paths[j]) - 1)]
                     bad |= _segment_distances(p0, p1, q0, q1) < 2.0 * r - 1e-9
     return bad
+
+
+def checks_anything(arm: Arm) -> bool:
+    """Whether ``arm``'s workspace has anything to check: a table, boxes, or self-collision (a keep-out cylinder
+    comes only with a table)."""
+    ws = arm.workspace
+    return ws.table_z is not None or bool(ws.boxes) or ws.self_collision
+
+
+def outside_now(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
+    """:func:`outside` for the few configurations ``Q`` (M, n) rad of one control tick, compiled (numba): the same
+    tests, ~100× faster for one configuration. The first call in a fresh environment compiles for a few seconds."""
+    from armctl.motion._collision_kernel import outside_many
+
+    Q = np.array(Q, dtype=float, order="C", ndmin=2)  # a writable copy: one compiled signature, whatever the input
+    return outside_many(Q, *_packed(arm))
+
+
+def braking_outside(
+    arm: Arm, q: NDArray[np.float64], v: NDArray[np.float64], a: NDArray[np.float64], dt: float
+) -> NDArray[np.float64] | None:
+    """The first configuration (n,) rad of joints at ``q`` (n,) rad and of their stop from ``v`` (n,) rad/s —
+    each joint braking by ``a`` (n,) rad/s² × ``dt`` s a tick, every tick until all are at rest — that leaves
+    ``arm``'s workspace (as :func:`outside`), or None: one compiled call a tick."""
+    from armctl.motion._collision_kernel import braking_screen
+
+    k, samples = braking_screen(
+        np.array(q, dtype=float), np.array(v, dtype=float), np.array(a, dtype=float), float(dt), *_packed(arm)
+    )
+    return None if k < 0 else samples[k]
+
+
+_PACKED: dict[int, tuple[object, tuple[object, ...]]] = {}
+
+
+def _packed(arm: Arm) -> tuple[object, ...]:
+    """The arm's capsules and workspace as the compiled screen's plain arrays (see its module), kept per arm."""
+    hit = _PACKED.get(id(arm))
+    if hit is None or hit[0] is not arm:
+        offsets, paths = _geometry(arm)
+        ws = arm.workspace
+        dense = [_dense_cached(arm, i) for i in range(arm.n)]
+        starts = np.cumsum([0] + [len(p) for p in paths]).astype(np.int64)
+        dense_starts = np.cumsum([0] + [len(d) for d in dense]).astype(np.int64)
+        boxes = ws.boxes
+        box_lo = np.array([b.lo for b in boxes], dtype=float).reshape(-1, 3)
+        box_hi = np.array([b.hi for b in boxes], dtype=float).reshape(-1, 3)
+        pairs = np.array(_neighbours(paths) if ws.self_collision else [], dtype=np.int64).reshape(-1, 2)
+        arrays = (
+            np.ascontiguousarray(np.array(offsets, dtype=float)),
+            np.ascontiguousarray(np.concatenate(paths), dtype=float),
+            starts,
+            np.ascontiguousarray(np.concatenate(dense), dtype=float),
+            dense_starts,
+            float(link_radius(arm)),
+            math.nan if ws.table_z is None else float(ws.table_z),
+            float(arm.base[0, 3]),
+            float(arm.base[1, 3]),
+            float(ws.base_radius),
+            float(ws.base_height),
+            np.ascontiguousarray(box_lo),
+            np.ascontiguousarray(box_hi),
+            pairs,
+        )
+        hit = (arm, arrays)
+        _PACKED[id(arm)] = hit
+    return hit[1]
 
 
 def _segment_distances(

@@ -4,7 +4,9 @@ Per control tick of ``dt`` seconds the gate (1) clamps the desired position into
 (2) limits the velocity so that the joint can always brake in time before each limit, and before a target that
 holds still (a moving target is tracked as a stream of samples),
 (3) limits the change of velocity by the acceleration limit, (4) caps the velocity and the step per tick, and
-(5) clamps once more (a joint that starts outside the margin is brought in at those limits, never pushed out). It
+(5) clamps once more (a joint that starts outside the margin is brought in at those limits, never pushed out), and
+(6) keeps the arm inside its workspace (the table, the keep-outs, self-collision: :mod:`armctl.motion.collision`),
+the command and every tick of braking to rest from it, else it brakes along the stop checked a tick earlier. It
 returns a :class:`GatedCommand`: exactly what will be sent, checked finite and inside the limits first.
 
 One gate per arm: a backend hands out its own gate (:meth:`armctl.motion.backend.Backend.safety_gate`) and accepts
@@ -22,16 +24,29 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import ParameterError
+from armctl.motion.collision import braking_outside, checks_anything, workspace_violation
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
     from armctl.model.arm import Arm
 
-__all__ = ["GatedCommand", "SafetyGate", "check_margin", "MAX_PERIOD", "MIN_PERIOD", "ForgedCommand"]
+__all__ = [
+    "GatedCommand",
+    "SafetyGate",
+    "check_margin",
+    "MAX_PERIOD",
+    "MIN_PERIOD",
+    "ForgedCommand",
+    "WORKSPACE_RELEASE",
+]
 
 MAX_PERIOD = 1.0  # s: the longest control period a gate takes (a servo interpolates between ticks, not across 1e6 s)
 MIN_PERIOD = 1e-4  # s: 10 kHz, far beyond any bus
+# s: a workspace stop counts as over once commands have passed the workspace check this long (a stream creeping
+# along the edge, passing and failing by turns, is one stop, announced once)
+WORKSPACE_RELEASE = 0.25
+_CREEP = 1e-12  # rad a tick: below this a joint's stopping point is where it is
 
 
 class ForgedCommand(TypeError):
@@ -215,6 +230,12 @@ class SafetyGate:
         self._t = 0.0
         self._seq = 0
         self._issued: GatedCommand | None = None  # the latest command, until a backend takes it
+        # the workspace (table, keep-outs, self-collision) on every command: see _keep_in_workspace
+        self._screened = checks_anything(arm)
+        self._clear = True  # the last command was inside the workspace (a stream that starts outside may leave)
+        self._workspace_stop: str | None = None
+        self._workspace_stops = 0
+        self._clear_ticks = 0  # commands in a row that passed the workspace check
 
     @property
     def last(self) -> NDArray[np.float64] | None:
@@ -242,6 +263,9 @@ class SafetyGate:
             raise RuntimeError("SafetyGate.reset(measured joints) must come before stopping_point()")
         v = self._v
         distance = v * v / (2.0 * self.max_acceleration) + np.abs(v) * self.dt / 2.0
+        # a joint creeping by less than a picometre a tick is at rest here: chasing a point half its step ahead
+        # would halve the step each tick down to rounding and never reach zero
+        distance[np.abs(v) * self.dt < _CREEP] = 0.0
         return np.clip(self._q + np.sign(v) * distance, self._low(self._q), self._high(self._q))
 
     def reset(self, q_measured: ArrayLike, t: float = 0.0, gripper: float | None = None) -> None:
@@ -272,6 +296,10 @@ class SafetyGate:
         self._gripper = None if gripper is None or g is None else min(max(gripper, g[0]), g[1])
         self._t = float(t)
         self._issued = None
+        if self._screened:
+            # at rest: the configuration alone (and the compiled screen loaded now, not at the first command)
+            self._clear = braking_outside(self.arm, self._q, self._v, self.max_acceleration, self.dt) is None
+            self._workspace_stop = None
 
     def _low(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lower clamp: the margin's limit, or where a joint outside it already is (it is not pushed further)."""
@@ -307,6 +335,8 @@ class SafetyGate:
         low = np.maximum.reduce([-brake_lower, self._v - dv, -self.max_velocity, -self.max_step / dt])
         high = np.minimum.reduce([brake_upper, self._v + dv, self.max_velocity, self.max_step / dt])
         q = np.clip(q_prev + np.clip(v, low, high) * dt, low_clamp, high_clamp)
+        if self._screened:
+            q = self._keep_in_workspace(q_prev, q, low_clamp, high_clamp)
         gripper_cmd = self._gate_gripper(gripper)
         if not np.all(np.isfinite(q)) or np.any(q < low_clamp) or np.any(q > high_clamp):  # pragma: no cover
             raise RuntimeError(f"the gate computed a command outside the limits or not finite: {q}")
@@ -340,6 +370,49 @@ class SafetyGate:
             raise ForgedCommand("a command changed after it was gated")
         self._issued = None
         return self._q.copy(), self._gripper, self._seq
+
+    @property
+    def workspace_stop(self) -> str | None:
+        """Why the gate is holding the arm back at the edge of its workspace, or None: where going on would take
+        it, in words (the tool ... is 0.4 mm into the table ... at (x, y, z) mm)."""
+        return self._workspace_stop
+
+    @property
+    def workspace_stops(self) -> int:
+        """How many times the gate has stopped a stream at the edge of the workspace: one per stop, not per tick."""
+        return self._workspace_stops
+
+    def _keep_in_workspace(
+        self,
+        q_prev: NDArray[np.float64],
+        q: NDArray[np.float64],
+        low_clamp: NDArray[np.float64],
+        high_clamp: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """``q`` (n,) rad if the arm stays inside its workspace there and on the way to rest from it — every tick
+        of braking each joint at its acceleration limit from the velocity ``q`` implies
+        (:func:`armctl.motion.collision.braking_outside`) — else the command that brakes from ``q_prev``: the
+        next tick of the stop checked a tick earlier, so that every command sent is one that was checked, and a
+        stream into the table stops above it within the acceleration limits. A stream whose last command was
+        outside (an arm resting on its table) is not held back until it is clear; once clear it stays clear.
+        Plans are checked in full first and pass unchanged."""
+        if not self._clear:
+            self._clear = braking_outside(self.arm, q, np.zeros_like(q), self.max_acceleration, self.dt) is None
+            return q
+        dt, a = self.dt, self.max_acceleration
+        first_out = braking_outside(self.arm, q, (q - q_prev) / dt, a, dt)
+        if first_out is None:
+            self._clear_ticks += 1
+            if self._clear_ticks * dt >= WORKSPACE_RELEASE:
+                self._workspace_stop = None
+            return q
+        self._clear_ticks = 0
+        if self._workspace_stop is None:
+            self._workspace_stop = workspace_violation(self.arm, first_out)
+            self._workspace_stops += 1
+        v = self._v
+        braked = np.sign(v) * np.maximum(np.abs(v) - a * dt, 0.0)
+        return np.clip(q_prev + braked * dt, low_clamp, high_clamp)
 
     def _braking_speed(self, distance: NDArray[np.float64]) -> NDArray[np.float64]:
         """The fastest speed (n,) rad/s for this tick from which a joint, slowing by a·dt per tick, stops within
