@@ -99,11 +99,17 @@ def _rz(angle: float) -> NDArray[np.float64]:
 
 
 def body_poses(arm: Arm, q: ArrayLike) -> list[NDArray[np.float64]]:
-    """Pose (4x4, m) of each of the n bodies at joints ``q`` (n,) rad, in the frame :func:`bodies` starts from."""
+    """Pose (4x4, m) of each of the n bodies at joints ``q`` (n,) rad (m for a prismatic joint, whose body slides
+    along its z axis), in the frame :func:`bodies` starts from."""
     _, chain = bodies(arm)
     poses, T = [], np.eye(4)
-    for body, qi in zip(chain, np.asarray(q, dtype=float)):
-        T = T @ body.offset @ _rz(qi)
+    for body, joint, qi in zip(chain, arm.joints, np.asarray(q, dtype=float)):
+        if joint.prismatic:
+            motion = np.eye(4)
+            motion[2, 3] = qi
+        else:
+            motion = _rz(qi)
+        T = T @ body.offset @ motion
         poses.append(T)
     return poses
 

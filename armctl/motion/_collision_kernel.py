@@ -65,8 +65,9 @@ def _transform(T, points, out):
 
 
 @_jit
-def _chain_step(T, offset, c, s, tmp):
-    """T := T · offset · Rz(θ) in place (c, s = cos θ, sin θ), through the scratch matrix ``tmp`` (4, 4)."""
+def _chain_step(T, offset, c, s, z, tmp):
+    """T := T · offset · Rz(θ) · Tz(z) in place (c, s = cos θ, sin θ; a revolute joint turns θ with z = 0, a
+    prismatic one slides z m with θ = 0), through the scratch matrix ``tmp`` (4, 4)."""
     for i in range(4):
         for j in range(4):
             tmp[i, j] = (
@@ -76,7 +77,7 @@ def _chain_step(T, offset, c, s, tmp):
         T[i, 0] = c * tmp[i, 0] + s * tmp[i, 1]
         T[i, 1] = -s * tmp[i, 0] + c * tmp[i, 1]
         T[i, 2] = tmp[i, 2]
-        T[i, 3] = tmp[i, 3]
+        T[i, 3] = tmp[i, 3] + z * tmp[i, 2]
 
 
 @_jit
@@ -96,8 +97,10 @@ def outside_many(
     box_lo,
     box_hi,
     pairs,
+    slide,
 ):
-    """(M,) True where the configuration ``Q[m]`` (M, n) rad leaves the workspace."""
+    """(M,) True where the configuration ``Q[m]`` (M, n) rad (m for the joints ``slide`` (n,) marks prismatic)
+    leaves the workspace."""
     M, n = Q.shape
     bad = np.zeros(M, dtype=np.bool_)
     world = np.empty((paths.shape[0], 3))
@@ -114,7 +117,10 @@ def outside_many(
             T[i, i] = 1.0
         hit = False
         for i in range(n):
-            _chain_step(T, offsets[i], math.cos(Q[m, i]), math.sin(Q[m, i]), tmp)
+            if slide[i]:
+                _chain_step(T, offsets[i], 1.0, 0.0, Q[m, i], tmp)
+            else:
+                _chain_step(T, offsets[i], math.cos(Q[m, i]), math.sin(Q[m, i]), 0.0, tmp)
             p0, p1 = path_start[i], path_start[i + 1]
             pts = world[p0:p1]
             _transform(T, paths[p0:p1], pts)

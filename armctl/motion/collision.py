@@ -57,6 +57,15 @@ def _rz(angle: float) -> NDArray[np.float64]:
     return T
 
 
+def _joint_motion(arm: Arm, i: int, qi: float) -> NDArray[np.float64]:
+    """Joint i's own motion (4, 4): Rz(q) for a revolute joint, Tz(q) for a prismatic one (it slides along z)."""
+    if arm.joints[i].prismatic:
+        T = np.eye(4)
+        T[2, 3] = qi
+        return T
+    return _rz(qi)
+
+
 def body_paths(arm: Arm) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
     """Per body i: its offset in the parent ``M_{i−1}·Rz(θoffset_i)`` (4, 4) and its polyline (k, 3) in body
     coordinates, as :func:`armctl.dynamics.bodies.bodies` builds them."""
@@ -90,8 +99,8 @@ def capsules(arm: Arm, q: ArrayLike) -> list[NDArray[np.float64]]:
     thick (a single point: a sphere)."""
     offsets, paths = _geometry(arm)
     T, out = np.eye(4), []
-    for offset, path, qi in zip(offsets, paths, np.asarray(q, dtype=float)):
-        T = T @ offset @ _rz(float(qi))
+    for i, (offset, path, qi) in enumerate(zip(offsets, paths, np.asarray(q, dtype=float))):
+        T = T @ offset @ _joint_motion(arm, i, float(qi))
         out.append(path @ T[:3, :3].T + T[:3, 3])
     return out
 
@@ -263,11 +272,15 @@ def outside(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
     world: list[NDArray[np.float64]] = []
     base_xy = arm.base[:2, 3]
     for i, (offset, path) in enumerate(zip(offsets, paths)):
-        c, sn = np.cos(Q[:, i]), np.sin(Q[:, i])
-        Rz = np.zeros((N, 4, 4))
-        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = c, -sn, sn, c
-        Rz[:, 2, 2] = Rz[:, 3, 3] = 1.0
-        T = T @ offset @ Rz
+        motion = np.zeros((N, 4, 4))  # the joint's own motion: Rz(q), or Tz(q) for a prismatic joint
+        if arm.joints[i].prismatic:
+            motion[:, 0, 0] = motion[:, 1, 1] = 1.0
+            motion[:, 2, 3] = Q[:, i]
+        else:
+            c, sn = np.cos(Q[:, i]), np.sin(Q[:, i])
+            motion[:, 0, 0], motion[:, 0, 1], motion[:, 1, 0], motion[:, 1, 1] = c, -sn, sn, c
+        motion[:, 2, 2] = motion[:, 3, 3] = 1.0
+        T = T @ offset @ motion
         pts = np.einsum("nij,kj->nki", T[:, :3, :3], path) + T[:, None, :3, 3]  # (N, k, 3)
         world.append(pts)
         if i == 0:
@@ -372,6 +385,7 @@ def _packed(arm: Arm) -> tuple[object, ...]:
             np.ascontiguousarray(box_lo),
             np.ascontiguousarray(box_hi),
             pairs,
+            np.array([j.prismatic for j in arm.joints], dtype=np.bool_),
         )
         hit = (arm, arrays)
         _PACKED[id(arm)] = hit

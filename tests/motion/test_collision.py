@@ -18,9 +18,9 @@ from armctl.motion.planning import goal_joints, joint_move, line_move
 from armctl.transforms import pose
 from armctl.twin import geometry
 from tests.helpers import CONFIGS as CONFIG_PATHS
-from tests.helpers import load
+from tests.helpers import ROOT, load
 
-CONFIGS = ["wx250s", "open_manipulator_x", "planar_2link", "textbook_ball_socket", "textbook_planar_abc"]
+CONFIGS = ["wx250s", "open_manipulator_x", "planar_2link", "textbook_ball_socket", "textbook_planar_abc", "linear_rail"]
 POSITION_ONLY = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
 
 
@@ -36,6 +36,18 @@ def test_the_capsules_are_the_twins_links(name: str) -> None:
             np.testing.assert_allclose(mine, theirs, atol=1e-12)
     tip = capsules(arm, arm.home)[-1][-1]
     np.testing.assert_allclose(tip, arm.fk(arm.home)[:3, 3], atol=1e-12)  # the last capsule ends at the tool
+
+
+def test_a_prismatic_joints_capsules_slide_with_it() -> None:
+    """The planar x, y, θ arm (two prismatic joints, then a revolute one): every capsule moves with the slides as
+    the twin's links do, and the last one ends at the tool."""
+    arm = armctl.load_arm(ROOT / "tests" / "data" / "planar_xy_theta.toml")
+    _, chain = bodies(arm)
+    for q in arm.random_q(np.random.default_rng(2), 20):
+        twin = [b.path @ T[:3, :3].T + T[:3, 3] for b, T in zip(chain, body_poses(arm, q))]
+        for mine, theirs in zip(capsules(arm, q), twin):
+            np.testing.assert_allclose(mine, theirs, atol=1e-12)
+        np.testing.assert_allclose(capsules(arm, q)[-1][-1], arm.fk(q)[:3, 3], atol=1e-12)
 
 
 def _brute_force(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray, k: int = 801) -> float:

@@ -12,11 +12,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import armctl
 from armctl.model.workspace import KeepOutBox, Workspace
 from armctl.motion.collision import capsules, link_radius, outside, outside_now
 from armctl.motion.controller import Controller
 from armctl.motion.gate import SafetyGate
-from tests.helpers import load
+from tests.helpers import ROOT, load
 from tests.motion.stub_backend import StubBackend
 
 DT = 0.01
@@ -105,6 +106,14 @@ def test_the_compiled_screen_agrees_with_the_reference_on_random_configurations(
     arm = dataclasses.replace(arm, workspace=Workspace(0.0, 0.07, 0.07, (box,), True))
     Q = arm.random_q(rng, 1500)
     assert np.array_equal(outside_now(arm, Q), outside(arm, Q))
+    # prismatic joints slide their links (the x, y, θ arm over a keep-out box it can drive into)
+    arm = armctl.load_arm(ROOT / "tests" / "data" / "planar_xy_theta.toml")
+    lo, hi = arm.fk(arm.home)[:3, 3] + [0.05, -0.05, -0.05], arm.fk(arm.home)[:3, 3] + [0.15, 0.05, 0.05]
+    arm = dataclasses.replace(arm, workspace=Workspace(boxes=(KeepOutBox("post", lo, hi),)))
+    Q = arm.random_q(rng, 1500)
+    reference = outside(arm, Q)
+    assert 0.0 < reference.mean() < 1.0, reference.mean()
+    assert np.array_equal(outside_now(arm, Q), reference)
 
 
 @pytest.mark.parametrize("name", ["wx250s", "open_manipulator_x"])
