@@ -20,6 +20,8 @@ CommunicationError     1     a servo did not answer after every retry (a Backend
 PortLost               1     the serial port failed under us (a BackendError)
 RemoteError            1     a served arm refused or failed a request; ``kind`` says why (a BackendError)
 ServerLost             1     a served arm stopped answering: its server or the network went away (a RemoteError)
+LeaderLost             1     a follow leader gave no reading for longer than the budget; followers braked (a BackendError)
+FollowerFault          1     a follow follower failed and was stopped; the others went on (a BackendError)
 ProtocolError          1     bytes that are not a well-formed Protocol 2.0 packet (also a ValueError)
 CRCError               1     a packet whose CRC does not match (a ProtocolError)
 ServoError             1     an emulated servo refusing a write, as a real one would (status error code)
@@ -53,6 +55,8 @@ __all__ = [
     "PortLost",
     "RemoteError",
     "ServerLost",
+    "LeaderLost",
+    "FollowerFault",
     "ProtocolError",
     "ServoError",
     "TrajectoryError",
@@ -166,6 +170,19 @@ class ServerLost(RemoteError):
 
     def __init__(self, message: str, *, hint: str | None = None) -> None:
         super().__init__(message, kind="server_lost", hint=hint)
+
+
+class LeaderLost(BackendError):
+    """A leader arm of ``armctl follow`` gave no reading for longer than its budget (port gone, timeouts); every
+    follower was braked to rest and holds. ``report`` is what the run did until then (or None)."""
+
+    report: object = None
+
+
+class FollowerFault(BackendError):
+    """A follower of ``armctl follow`` failed (its backend latched a fault) and was stopped; ``report`` as above."""
+
+    report: object = None
 
 
 class ProtocolError(ArmctlError, ValueError):

@@ -197,3 +197,51 @@ def readout_idle_at(screen: str) -> np.ndarray | None:
     """The tool position (mm) when the teleop readout on ``screen`` shows the arm idle, else None."""
     lines = screen.splitlines()
     return readout_tool_mm(screen) if "idle" in lines and "moving" not in screen else None
+
+
+# ---------------------------------------------------------------------------------- follow: a scripted leader
+
+
+class ScriptedLeader(armctl.Backend):
+    """A leader arm moved by a script, not by a hand: ``motion(t)`` → (joints (n,) rad, gripper rad or None) at
+    its own simulated clock ``t`` s (advanced by :meth:`wait`). It takes no commands. ``fail(ticks)`` makes the
+    next that many reads raise BackendError (``ticks=None``: every read from now on: a lost leader)."""
+
+    def __init__(self, arm: armctl.Arm, motion: Callable[[float], tuple[np.ndarray, float | None]]) -> None:
+        self.arm, self.motion = arm, motion
+        self.t = 0.0
+        self.reads = 0
+        self._failures: int | None = 0
+
+    def fail(self, ticks: int | None) -> None:
+        self._failures = ticks
+
+    def connect(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def read_positions(self) -> np.ndarray:
+        if self._failures is None or self._failures > 0:
+            if self._failures is not None:
+                self._failures -= 1
+            raise armctl.BackendError(f"{self.arm.name}: no answer (scripted failure)")
+        self.reads += 1
+        self._measured_at = self.t
+        return np.asarray(self.motion(self.t)[0], dtype=float)
+
+    def read_gripper(self) -> float | None:
+        return self.motion(self.t)[1]
+
+    def command_positions(self, command: object) -> None:
+        raise AssertionError("a leader takes no commands")
+
+    def set_torque(self, on: bool) -> None:
+        pass
+
+    def now(self) -> float:
+        return self.t
+
+    def wait(self, dt: float) -> None:
+        self.t += dt

@@ -15,6 +15,15 @@
     [[pair]]                      # optional: leader → follower
     leader = "left_leader"
     follower = "left"
+    name = "left"                 # default the follower's name
+    [pair.map.shoulder]           # optional, per follower joint (the others map by name, one to one)
+    leader = "shoulder"           # the leader joint (default the same name)
+    sign = -1                     # ±1 (default 1)
+    scale = 1.0                   # > 0 (default 1)
+    offset = 5.0                  # deg (default 0): q_follower = sign · scale · q_leader + offset
+    [pair.gripper]                # optional: the ranges mapped onto each other, [closed, open] servo deg
+    leader = [0.0, 60.0]          # default each arm's [gripper] closed/open
+    follower = [-20.0, 70.0]
 
 Every error is a :class:`~armctl.errors.ConfigError` naming the rig file and the key (``arm[1].parent``).
 """
@@ -27,15 +36,17 @@ from typing import Any
 
 from armctl.errors import ConfigError
 from armctl.files import quoted
+from armctl.model.arm import Arm
 from armctl.model.arm_file import check_name, load_arm
 from armctl.model.toml_table import TomlTable, read_toml, type_name
-from armctl.rig.tree import SEPARATOR, WORLD, Frame, Pair, Rig, RigArm
+from armctl.rig.tree import SEPARATOR, WORLD, Frame, JointRule, Pair, Rig, RigArm
 from armctl.transforms import pose
 
-__all__ = ["load_rig", "parse_rig", "is_rig_file", "MAX_NODES", "MAX_MOUNT_DISTANCE"]
+__all__ = ["load_rig", "parse_rig", "is_rig_file", "pair_mapping", "MAX_NODES", "MAX_MOUNT_DISTANCE", "MAX_SCALE"]
 
 MAX_NODES = 64  # frames and arms in one rig
 MAX_MOUNT_DISTANCE = 100.0  # m: |xyz| of any mount pose; a rig is a room, not a map
+MAX_SCALE = 10.0  # a pair's joint scale is in (0, MAX_SCALE]
 
 
 class _Table(TomlTable):
@@ -123,7 +134,7 @@ def parse_rig(data: dict[str, Any], path: str | Path = "<rig>") -> Rig:
         arms.append(rig_arm)
         keys[arm_name] = t
     _check_parents(frames, arms, keys)
-    pairs = _pairs(pair_tables, {a.name for a in arms})
+    pairs = _pairs(pair_tables, {a.name: a.arm for a in arms})
     return Rig(name, tuple(frames), tuple(arms), pairs, description, path)
 
 
@@ -172,18 +183,76 @@ def _check_parents(frames: list[Frame], arms: list[RigArm], keys: dict[str, _Tab
             node = up[node]
 
 
-def _pairs(tables: list[_Table], arm_names: set[str]) -> tuple[Pair, ...]:
-    pairs, followers = [], set()
+def _pairs(tables: list[_Table], arms: dict[str, Arm]) -> tuple[Pair, ...]:
+    pairs, followers, names = [], set(), set()
     for t in tables:
         leader, follower = t.string("leader"), t.string("follower")
-        t.finish()
         for key, value in (("leader", leader), ("follower", follower)):
-            if value not in arm_names:
-                raise t.error(key, f"{quoted(value)} is not an arm of the rig (arms: {', '.join(sorted(arm_names))})")
+            if value not in arms:
+                raise t.error(key, f"{quoted(value)} is not an arm of the rig (arms: {', '.join(sorted(arms))})")
         if leader == follower:
             raise t.error("follower", "an arm cannot follow itself")
         if follower in followers:
             raise t.error("follower", f"{quoted(follower)} already follows another leader")
+        name = t.identifier("name") if t.has("name") else follower
+        if name in names:
+            raise t.error("name", f"{quoted(name)} already names another pair")
+        rules, leader_gripper, follower_gripper = pair_mapping(t, arms[leader], arms[follower])
+        t.finish()
         followers.add(follower)
-        pairs.append(Pair(leader, follower))
+        names.add(name)
+        pairs.append(Pair(leader, follower, name, rules, leader_gripper, follower_gripper))
     return tuple(pairs)
+
+
+def pair_mapping(
+    t: TomlTable, leader: Arm, follower: Arm
+) -> tuple[tuple[JointRule, ...], tuple[float, float] | None, tuple[float, float] | None]:
+    """The ``map`` and ``gripper`` keys of a pair (or of a ``[follow]`` table) in ``t``: the joint rules (rad) and
+    the leader's and follower's gripper ranges ``(closed, open)`` rad (None: the arm's own). Every error names its
+    key; a joint named that the arm does not have is one."""
+    rules = []
+    table = t.table("map")
+    if table is not None:
+        for joint in table.data:
+            r = _Table(table.get(joint), t.path, table.sub(joint))
+            if joint not in follower.joint_names:
+                raise table.error(
+                    joint,
+                    f"the follower {follower.name} has no joint {quoted(joint)} "
+                    f"(its joints: {', '.join(follower.joint_names)})",
+                )
+            source = r.string("leader", joint)
+            if source not in leader.joint_names:
+                raise r.error(
+                    "leader",
+                    f"the leader {leader.name} has no joint {quoted(source)} "
+                    f"(its joints: {', '.join(leader.joint_names)})",
+                )
+            sign = r.number("sign", 1.0)
+            if sign not in (1.0, -1.0):
+                raise r.error("sign", f"must be 1 or -1, got {sign:g}")
+            scale = r.number("scale", 1.0)
+            if not 0.0 < scale <= MAX_SCALE:
+                raise r.error("scale", f"must be in (0, {MAX_SCALE:g}], got {scale:g}")
+            offset = r.number("offset", 0.0)
+            if abs(offset) > 360.0:
+                raise r.error("offset", f"must be within ±360 deg, got {offset:g}")
+            r.finish()
+            rules.append(JointRule(joint, source, sign, scale, math.radians(offset)))
+        table.finish()
+    ranges: list[tuple[float, float] | None] = [None, None]
+    grip = t.table("gripper")
+    if grip is not None:
+        for k, (key, arm) in enumerate((("leader", leader), ("follower", follower))):
+            value = grip.get(key, required=False)
+            if value is None:
+                continue
+            if arm.gripper is None:
+                raise grip.error(key, f"the {key} {arm.name} has no gripper")
+            closed, opened = grip.numbers(value, key, (2,))
+            if abs(opened - closed) < 0.1 or max(abs(closed), abs(opened)) > 360.0:
+                raise grip.error(key, f"[closed, open] must be within ±360 deg and 0.1 deg apart, got {value}")
+            ranges[k] = (math.radians(closed), math.radians(opened))
+        grip.finish()
+    return tuple(rules), ranges[0], ranges[1]

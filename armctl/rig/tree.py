@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from armctl.model.arm import Arm
 
-__all__ = ["WORLD", "Frame", "RigArm", "Pair", "Rig", "arm_frame_names"]
+__all__ = ["WORLD", "Frame", "RigArm", "JointRule", "Pair", "Rig", "arm_frame_names"]
 
 WORLD = "world"
 SEPARATOR = "/"
@@ -56,11 +56,32 @@ class RigArm:
 
 
 @dataclass(frozen=True)
+class JointRule:
+    """How one follower joint takes a leader joint's angle: ``q_f = sign · scale · q_l + offset`` (rad)."""
+
+    follower: str
+    leader: str
+    sign: float = 1.0
+    scale: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
 class Pair:
-    """A leader → follower pairing of two of the rig's arms (by name)."""
+    """A leader → follower pairing of two of the rig's arms (by name): ``name`` (default the follower's),
+    per-joint ``rules`` (joints not named map by name, one to one) and the gripper ranges, each
+    ``(closed, open)`` servo angles in rad (None: that arm's own ``[gripper]`` range)."""
 
     leader: str
     follower: str
+    name: str = ""
+    rules: tuple[JointRule, ...] = ()
+    leader_gripper: tuple[float, float] | None = None
+    follower_gripper: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            object.__setattr__(self, "name", self.follower)
 
 
 def arm_frame_names(name: str, arm: Arm) -> tuple[str, ...]:
