@@ -6,11 +6,15 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from armctl.cli.common import print_json
 from armctl.cli.numbers import SEED, Integer
 from armctl.errors import UsageError
 from armctl.text import table
+
+if TYPE_CHECKING:
+    from armctl.model.arm import Arm
 
 TARGETS = Integer(1, 1_000_000)
 
@@ -25,6 +29,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--loop", action="store_true", help="controller tick cost on the twin and the virtual bus")
     p.add_argument("--timing", action="store_true", help="plans against the time-optimal timing; re-timing of edits")
     p.add_argument("--remote", action="store_true", help="armctl serve over Zenoh on loopback: round trip, rates")
+    p.add_argument(
+        "--follow", action="store_true", help="leader → follower (wx250s → vx300s) on virtual buses: one and two pairs"
+    )
     p.add_argument("--kinematics", action="store_true", help="FK/IK (the default when no section is named)")
     p.add_argument(
         "--targets",
@@ -48,12 +55,21 @@ def _configs(args: argparse.Namespace) -> list[Path]:
     return found
 
 
+def _follow_arms() -> tuple[Arm, Arm]:
+    """The ALOHA pair the follow benchmark runs: a wx250s leader, a vx300s follower (the shipped descriptions)."""
+    from armctl.model.arm_file import load_arm
+
+    root = Path(__file__).resolve().parents[2] / "hardware_configs"
+    where = root if (root / "wx250s.toml").is_file() else Path("hardware_configs")
+    return load_arm(where / "wx250s.toml"), load_arm(where / "vx300s.toml")
+
+
 def run_bench(args: argparse.Namespace) -> int:
     from armctl.model.arm_file import load_arm
 
     configs = _configs(args)
     arms = [load_arm(c) for c in configs]  # every config is validated before anything is timed
-    kinematics = args.kinematics or not (args.sim or args.bus or args.loop or args.timing or args.remote)
+    kinematics = args.kinematics or not (args.sim or args.bus or args.loop or args.timing or args.remote or args.follow)
     report: dict[str, object] = {}
     text: list[str] = []
     if kinematics:
@@ -75,6 +91,13 @@ def run_bench(args: argparse.Namespace) -> int:
         remote_rows = [benchmark_remote(str(c)) for c in configs]
         report["remote"] = remote_rows
         text.append(format_remote(remote_rows))
+    if args.follow:
+        from armctl.bench.follow import benchmark_follow, format_follow
+
+        leader, follower = _follow_arms()
+        follow_rows = [benchmark_follow(leader, follower, pairs=k) for k in (1, 2)]
+        report["follow"] = follow_rows
+        text.append(format_follow(follow_rows))
     if args.sim:
         from armctl.bench.twin import benchmark_sim
 

@@ -1,7 +1,8 @@
 """The follow loop: N leader → follower pairs on one clock (ALOHA's bimanual teleoperation is two).
 
 Each tick: read every leader (:meth:`PairLink.sense`), send every follower its smoothed, gated command
-(:meth:`PairLink.send`), let one period pass — simulated backends are stepped by ``dt``; when any backend is
+(:meth:`PairLink.send`) — with several pairs each pair does this on a thread of its own, so that the buses (one
+per arm) carry their transactions at the same time instead of one after another — let one period pass — simulated backends are stepped by ``dt``; when any backend is
 real the loop sleeps to its own deadline (a late tick runs at once, never a catch-up burst) — then read every
 follower back (:meth:`PairLink.measure`). The clock is the loop's: ``t`` s since the start, ticks × ``dt``
 when every backend is simulated, else the wall clock (monotonic).
@@ -17,6 +18,7 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 from armctl.errors import BackendError, FollowerFault, LeaderLost, ParameterError
@@ -55,12 +57,15 @@ class FollowLoop:
         self._deadline: float | None = None
         self._start = time.monotonic()
         self.t = 0.0
+        self._pool: ThreadPoolExecutor | None = None
 
     def run(self, duration: float | None = None, on_tick: Callable[[FollowLoop], None] | None = None) -> FollowReport:
         """Follow for ``duration`` s of loop time (None: until Ctrl-C); ``on_tick`` is called after each tick."""
         gc.collect()
         self._start = time.monotonic()
         gc.freeze()  # what exists now is never scanned again: collections during the loop stay short
+        if len(self.pairs) > 1:
+            self._pool = ThreadPoolExecutor(len(self.pairs), thread_name_prefix="follow")
         try:
             while duration is None or self.t < duration - 1e-9:
                 if not any(p.active for p in self.pairs):
@@ -79,6 +84,9 @@ class FollowLoop:
             self.brake()
         finally:
             gc.unfreeze()  # the smoothers (ruckig, C++) must be collectable once the caller drops them
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
+                self._pool = None
         faults = [p for p in self.pairs if p.fault is not None]
         if faults:
             error = FollowerFault(
@@ -91,17 +99,32 @@ class FollowLoop:
     def tick(self) -> None:
         """One period for every active pair."""
         live = [p for p in self.pairs if p.active]
-        for p in live:
-            p.sense(self.t)
-        for p in live:
-            p.send()
+        t = self.t
+        self._each(live, lambda p: p.sense(t))
+        self._each(live, lambda p: p.send() if p.active else None)
         self._wait(live)
         self._advance()
         self.report.ticks += 1
         self.report.duration = self.t
-        for p in live:
-            if p.active:
-                p.measure(self.t)
+        t = self.t
+        self._each(live, lambda p: p.measure(t) if p.active else None)
+
+    def _each(self, pairs: Sequence[PairLink], job: Callable[[PairLink], None]) -> None:
+        """``job`` for every pair: on the pool's threads when there is one (their I/O overlaps), else in turn.
+        Every job has finished when this returns, even on Ctrl-C (nothing touches an arm while the loop brakes);
+        the first error of a job is raised."""
+        if self._pool is None or len(pairs) < 2:
+            for p in pairs:
+                job(p)
+            return
+        futures: list[Future[None]] = [self._pool.submit(job, p) for p in pairs]
+        try:
+            wait(futures)
+        except KeyboardInterrupt:
+            wait(futures)
+            raise
+        for f in futures:
+            f.result()
 
     def brake(self) -> None:
         """Bring every follower still driven to rest within its limits and hold (at most :data:`BRAKE_TIMEOUT`)."""
