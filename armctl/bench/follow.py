@@ -16,6 +16,9 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import pickle
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
@@ -29,7 +32,7 @@ if TYPE_CHECKING:
     from armctl.follow.loop import FollowLoop
     from armctl.model.arm import Arm
 
-__all__ = ["benchmark_follow", "format_follow", "scripted_leader", "leader_motion", "HOLD", "AMPLITUDE", "FREQUENCY"]
+__all__ = ["benchmark_follow", "format_follow", "scripted_leader", "start_scripted_leader", "leader_motion", "HOLD", "AMPLITUDE", "FREQUENCY"]
 
 HOLD = 1.0  # s the scripted leader holds still first (the operator holds the leader still at start-up)
 AMPLITUDE = math.radians(10.0)  # rad, every joint
@@ -63,6 +66,24 @@ def leader_motion(centre: Any, amplitude: float, frequency: float, hold: float, 
     """The scripted leader's joints (n,) rad at ``t`` s after its start."""
     s = max(0.0, t - hold)
     return np.asarray(centre) + amplitude * math.sin(2 * math.pi * frequency * s)
+
+
+def start_scripted_leader(
+    arm: Arm, centre: Any, *, amplitude: float = AMPLITUDE, frequency: float = FREQUENCY, hold: float = HOLD
+) -> tuple[subprocess.Popen[bytes], str, float]:
+    """Start the scripted leader's process (it serves until its stdin closes, or it is killed): (the process,
+    its port, its start on ``time.monotonic``)."""
+    t0 = time.monotonic()
+    child = subprocess.Popen([sys.executable, "-c", _SCRIPT], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert child.stdin is not None and child.stdout is not None
+    child.stdin.write(pickle.dumps((arm, list(map(float, centre)), amplitude, frequency, hold, t0)))
+    child.stdin.flush()
+    port = child.stdout.readline().decode().strip()
+    if not port:
+        child.kill()
+        child.wait()
+        raise RuntimeError("the scripted leader's virtual bus did not start")
+    return child, port, t0
 
 
 @contextlib.contextmanager

@@ -132,9 +132,12 @@ class FollowLoop:
         for _ in range(int(BRAKE_TIMEOUT / self.dt)):
             if not braking:
                 break
+            sent = list(braking)
             braking = [p for p in braking if not p.brake_tick()]
-            self._wait(braking)
+            self._wait(sent)
             self._advance()
+            for p in sent:
+                p.record_brake(self.t)
         for p in self.pairs:
             if p.phase in (Phase.APPROACH, Phase.TRACK):
                 p.phase = Phase.STOPPED

@@ -100,6 +100,7 @@ class PairLink:
         self.fault: BackendError | None = None
         self._lost_since: float | None = None
         self._fresh = False
+        self._rest: NDArray[np.float64] | None = None  # the braking target, once braking started
 
     @property
     def active(self) -> bool:
@@ -197,6 +198,18 @@ class PairLink:
         if self.recorder is not None:
             self.recorder.write(t, self.leader_q if self._fresh else None, self.q, g_f, self.command)
 
+    def record_brake(self, t: float) -> None:
+        """Record a braking tick (the follower read back; no leader reading) when recording."""
+        if self.recorder is None or self.phase is Phase.FAULTED:
+            return
+        try:
+            self.q = self.follower.read_positions()
+            g_f = self.follower.read_gripper()
+        except BackendError as exc:
+            self._faulted(exc)
+            return
+        self.recorder.write(t, None, self.q, g_f, self.command)
+
     def _faulted(self, exc: BackendError) -> None:
         self.phase, self.fault = Phase.FAULTED, exc
         self.report.fault = str(exc)
@@ -208,7 +221,9 @@ class PairLink:
         rest and holding."""
         if self.phase is Phase.FAULTED:
             return True
-        rest = self.gate.stopping_point()
+        if self._rest is None:  # where the joints stop braking now: fixed once (a moving rest point runs away)
+            self._rest = self.gate.stopping_point()
+        rest = self._rest
         try:
             command = self.gate(rest, self._gripper_cmd)
             self.follower.command_positions(command)
