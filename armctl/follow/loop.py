@@ -90,7 +90,8 @@ class FollowLoop:
         faults = [p for p in self.pairs if p.fault is not None]
         if faults:
             error = FollowerFault(
-                "; ".join(f"pair {p.name}: follower {p.follower.arm.name} stopped: {p.fault}" for p in faults)
+                "follower fault: "
+                + "; ".join(f"pair {p.name}: follower {p.follower.arm.name} stopped: {p.fault}" for p in faults)
             )
             error.report = self.report
             raise error

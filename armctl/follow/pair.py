@@ -121,7 +121,7 @@ class PairLink:
                 self._lost_since = now
             if now - self._lost_since >= self.leader_budget:
                 raise LeaderLost(
-                    f"pair {self.name}: the leader {self.leader.arm.name} gave no reading for "
+                    f"leader lost: pair {self.name}: the leader {self.leader.arm.name} gave no reading for "
                     f"{(now - self._lost_since) * 1000:.0f} ms (budget {self.leader_budget * 1000:.0f} ms): {exc}; "
                     "the follower braked and holds"
                 ) from None
