@@ -32,7 +32,16 @@ if TYPE_CHECKING:
     from armctl.follow.loop import FollowLoop
     from armctl.model.arm import Arm
 
-__all__ = ["benchmark_follow", "format_follow", "scripted_leader", "start_scripted_leader", "leader_motion", "HOLD", "AMPLITUDE", "FREQUENCY"]
+__all__ = [
+    "benchmark_follow",
+    "format_follow",
+    "scripted_leader",
+    "start_scripted_leader",
+    "leader_motion",
+    "HOLD",
+    "AMPLITUDE",
+    "FREQUENCY",
+]
 
 HOLD = 1.0  # s the scripted leader holds still first (the operator holds the leader still at start-up)
 AMPLITUDE = math.radians(10.0)  # rad, every joint

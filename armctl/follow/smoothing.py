@@ -5,7 +5,8 @@ Every tick the leader gives a new target and its velocity (estimated from the le
 (position, velocity, acceleration) to that target moving at that velocity, and takes one period of it (a target
 velocity of zero: arrive at rest). armctl's follow passes no velocity: a leader's velocity estimated from its
 encoder ticks (0.088° each) made the time-optimal profile chatter and track worse than a target at rest, whose
-lag behind a leader moving at v is about v² / (2 a) (0.7° at 30°/s for a vx300s). Each joint is solved on its own (no synchronisation), so each lags the target as little as its limits
+lag behind a leader moving at v is about v² / (2 a) plus the jerk limit's share (on a vx300s 0.5° at 16°/s,
+1.3° at 30°/s, 4° at 60°/s). Each joint is solved on its own (no synchronisation), so each lags the target as little as its limits
 allow. The limits are the follower's own: velocity and acceleration from its description, and a jerk limit the
 description does not carry, :data:`JERK_PER_ACCELERATION` × the acceleration limit (the acceleration builds up to
 its limit in 1 / that many seconds, 50 ms). They are scaled by :data:`LIMIT_SHARE` so that what the smoother

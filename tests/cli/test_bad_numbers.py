@@ -53,6 +53,7 @@ BASE: dict[str, list[str]] = {
     "calibrate": [config("open_manipulator_x"), "--port", NO_PORT, "--yes"],
     "bench": [config("planar_2link"), "--no-peer", "--targets", "1"],
     "serve": [config("wx250s")],  # (a server: parsed only)
+    "follow": [config("wx250s"), config("vx300s"), "--leader-port", NO_PORT, "--backend", "sim", "--duration", "1"],
 }
 CONFLICTS = {("warp", "--at"): "--sample"}
 # Commands that are quick and safe to run in full when a hostile value is legitimately valid; the others (a
