@@ -107,6 +107,10 @@ def _specs(args: argparse.Namespace) -> list[_Spec]:
         unknown = sorted(set(ports) - set(rig.arm_names))
         if unknown:
             raise UsageError(f"--port {unknown[0]}=…: no arm of that name in rig {rig.name}")
+        leaders = [p.leader for p in pairs]
+        twice = sorted({x for x in leaders if leaders.count(x) > 1})
+        if twice:
+            raise UsageError(f"arm {twice[0]} leads two pairs: run them one at a time (--pair NAME)")
         specs = []
         for k, p in enumerate(rig.pairs):
             if p not in pairs:

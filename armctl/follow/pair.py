@@ -1,8 +1,8 @@
 """One leader → follower pair: read the leader, map, clamp, smooth, gate, command, measure.
 
 A pair starts in the *approach*: the follower moves to the leader's (mapped) pose with the smoother at
-:data:`APPROACH_SHARE` of its limits, following the leader if it moves meanwhile, until every joint is within
-:data:`APPROACH_TOLERANCE` of it; then it *tracks* at the full smoother limits (the smoother's state carries
+:data:`APPROACH_SHARE` of its limits, following the leader if it moves meanwhile, until every joint's command is
+within :data:`APPROACH_TOLERANCE` of it (and the measured joints within :data:`APPROACH_MEASURED_TOLERANCE`); then it *tracks* at the full smoother limits (the smoother's state carries
 over: no jump at the switch). Targets outside the follower's limits are clamped into them (counted) and every
 command goes through the follower's safety gate.
 
@@ -33,7 +33,11 @@ if TYPE_CHECKING:
 __all__ = ["PairLink", "PairReport", "Phase", "APPROACH_SHARE", "APPROACH_TOLERANCE", "LEADER_BUDGET"]
 
 APPROACH_SHARE = 0.25  # of the smoother's limits during the start-up approach
-APPROACH_TOLERANCE = math.radians(1.0)  # rad: the follower is "at the leader's pose" when every joint is this close
+# The follower is "at the leader's pose" when every joint's command is within APPROACH_TOLERANCE of it and every
+# measured joint within APPROACH_MEASURED_TOLERANCE (a servo's own steady-state error under load may exceed 1°;
+# an arm held back by an obstacle does not pass)
+APPROACH_TOLERANCE = math.radians(1.0)  # rad
+APPROACH_MEASURED_TOLERANCE = math.radians(5.0)  # rad
 LEADER_BUDGET = 0.1  # s on the loop's clock without a leader reading before the leader is lost
 
 
@@ -190,8 +194,9 @@ class PairLink:
         except BackendError as exc:
             self._faulted(exc)
             return
-        error = np.abs(self.q - self.target)
-        if self.phase is Phase.APPROACH and np.max(error) <= APPROACH_TOLERANCE and self._fresh:
+        arrived = np.max(np.abs(self.command - self.target)) <= APPROACH_TOLERANCE
+        near = np.max(np.abs(self.q - self.target)) <= APPROACH_MEASURED_TOLERANCE
+        if self.phase is Phase.APPROACH and arrived and near and self._fresh:
             self.phase = Phase.TRACK
             self.report.approach_s = t
             self.smoother.limits = self.limits

@@ -12,7 +12,6 @@ clock, two gates — is all kept.
 
 from __future__ import annotations
 
-import json
 import math
 import signal
 import subprocess
@@ -133,52 +132,60 @@ def test_follow_tracks_stays_in_limits_and_brakes_when_the_leader_bus_dies(tmp_p
     assert tail[-1] == 0.0, np.degrees(tail)
 
 
-def test_bimanual_rig_two_pairs_on_one_clock(tmp_path: Path) -> None:
+def test_bimanual_rig_two_pairs_on_one_clock_ended_by_ctrl_c(tmp_path: Path) -> None:
     rig = armctl.load_rig(config("rigs/aloha_bimanual"))
-    lead = rig.arm("left_leader").arm
+    lead, fol = rig.arm("left_leader").arm, rig.arm("left_follower").arm
+    names = ("left_follower", "right_follower")
     buses, ports = [], []
+    record = tmp_path / "bi.csv"
+    follow = None
     try:
         for name, mirror in (("left", False), ("right", True)):
-            bus, port = start_sim_bus(
-                config("wx250s"),
-                "--hand",
-                str(hand_file(tmp_path / f"{name}.csv", lead, mirror)),
-                "--physics",
-                "profile",
-            )
+            hand = hand_file(tmp_path / f"{name}.csv", lead, mirror)
+            bus, port = start_sim_bus(config("wx250s"), "--hand", str(hand), "--physics", "profile")
             buses.append(bus)
             ports.append(port)
-        record = tmp_path / "bi.csv"
-        result = run_armctl(
-            "follow",
-            config("rigs/aloha_bimanual"),
-            "--backend",
-            "sim",
-            "--port",
-            f"left_leader={ports[0]}",
-            "--port",
-            f"right_leader={ports[1]}",
-            "--duration",
-            "9",
-            "--record",
-            str(record),
-            "--json",
-            timeout=180,
+        follow = subprocess.Popen(
+            [
+                *command_line(),
+                "follow",
+                config("rigs/aloha_bimanual"),
+                "--backend",
+                "sim",
+                "--port",
+                f"left_leader={ports[0]}",
+                "--port",
+                f"right_leader={ports[1]}",
+                "--record",
+                str(record),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
         )
+        files = [record_paths(record, n)[0] for n in names]
+        wait_until(lambda: min(data_rows(f) for f in files) > 800, "800 ticks of each pair", timeout=150)
+        follow.send_signal(signal.SIGINT)  # Ctrl-C: the normal end
+        out, err = follow.communicate(timeout=60)
     finally:
+        if follow is not None:
+            stop_process(follow)  # type: ignore[arg-type]
         for bus in buses:
             stop_process(bus)
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
-    assert report["ok"] and [p["pair"] for p in report["pairs"]] == ["left_follower", "right_follower"]
-    fol = rig.arm("left_follower").arm
+    assert follow.returncode == 0, (out, err)
+    assert err.strip() == "" and "follow stopped (Ctrl-C)" in out
+    for n in names:
+        assert f"pair {n}: follower at the leader's pose after" in out
     ends = []
-    for p in report["pairs"]:
-        assert p["approach_s"] is not None and p["fault"] is None and p["ticks"] > 300
-        measured_path, leader_path, _ = record_paths(record, p["pair"])
+    for n in names:
+        measured_path, leader_path, command_path = record_paths(record, n)
         measured = armctl.read_trajectory(measured_path, fol)
-        assert len(armctl.read_trajectory(leader_path, lead)) > 300
-        assert np.all((measured.q >= fol.lower - 1e-9) & (measured.q <= fol.upper + 1e-9))
+        command = armctl.read_trajectory(command_path, fol)
+        assert len(armctl.read_trajectory(leader_path, lead)) > 600
+        for traj in (measured, command):
+            assert np.all((traj.q >= fol.lower - 1e-9) & (traj.q <= fol.upper + 1e-9))
+        assert np.array_equal(command.q[-1], command.q[-2])  # braked to rest, holding
         ends.append(measured.q[-1])
     # each follower went its own leader's way: the right one's waist mirrored (within the tracking error)
     assert math.degrees(abs(ends[0][0] + ends[1][0])) < 4.0

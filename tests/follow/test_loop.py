@@ -60,6 +60,7 @@ def test_start_up_approaches_slowly_then_tracks_within_2_deg() -> None:
         link = pair("p", ScriptedLeader(lead, calm), follower)
         watch = Watch()
         report = FollowLoop([link]).run(8.0, watch)
+        final_gripper = follower.read_gripper()
     commands, measured, targets, phases = watch.of(0)
     r = report.pairs[0]
     assert r.approach_s is not None and 0.2 < r.approach_s < HOLD  # reached while the leader held still
@@ -73,6 +74,11 @@ def test_start_up_approaches_slowly_then_tracks_within_2_deg() -> None:
     assert np.degrees(r.max_error.max()) < 2.0
     assert np.all((commands >= fol.lower) & (commands <= fol.upper))
     assert r.clamped_ticks == 0 and r.leader_retries == 0
+    # the gripper followed the leader's normalised opening
+    g_lead = calm(8.0)[1]
+    wanted = link.map.gripper(g_lead)
+    assert wanted is not None and math.degrees(abs(link.gripper_target - wanted)) < 0.5  # read a tick earlier
+    assert math.degrees(abs(final_gripper - wanted)) < 3.0
 
 
 def test_targets_beyond_the_limits_are_clamped_counted_and_gated() -> None:
