@@ -46,19 +46,21 @@ def hand_file(path: Path, arm: armctl.Arm, mirror: bool = False, seconds: float 
     at the peak), the gripper opening and closing."""
     t = np.arange(0.0, seconds, 0.01)
     s = np.maximum(0.0, t - HOLD)
-    centre = CENTRE * (np.array([-1, 1, 1, -1, 1, -1]) if mirror else 1)
-    q = centre + math.radians(10.0) * np.sin(2 * math.pi * 0.25 * s)[:, None]
+    q = CENTRE + math.radians(10.0) * np.sin(2 * math.pi * 0.25 * s)[:, None]
+    q = q * (np.array([-1, 1, 1, -1, 1, -1]) if mirror else 1)
     g = arm.gripper
     grip = (g.closed + g.open) / 2 + (g.open - g.closed) / 4 * np.sin(s)
     armctl.write_trajectory(path, arm, Trajectory(t, q, grip), rate_hz=100)
     return path
 
 
-def tracking(record: Path, leader: armctl.Arm, follower: armctl.Arm) -> tuple[np.ndarray, Trajectory, Trajectory]:
+def tracking(
+    record: Path, leader: armctl.Arm, follower: armctl.Arm, pair: str | None = None
+) -> tuple[np.ndarray, Trajectory, Trajectory]:
     """|follower measured − leader| (N, n) rad over the ticks after the approach: the follower measured at the end
     of a tick against the leader read at the start of the next (the same instant), with the measured and
     commanded trajectories as read back."""
-    measured_path, leader_path, command_path = record_paths(record, None)
+    measured_path, leader_path, command_path = record_paths(record, pair)
     measured = armctl.read_trajectory(measured_path, follower)
     lead = armctl.read_trajectory(leader_path, leader)
     command = armctl.read_trajectory(command_path, follower)
@@ -101,7 +103,7 @@ def test_follow_tracks_stays_in_limits_and_brakes_when_the_leader_bus_dies(tmp_p
         line = readline(follow.stdout, timeout=90)
         assert line.startswith("pair vx300s: follower at the leader's pose after"), line
         approach = float(line.split("after ")[1].split(" s")[0])
-        assert approach < HOLD + 5.0
+        assert approach < HOLD + 5.0, line
         # track for a while: 600 more rows (≥ 6 s of the sine), then kill the leader's bus outright
         start = data_rows(record)
         wait_until(lambda: data_rows(record) > start + 600, "600 more recorded ticks", timeout=120)
@@ -112,14 +114,14 @@ def test_follow_tracks_stays_in_limits_and_brakes_when_the_leader_bus_dies(tmp_p
         assert "Traceback" not in err
         lines = [x for x in err.splitlines() if x.strip()]
         assert len(lines) == 1 and "leader lost" in lines[0] and "braked and holds" in lines[0], err
-        assert "follow ended" in out  # the summary came first
+        assert "follow ended" in out, out  # the summary came first
     finally:
         stop_process(follow)
         stop_process(leader_bus)
         stop_process(follower_bus)
     errors, measured, command = tracking(record, lead, fol)
     tracked = errors[errors.shape[0] // 5 :]  # well after the approach (the file starts at connect)
-    assert len(tracked) > 400
+    assert len(tracked) > 400, len(tracked)
     worst = np.degrees(tracked.max(axis=1))
     assert np.percentile(worst, 95) < 2.0 and np.median(worst) < 1.0, np.percentile(worst, [50, 95, 100])
     # never beyond the follower's limits, measured or commanded; commands never faster than the limits allow
@@ -177,18 +179,17 @@ def test_bimanual_rig_two_pairs_on_one_clock_ended_by_ctrl_c(tmp_path: Path) -> 
     assert err.strip() == "" and "follow stopped (Ctrl-C)" in out
     for n in names:
         assert f"pair {n}: follower at the leader's pose after" in out
-    ends = []
+    waists = []
     for n in names:
-        measured_path, leader_path, command_path = record_paths(record, n)
-        measured = armctl.read_trajectory(measured_path, fol)
-        command = armctl.read_trajectory(command_path, fol)
-        assert len(armctl.read_trajectory(leader_path, lead)) > 600
+        errors, measured, command = tracking(record, lead, fol, n)
+        tracked = np.degrees(errors[errors.shape[0] // 4 :].max(axis=1))
+        assert len(tracked) > 400 and np.percentile(tracked, 95) < 2.0, np.percentile(tracked, [50, 95, 100])
         for traj in (measured, command):
             assert np.all((traj.q >= fol.lower - 1e-9) & (traj.q <= fol.upper + 1e-9))
         assert np.array_equal(command.q[-1], command.q[-2])  # braked to rest, holding
-        ends.append(measured.q[-1])
-    # each follower went its own leader's way: the right one's waist mirrored (within the tracking error)
-    assert math.degrees(abs(ends[0][0] + ends[1][0])) < 4.0
+        waists.append(np.degrees(np.median(measured.q[len(measured) // 4 :, 0])))
+    # each follower went its own leader's way: the right one's waist mirrored (about -25°, the left's +25°)
+    assert waists[0] > 15.0 and waists[1] < -15.0, waists
 
 
 @pytest.mark.parametrize(
