@@ -166,9 +166,9 @@ def run_follow(args: argparse.Namespace) -> int:
     specs = _specs(args)
     dt = 1.0 / args.rate
     many = len(specs) > 1
-    with contextlib.ExitStack() as files, _connected(args, specs) as backends:
-        links = []
-        for s, (leader, follower) in zip(specs, backends):
+    with contextlib.ExitStack() as files:
+        recorders: list[PairRecorder | None] = []
+        for s in specs:  # the outputs are checked before anything connects (created at the first tick)
             recorder = None
             if args.record:
                 recorder = PairRecorder(
@@ -180,11 +180,12 @@ def run_follow(args: argparse.Namespace) -> int:
                     force=args.force,
                 )
                 files.callback(recorder.close)
-            links.append(
-                PairLink(
-                    s.name, leader, follower, s.map, dt, follower_simulated=args.backend == "sim", recorder=recorder
-                )
-            )
+            recorders.append(recorder)
+        backends = files.enter_context(_connected(args, specs))
+        links = [
+            PairLink(s.name, leader, follower, s.map, dt, follower_simulated=args.backend == "sim", recorder=recorder)
+            for s, (leader, follower), recorder in zip(specs, backends, recorders)
+        ]
         loop = FollowLoop(links)
         announced: set[str] = set()
 

@@ -42,11 +42,12 @@ HOLD = 3.0  # s the hand holds the leader still at the start (the follower appro
 
 
 def hand_file(path: Path, arm: armctl.Arm, mirror: bool = False, seconds: float = 30.0) -> Path:
-    """A hand's motion for ``arm``: still at CENTRE for HOLD s, then every joint on a 10° sine at 0.25 Hz (15.7°/s
-    at the peak), the gripper opening and closing."""
+    """A hand's motion for ``arm``: still at CENTRE for HOLD s, then every joint on a 10° sine at 0.15 Hz (9.4°/s
+    at the peak: the smoother's lag is 0.3°, the twin servo's own about as much again), the gripper opening and
+    closing."""
     t = np.arange(0.0, seconds, 0.01)
     s = np.maximum(0.0, t - HOLD)
-    q = CENTRE + math.radians(10.0) * np.sin(2 * math.pi * 0.25 * s)[:, None]
+    q = CENTRE + math.radians(10.0) * np.sin(2 * math.pi * 0.15 * s)[:, None]
     q = q * (np.array([-1, 1, 1, -1, 1, -1]) if mirror else 1)
     g = arm.gripper
     grip = (g.closed + g.open) / 2 + (g.open - g.closed) / 4 * np.sin(s)
