@@ -210,6 +210,24 @@ def test_refusals_are_one_line_exit_2(tmp_path: Path, args: list[str], words: li
     assert_clean_error(result, 2, *words)
 
 
+def test_an_existing_record_file_is_kept_without_force(tmp_path: Path) -> None:
+    kept = tmp_path / "run.leader.csv"  # one of the three files --record FILE writes
+    kept.write_text("mine\n")
+    result = run_armctl(
+        "follow",
+        config("wx250s"),
+        config("vx300s"),
+        "--leader-port",
+        "/dev/armctl-no-such-port",
+        "--backend",
+        "sim",
+        "--record",
+        str(tmp_path / "run.csv"),
+    )
+    assert_clean_error(result, 2, "run.leader.csv")
+    assert kept.read_text() == "mine\n" and not (tmp_path / "run.csv").exists()
+
+
 def test_a_missing_leader_port_is_one_line_exit_1() -> None:
     result = run_armctl(
         "follow", config("wx250s"), config("vx300s"), "--leader-port", "/dev/armctl-no-such-port", "--backend", "sim"

@@ -117,3 +117,24 @@ def test_follow_table_file(tmp_path: Path) -> None:
     path.write_text("[nothing]\n")
     with pytest.raises(ConfigError, match="nothing"):
         load_follow_table(path, lead, fol)
+
+
+def test_a_follow_table_maps_different_models_joint_by_joint(tmp_path: Path) -> None:
+    path = tmp_path / "koch_to_vx.toml"
+    path.write_text(
+        """[follow.map]
+waist = { leader = "shoulder_pan" }
+shoulder = { leader = "shoulder_lift", sign = -1 }
+elbow = { leader = "elbow_flex", offset = 90.0 }
+forearm_roll = { leader = "wrist_roll", scale = 0.5 }
+wrist_angle = { leader = "wrist_flex" }
+wrist_rotate = { leader = "wrist_roll" }
+[follow.gripper]
+follower = [-20.0, 70.0]
+"""
+    )
+    lead, fol = load("koch_v1_1_leader"), load("vx300s")
+    m = load_follow_table(path, lead, fol)
+    q = np.radians([10.0, 20.0, 30.0, 40.0, 50.0])  # shoulder_pan, shoulder_lift, elbow_flex, wrist_flex, wrist_roll
+    np.testing.assert_allclose(np.degrees(m.joints(q)), [10.0, -20.0, 120.0, 25.0, 40.0, 50.0], atol=1e-12)
+    assert m.gripper(lead.gripper.open) == pytest.approx(math.radians(70.0))
