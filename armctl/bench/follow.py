@@ -109,8 +109,11 @@ def scripted_leader(
         yield port, t0
 
 
-def benchmark_follow(leader: Arm, follower: Arm, *, pairs: int = 1, seconds: float = 4.0) -> dict[str, Any]:
-    """Run ``pairs`` pairs of ``leader`` → ``follower`` over virtual buses; see the module docstring."""
+def benchmark_follow(
+    leader: Arm, follower: Arm, *, pairs: int = 1, seconds: float = 4.0, rate_seconds: float = 2.0
+) -> dict[str, Any]:
+    """Run ``pairs`` pairs of ``leader`` → ``follower`` over virtual buses, ``rate_seconds`` s flat out for the
+    rate and latency, then ``seconds`` s at 100 Hz for the tracking; see the module docstring."""
     from armctl.bench.bus import bus_in_subprocess
     from armctl.dynamixel.backend import CloseAction, DynamixelBackend
     from armctl.follow.loop import FollowLoop
@@ -119,7 +122,7 @@ def benchmark_follow(leader: Arm, follower: Arm, *, pairs: int = 1, seconds: flo
     centre = follower.home + 0.0
     jmap = build_map(leader, follower)
     out: dict[str, Any] = {"leader": leader.name, "follower": follower.name, "pairs": pairs}
-    for label, rate, run_for in (("rate", 1000.0, 2.0), ("tracking", 100.0, seconds)):
+    for label, rate, run_for in (("rate", 1000.0, rate_seconds), ("tracking", 100.0, seconds)):
         with contextlib.ExitStack() as stack:
             links: list[PairLink] = []
             latencies: list[float] = []

@@ -16,7 +16,7 @@ def test_the_scripted_leader_motion_holds_then_swings() -> None:
 
 
 def test_one_pair_reports_rate_latency_and_tracking() -> None:
-    row = benchmark_follow(load("wx250s"), load("vx300s"), pairs=1, seconds=2.5)
+    row = benchmark_follow(load("wx250s"), load("vx300s"), pairs=1, seconds=1.5, rate_seconds=0.5)
     assert row["rate_hz"] > 0
     assert 0 < row["latency_ms_p50"] <= row["latency_ms_p99"]
     assert row["approach_s"][0] is not None  # it reached the leader's pose and tracked

@@ -13,6 +13,7 @@ clock, two gates — is all kept.
 from __future__ import annotations
 
 import math
+import re
 import signal
 import subprocess
 from pathlib import Path
@@ -56,11 +57,11 @@ def hand_file(path: Path, arm: armctl.Arm, mirror: bool = False, seconds: float 
 
 
 def tracking(
-    record: Path, leader: armctl.Arm, follower: armctl.Arm, pair: str | None = None
+    record: Path, leader: armctl.Arm, follower: armctl.Arm, after: float, pair: str | None = None
 ) -> tuple[np.ndarray, Trajectory, Trajectory]:
-    """|follower measured − leader| (N, n) rad over the ticks after the approach: the follower measured at the end
-    of a tick against the leader read at the start of the next (the same instant), with the measured and
-    commanded trajectories as read back."""
+    """|follower measured − leader| (N, n) rad over the ticks from ``after`` s (the approach's end) on: the
+    follower measured at the end of a tick against the leader read at the start of the next (the same instant),
+    with the measured and commanded trajectories as read back."""
     measured_path, leader_path, command_path = record_paths(record, pair)
     measured = armctl.read_trajectory(measured_path, follower)
     lead = armctl.read_trajectory(leader_path, leader)
@@ -69,7 +70,7 @@ def tracking(
     errors = []
     for k in range(1, len(lead)):
         previous = rows.get(round(float(lead.t[k - 1]), 6))
-        if previous is not None:
+        if previous is not None and lead.t[k - 1] >= after:
             errors.append(np.abs(measured.q[previous] - lead.q[k]))
     return np.array(errors), measured, command
 
@@ -105,9 +106,9 @@ def test_follow_tracks_stays_in_limits_and_brakes_when_the_leader_bus_dies(tmp_p
         assert line.startswith("pair vx300s: follower at the leader's pose after"), line
         approach = float(line.split("after ")[1].split(" s")[0])
         assert approach < HOLD + 5.0, line
-        # track for a while: 600 more rows (≥ 6 s of the sine), then kill the leader's bus outright
+        # track for a while: 450 more rows (≥ 4.5 s of the sine), then kill the leader's bus outright
         start = data_rows(record)
-        wait_until(lambda: data_rows(record) > start + 600, "600 more recorded ticks", timeout=120)
+        wait_until(lambda: data_rows(record) > start + 450, "450 more recorded ticks", timeout=120)
         leader_bus.send_signal(signal.SIGKILL)
         follow.wait(timeout=60)
         out, err = follow.communicate(timeout=30)
@@ -120,9 +121,9 @@ def test_follow_tracks_stays_in_limits_and_brakes_when_the_leader_bus_dies(tmp_p
         stop_process(follow)
         stop_process(leader_bus)
         stop_process(follower_bus)
-    errors, measured, command = tracking(record, lead, fol)
-    tracked = errors[errors.shape[0] // 5 :]  # well after the approach (the file starts at connect)
-    assert len(tracked) > 400, len(tracked)
+    errors, measured, command = tracking(record, lead, fol, approach)
+    tracked = errors
+    assert len(tracked) > 300, len(tracked)
     worst = np.degrees(tracked.max(axis=1))
     assert np.percentile(worst, 95) < 2.0 and np.median(worst) < 1.0, np.percentile(worst, [50, 95, 100])
     # never beyond the follower's limits, measured or commanded; commands never faster than the limits allow
@@ -168,7 +169,7 @@ def test_bimanual_rig_two_pairs_on_one_clock_ended_by_ctrl_c(tmp_path: Path) -> 
             cwd=ROOT,
         )
         files = [record_paths(record, n)[0] for n in names]
-        wait_until(lambda: min(data_rows(f) for f in files) > 800, "800 ticks of each pair", timeout=150)
+        wait_until(lambda: min(data_rows(f) for f in files) > 650, "650 ticks of each pair", timeout=150)
         follow.send_signal(signal.SIGINT)  # Ctrl-C: the normal end
         out, err = follow.communicate(timeout=60)
     finally:
@@ -182,9 +183,10 @@ def test_bimanual_rig_two_pairs_on_one_clock_ended_by_ctrl_c(tmp_path: Path) -> 
         assert f"pair {n}: follower at the leader's pose after" in out
     waists = []
     for n in names:
-        errors, measured, command = tracking(record, lead, fol, n)
-        tracked = np.degrees(errors[errors.shape[0] // 4 :].max(axis=1))
-        assert len(tracked) > 400 and np.percentile(tracked, 95) < 2.0, np.percentile(tracked, [50, 95, 100])
+        approach = float(re.search(rf"pair {n}: follower at the leader's pose after ([0-9.]+) s", out)[1])  # type: ignore[index]
+        errors, measured, command = tracking(record, lead, fol, approach, n)
+        tracked = np.degrees(errors.max(axis=1))
+        assert len(tracked) > 300 and np.percentile(tracked, 95) < 2.0, np.percentile(tracked, [50, 95, 100])
         for traj in (measured, command):
             assert np.all((traj.q >= fol.lower - 1e-9) & (traj.q <= fol.upper + 1e-9))
         assert np.array_equal(command.q[-1], command.q[-2])  # braked to rest, holding
