@@ -229,7 +229,7 @@ def _summary(args: argparse.Namespace, loop: FollowLoop, report: FollowReport, e
         out: dict[str, Any] = {"ok": error is None, "duration_s": report.duration, "ticks": report.ticks}
         out.update({"late_ticks": report.late_ticks, "interrupted": report.interrupted, "pairs": rows})
         if error is not None:
-            out.update({"error": error, "exit_code": 1})
+            out.update({"error": error, "exit_code": 1, "hint": None})
         print_json(out)
         return
     how = "stopped (Ctrl-C)" if report.interrupted else "ended"

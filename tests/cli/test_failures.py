@@ -43,6 +43,7 @@ def _failing(tmp: Path) -> dict[str, list[str]]:
         "scan": ["--port", NO_PORT],
         "bench": [missing],
         "serve": [missing],
+        "follow": [missing, config("vx300s")],
     }
 
 
