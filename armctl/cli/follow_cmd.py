@@ -130,27 +130,45 @@ def _specs(args: argparse.Namespace) -> list[_Spec]:
     return [_Spec(follower.name, leader, follower, jmap, args.leader_port, args.port[0] if args.port else None)]
 
 
+def _bus_ports(args: argparse.Namespace, specs: list[_Spec]) -> list[tuple[str, str | None]]:
+    """(leader port, follower port or None on --backend sim) per pair: the flags', else each config's [bus] port;
+    a missing port, or two arms on one port, is a UsageError before anything connects."""
+    ports: list[tuple[str, str | None]] = []
+    users: dict[str, str] = {}
+    for s in specs:
+        lport = s.leader_port or s.leader.bus.port
+        if not lport:
+            raise UsageError(f"no port for the leader {s.leader.name}: give --leader-port (or [bus] port)")
+        fport = None if args.backend == "sim" else s.follower_port or s.follower.bus.port
+        if args.backend != "sim" and not fport:
+            raise UsageError(f"no port for the follower {s.follower.name}: give --port (or [bus] port)")
+        for who, port in ((f"the leader of pair {s.name}", lport), (f"the follower of pair {s.name}", fport)):
+            if port is None:
+                continue
+            if port in users:
+                raise UsageError(f"{users[port]} and {who} are both on {port}: give each arm its own port")
+            users[port] = who
+        ports.append((lport, fport))
+    return ports
+
+
 @contextlib.contextmanager
-def _connected(args: argparse.Namespace, specs: list[_Spec]) -> Iterator[list[tuple[Backend, Backend]]]:
+def _connected(
+    args: argparse.Namespace, specs: list[_Spec], ports: list[tuple[str, str | None]]
+) -> Iterator[list[tuple[Backend, Backend]]]:
     """Every leader (torque off) and follower connected, closed at the end whatever happens."""
     from armctl.dynamixel.backend import CloseAction, DynamixelBackend
     from armctl.motion.backend import make_backend
 
     with contextlib.ExitStack() as stack:
         backends: list[tuple[Backend, Backend]] = []
-        for s in specs:
-            lport = s.leader_port or s.leader.bus.port
-            if not lport:
-                raise UsageError(f"no port for the leader {s.leader.name}: give --leader-port (or [bus] port)")
+        for s, (lport, fport) in zip(specs, ports):
             leader = DynamixelBackend(
                 s.leader, port=lport, baudrate=args.baud, torque=False, on_close=CloseAction.TORQUE_OFF, watchdog=None
             )
-            if args.backend == "sim":
+            if fport is None:
                 follower = make_backend(s.follower, "sim")
             else:
-                fport = s.follower_port or s.follower.bus.port
-                if not fport:
-                    raise UsageError(f"no port for the follower {s.follower.name}: give --port (or [bus] port)")
                 follower = make_backend(s.follower, "dynamixel", port=fport, baudrate=args.baud)
             stack.enter_context(leader)
             stack.enter_context(follower)
@@ -164,6 +182,7 @@ def run_follow(args: argparse.Namespace) -> int:
     from armctl.follow.record import PairRecorder
 
     specs = _specs(args)
+    ports = _bus_ports(args, specs)
     dt = 1.0 / args.rate
     many = len(specs) > 1
     with contextlib.ExitStack() as files:
@@ -181,7 +200,7 @@ def run_follow(args: argparse.Namespace) -> int:
                 )
                 files.callback(recorder.close)
             recorders.append(recorder)
-        backends = files.enter_context(_connected(args, specs))
+        backends = files.enter_context(_connected(args, specs, ports))
         links = [
             PairLink(s.name, leader, follower, s.map, dt, follower_simulated=args.backend == "sim", recorder=recorder)
             for s, (leader, follower), recorder in zip(specs, backends, recorders)

@@ -203,6 +203,7 @@ def test_bimanual_rig_two_pairs_on_one_clock_ended_by_ctrl_c(tmp_path: Path) -> 
         ([config("koch_v1_1_leader"), config("vx300s"), "--backend", "sim"], ["map.waist.leader"]),
         ([config("rigs/koch_leader_follower"), "--port", "x"], ["ARM=PORT"]),
         ([config("wx250s"), config("vx300s"), "--pair", "p"], ["--pair is for a rig"]),
+        ([config("rigs/aloha_bimanual")], ["are both on /dev/ttyUSB0", "its own port"]),
     ],
 )
 def test_refusals_are_one_line_exit_2(tmp_path: Path, args: list[str], words: list[str]) -> None:
