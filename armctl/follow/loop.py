@@ -100,8 +100,7 @@ class FollowLoop:
     def tick(self) -> None:
         """One period for every active pair."""
         live = [p for p in self.pairs if p.active]
-        t = self.t
-        self._each(live, lambda p: p.sense(t))
+        self._each(live, lambda p: p.sense(self.now))
         self._each(live, lambda p: p.send() if p.active else None)
         self._wait(live)
         self._advance()
@@ -144,6 +143,10 @@ class FollowLoop:
                 p.phase = Phase.STOPPED
         self.report.duration = self.t
 
+    def now(self) -> float:
+        """The loop's clock, s since the start: the wall clock when any backend is real, else ``t``."""
+        return time.monotonic() - self._start if self._realtime else self.t
+
     def _advance(self) -> None:
         self.t = time.monotonic() - self._start if self._realtime else self.t + self.dt
 
@@ -156,7 +159,7 @@ class FollowLoop:
                         backend.wait(self.dt)
                     except BackendError as exc:  # a leader's is seen at its next read
                         if backend is p.follower:
-                            p._faulted(exc)
+                            p.faulted(exc)
         if not self._realtime:
             return
         now = time.monotonic()

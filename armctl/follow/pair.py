@@ -27,6 +27,8 @@ from armctl.follow.mapping import JointMap
 from armctl.follow.smoothing import LIMIT_SHARE, Smoother, arm_limits
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from armctl.follow.record import PairRecorder
     from armctl.motion.backend import Backend
 
@@ -112,15 +114,17 @@ class PairLink:
 
     # ------------------------------------------------------------------------------------------- the leader
 
-    def sense(self, now: float) -> None:
-        """Read the leader and set the target (mapped, clamped). A failed read keeps the last target and is
-        retried next tick; :class:`LeaderLost` once no reading came for the budget (``now``: the loop's clock)."""
+    def sense(self, clock: Callable[[], float]) -> None:
+        """Read the leader and set the target (mapped, clamped). A failed read (after the link's own retries)
+        keeps the last target and is retried next tick; :class:`LeaderLost` once no reading came for the budget
+        since the first failure was seen (``clock()``: the loop's clock, s)."""
         try:
             q_l = self.leader.read_positions()
             g_l = self.leader.read_gripper()
         except BackendError as exc:
             self._fresh = False
             self.report.leader_retries += 1
+            now = clock()
             if self._lost_since is None:
                 self._lost_since = now
             if now - self._lost_since >= self.leader_budget:
@@ -166,7 +170,7 @@ class PairLink:
             command = self.gate(q, grip)
             self.follower.command_positions(command)
         except BackendError as exc:
-            self._faulted(exc)
+            self.faulted(exc)
             return
         self.command = np.array(command.q)
         self.report.ticks += 1
@@ -192,7 +196,7 @@ class PairLink:
             self.q = self.follower.read_positions()
             g_f = self.follower.read_gripper()
         except BackendError as exc:
-            self._faulted(exc)
+            self.faulted(exc)
             return
         arrived = np.max(np.abs(self.command - self.target)) <= APPROACH_TOLERANCE
         near = np.max(np.abs(self.q - self.target)) <= APPROACH_MEASURED_TOLERANCE
@@ -211,11 +215,12 @@ class PairLink:
             self.q = self.follower.read_positions()
             g_f = self.follower.read_gripper()
         except BackendError as exc:
-            self._faulted(exc)
+            self.faulted(exc)
             return
         self.recorder.write(t, None, self.q, g_f, self.command)
 
-    def _faulted(self, exc: BackendError) -> None:
+    def faulted(self, exc: BackendError) -> None:
+        """Stop this pair for the follower's fault ``exc`` (its backend sends nothing more; nor does the loop)."""
         self.phase, self.fault = Phase.FAULTED, exc
         self.report.fault = str(exc)
 
@@ -233,7 +238,7 @@ class PairLink:
             command = self.gate(rest, self._gripper_cmd)
             self.follower.command_positions(command)
         except BackendError as exc:
-            self._faulted(exc)
+            self.faulted(exc)
             return True
         self.command = np.array(command.q)
         done = bool(np.all(self.gate.velocity == 0.0) and np.array_equal(command.q, rest))
