@@ -20,7 +20,7 @@ import pickle
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -175,9 +175,9 @@ class _TimedPair(PairLink):
         super().__init__(name, leader, follower, joint_map, dt)
         self._sink, self._t_read = sink, 0.0
 
-    def sense(self, clock: Callable[[], float]) -> None:
+    def read_leader(self) -> None:
         self._t_read = time.monotonic()
-        super().sense(clock)
+        super().read_leader()
 
     def send(self) -> None:
         super().send()

@@ -1,11 +1,13 @@
 """The follow loop: N leader → follower pairs on one clock (ALOHA's bimanual teleoperation is two).
 
 Each tick: read every leader (:meth:`PairLink.sense`), send every follower its smoothed, gated command
-(:meth:`PairLink.send`) — with several pairs each pair does this on a thread of its own, so that the buses (one
-per arm) carry their transactions at the same time instead of one after another — let one period pass — simulated backends are stepped by ``dt``; when any backend is
+(:meth:`PairLink.send`), let one period pass — simulated backends are stepped by ``dt``; when any backend is
 real the loop sleeps to its own deadline (a late tick runs at once, never a catch-up burst) — then read every
-follower back (:meth:`PairLink.measure`). The clock is the loop's: ``t`` s since the start, ticks × ``dt``
-when every backend is simulated, else the wall clock (monotonic).
+follower back (:meth:`PairLink.measure`). With real buses (one per arm) each arm's transactions run on a thread
+of their own, so that the buses work at the same time: every leader read and the previous tick's follower
+read-backs at once, then every command at once; only the I/O runs there, the bookkeeping stays on the loop's
+thread. The clock is the loop's: ``t`` s since the start, ticks × ``dt`` when every backend is simulated, else
+the wall clock (monotonic).
 
 Endings: the ``duration`` or Ctrl-C (a normal end: every follower brakes to rest and holds, the report says
 so); a lost leader (:class:`~armctl.errors.LeaderLost`: every follower brakes and holds, then it is raised
@@ -58,14 +60,15 @@ class FollowLoop:
         self._start = time.monotonic()
         self.t = 0.0
         self._pool: ThreadPoolExecutor | None = None
+        self._pending: float | None = None  # overlapped loop: the end time of the tick whose read-back is owed
 
     def run(self, duration: float | None = None, on_tick: Callable[[FollowLoop], None] | None = None) -> FollowReport:
         """Follow for ``duration`` s of loop time (None: until Ctrl-C); ``on_tick`` is called after each tick."""
         gc.collect()
         self._start = time.monotonic()
         gc.freeze()  # what exists now is never scanned again: collections during the loop stay short
-        if len(self.pairs) > 1:
-            self._pool = ThreadPoolExecutor(len(self.pairs), thread_name_prefix="follow")
+        if self._realtime:  # real buses: each arm's transactions on a thread of its own, overlapping
+            self._pool = ThreadPoolExecutor(2 * len(self.pairs), thread_name_prefix="follow")
         try:
             while duration is None or self.t < duration - 1e-9:
                 if not any(p.active for p in self.pairs):
@@ -73,6 +76,7 @@ class FollowLoop:
                 self.tick()
                 if on_tick is not None:
                     on_tick(self)
+            self._finish_tick()
         except KeyboardInterrupt:
             self.report.interrupted = True
             self.brake()
@@ -100,24 +104,54 @@ class FollowLoop:
     def tick(self) -> None:
         """One period for every active pair."""
         live = [p for p in self.pairs if p.active]
-        self._each(live, lambda p: p.sense(self.now))
-        self._each(live, lambda p: p.send() if p.active else None)
+        if self._pool is None:
+            for p in live:
+                p.sense(self.now)
+            for p in live:
+                if p.active:
+                    p.send()
+            self._wait(live)
+            self._advance()
+            self.report.ticks += 1
+            self.report.duration = self.t
+            for p in live:
+                if p.active:
+                    p.measure(self.t)
+            return
+        # overlapped: the last tick's follower read-backs and this tick's leader reads at once (other buses)
+        pending = self._pending
+        jobs: list[Callable[[], None]] = [p.read_leader for p in live]
+        if pending is not None:
+            jobs += [p.read_follower for p in live]
+        self._all(jobs)
+        if pending is not None:
+            for p in live:
+                p.take_follower(pending)
+        live = [p for p in live if p.active]
+        for p in live:
+            p.take_leader(self.now)
+        self._all([p.send for p in live])
         self._wait(live)
         self._advance()
         self.report.ticks += 1
         self.report.duration = self.t
-        t = self.t
-        self._each(live, lambda p: p.measure(t) if p.active else None)
+        self._pending = self.t
 
-    def _each(self, pairs: Sequence[PairLink], job: Callable[[PairLink], None]) -> None:
-        """``job`` for every pair: on the pool's threads when there is one (their I/O overlaps), else in turn.
-        Every job has finished when this returns, even on Ctrl-C (nothing touches an arm while the loop brakes);
-        the first error of a job is raised."""
-        if self._pool is None or len(pairs) < 2:
-            for p in pairs:
-                job(p)
+    def _finish_tick(self) -> None:
+        """Take the follower read-backs the overlapped loop still owes for its last tick."""
+        if self._pending is None:
             return
-        futures: list[Future[None]] = [self._pool.submit(job, p) for p in pairs]
+        live = [p for p in self.pairs if p.active]
+        self._all([p.read_follower for p in live])
+        for p in live:
+            p.take_follower(self._pending)
+        self._pending = None
+
+    def _all(self, jobs: Sequence[Callable[[], None]]) -> None:
+        """Run ``jobs`` on the pool at once; every one has finished when this returns, even on Ctrl-C (nothing
+        touches an arm while the loop brakes). The jobs keep their own errors (see PairLink.read_*)."""
+        assert self._pool is not None
+        futures: list[Future[None]] = [self._pool.submit(job) for job in jobs]
         try:
             wait(futures)
         except KeyboardInterrupt:

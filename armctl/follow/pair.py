@@ -114,14 +114,27 @@ class PairLink:
 
     # ------------------------------------------------------------------------------------------- the leader
 
-    def sense(self, clock: Callable[[], float]) -> None:
-        """Read the leader and set the target (mapped, clamped). A failed read (after the link's own retries)
-        keeps the last target and is retried next tick; :class:`LeaderLost` once no reading came for the budget
-        since the first failure was seen (``clock()``: the loop's clock, s)."""
+    def read_leader(self) -> None:
+        """The leader's I/O alone: read it and keep the reading (or the error) for :meth:`take_leader`."""
         try:
-            q_l = self.leader.read_positions()
-            g_l = self.leader.read_gripper()
+            self._leader_reading: tuple[NDArray[np.float64], float | None] | BackendError = (
+                self.leader.read_positions(),
+                self.leader.read_gripper(),
+            )
         except BackendError as exc:
+            self._leader_reading = exc
+
+    def sense(self, clock: Callable[[], float]) -> None:
+        """Read the leader and set the target: :meth:`read_leader`, then :meth:`take_leader`."""
+        self.read_leader()
+        self.take_leader(clock)
+
+    def take_leader(self, clock: Callable[[], float]) -> None:
+        """Set the target (mapped, clamped) from the reading :meth:`read_leader` kept. A failed read (after the
+        link's own retries) keeps the last target and is retried next tick; :class:`LeaderLost` once no reading
+        came for the budget since the first failure was seen (``clock()``: the loop's clock, s)."""
+        reading = self._leader_reading
+        if isinstance(reading, BackendError):
             self._fresh = False
             self.report.leader_retries += 1
             now = clock()
@@ -130,11 +143,12 @@ class PairLink:
             if now - self._lost_since >= self.leader_budget:
                 raise LeaderLost(
                     f"leader lost: pair {self.name}: the leader {self.leader.arm.name} gave no reading for "
-                    f"{(now - self._lost_since) * 1000:.0f} ms (budget {self.leader_budget * 1000:.0f} ms): {exc}; "
-                    "the follower braked and holds"
+                    f"{(now - self._lost_since) * 1000:.0f} ms (budget {self.leader_budget * 1000:.0f} ms): "
+                    f"{reading}; the follower braked and holds"
                 ) from None
             self._reconnect_leader()
             return
+        q_l, g_l = reading
         self._lost_since, self._fresh = None, True
         self.leader_q = q_l
         arm = self.follower.arm
@@ -189,15 +203,29 @@ class PairLink:
         self._gripper_cmd += min(max(target - self._gripper_cmd, -step), step)
         return self._gripper_cmd
 
-    def measure(self, t: float) -> None:
-        """Read the follower back after the tick (``t``: s since the start), judge the approach and the
-        tracking error, and record."""
+    def read_follower(self) -> None:
+        """The follower's read-back I/O alone; the reading (or the error) is kept for :meth:`take_follower`."""
         try:
-            self.q = self.follower.read_positions()
-            g_f = self.follower.read_gripper()
+            self._follower_reading: tuple[NDArray[np.float64], float | None] | BackendError = (
+                self.follower.read_positions(),
+                self.follower.read_gripper(),
+            )
         except BackendError as exc:
-            self.faulted(exc)
+            self._follower_reading = exc
+
+    def measure(self, t: float) -> None:
+        """Read the follower back after the tick: :meth:`read_follower`, then :meth:`take_follower`."""
+        self.read_follower()
+        self.take_follower(t)
+
+    def take_follower(self, t: float) -> None:
+        """Take the follower's read-back of the tick ending at ``t`` s: judge the approach, and record (a failed
+        read stops the pair)."""
+        reading = self._follower_reading
+        if isinstance(reading, BackendError):
+            self.faulted(reading)
             return
+        self.q, g_f = reading
         arrived = np.max(np.abs(self.command - self.target)) <= APPROACH_TOLERANCE
         near = np.max(np.abs(self.q - self.target)) <= APPROACH_MEASURED_TOLERANCE
         if self.phase is Phase.APPROACH and arrived and near and self._fresh:
