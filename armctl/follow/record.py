@@ -27,7 +27,8 @@ def record_paths(path: str | Path, pair: str | None) -> tuple[Path, Path, Path]:
     path = Path(path)
     stem = path.stem if pair is None else f"{path.stem}.{pair}"
     suffix = path.suffix or ".csv"
-    return tuple(path.with_name(f"{stem}{extra}{suffix}") for extra in ("", ".leader", ".command"))  # type: ignore[return-value]
+    measured, leader, command = (path.with_name(f"{stem}{extra}{suffix}") for extra in ("", ".leader", ".command"))
+    return measured, leader, command
 
 
 class PairRecorder:
