@@ -1,4 +1,5 @@
-"""``armctl info|fk|ik RIG``: a rig file's frames and arms, every frame's pose, IK for several tool goals."""
+"""``armctl info|fk|ik RIG``: a rig file's frames, arms and leader → follower pairs, every frame's pose, IK for
+several tool goals."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from armctl.errors import UsageError
 from armctl.rig.ik import solve_rig
 from armctl.rig.kinematics import fk_frames
 from armctl.rig.rig_file import is_rig_file, load_rig
-from armctl.rig.tree import Rig
+from armctl.rig.tree import JointRule, Pair, Rig
 from armctl.text import fmt_deg, table
 from armctl.transforms import pose, rpy_from_matrix
 
@@ -23,6 +24,85 @@ __all__ = ["is_rig_file", "run_rig_info", "run_rig_fk", "run_rig_ik"]
 
 def _xyz_rpy(T: np.ndarray) -> tuple[list[float], list[float]]:
     return T[:3, 3].tolist(), np.degrees(rpy_from_matrix(T[:3, :3])).tolist()
+
+
+def _pair_rules(rig: Rig, pair: Pair) -> list[JointRule | None]:
+    """Every follower joint's rule, in the follower's joint order: its ``[pair.map.JOINT]`` or, without one, the
+    leader joint of the same name (None: the leader has no such joint, a map ``armctl follow`` refuses)."""
+    leader = next(a.arm for a in rig.arms if a.name == pair.leader)
+    follower = next(a.arm for a in rig.arms if a.name == pair.follower)
+    named = {r.follower: r for r in pair.rules}
+    rules: list[JointRule | None] = []
+    for joint in follower.joint_names:
+        rule = named.get(joint) or JointRule(joint, joint)
+        rules.append(rule if rule.leader in leader.joint_names else None)
+    return rules
+
+
+def _pair_grippers(rig: Rig, pair: Pair) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The leader's and follower's gripper ranges ``(closed, open)`` rad the pair maps onto each other (the
+    ``[pair.gripper]`` ones, else each arm's own), or None when either arm has no gripper."""
+    leader = next(a.arm for a in rig.arms if a.name == pair.leader).gripper
+    follower = next(a.arm for a in rig.arms if a.name == pair.follower).gripper
+    if leader is None or follower is None:
+        return None
+    return (
+        pair.leader_gripper or (leader.closed, leader.open),
+        pair.follower_gripper or (follower.closed, follower.open),
+    )
+
+
+def _pair_json(rig: Rig, pair: Pair) -> dict[str, object]:
+    grippers = _pair_grippers(rig, pair)
+    return {
+        "name": pair.name,
+        "leader": pair.leader,
+        "follower": pair.follower,
+        "map": {
+            joint: None
+            if rule is None
+            else {
+                "leader": rule.leader,
+                "sign": rule.sign,
+                "scale": rule.scale,
+                "offset_deg": math.degrees(rule.offset),
+            }
+            for joint, rule in zip(_follower_joints(rig, pair), _pair_rules(rig, pair))
+        },
+        "gripper": None
+        if grippers is None
+        else {
+            "leader_deg": [math.degrees(v) for v in grippers[0]],
+            "follower_deg": [math.degrees(v) for v in grippers[1]],
+        },
+    }
+
+
+def _follower_joints(rig: Rig, pair: Pair) -> tuple[str, ...]:
+    return next(a.arm for a in rig.arms if a.name == pair.follower).joint_names
+
+
+def _print_pair(rig: Rig, pair: Pair) -> None:
+    """One pair: a heading line, a table of the follower's joints (q_f = sign · scale · q_l + offset) and the
+    gripper ranges mapped onto each other."""
+    named = "" if pair.name == pair.follower else f" {pair.name}"
+    print(f"\npair{named}: {pair.leader} → {pair.follower}")
+    rows = [
+        [joint, "(none: follow refuses this map)", "-", "-", "-"]
+        if rule is None
+        else [joint, rule.leader, f"{rule.sign:+.0f}", f"{rule.scale:g}", f"{math.degrees(rule.offset):.2f}"]
+        for joint, rule in zip(_follower_joints(rig, pair), _pair_rules(rig, pair))
+    ]
+    print(table(["follower joint", "leader joint", "sign", "scale", "offset [deg]"], rows, align="llrrr"))
+    grippers = _pair_grippers(rig, pair)
+    if grippers is None:
+        print("gripper: not mapped (an arm has none)")
+    else:
+        (lc, lo), (fc, fo) = (np.degrees(g) for g in grippers)
+        print(
+            f"gripper [closed, open] [deg]: leader [{lc:.2f}, {lo:.2f}] → follower [{fc:.2f}, {fo:.2f}]"
+            + ("" if pair.leader_gripper or pair.follower_gripper else " (the arms' own)")
+        )
 
 
 def run_rig_info(args: argparse.Namespace) -> int:
@@ -51,7 +131,7 @@ def run_rig_info(args: argparse.Namespace) -> int:
                     }
                     for a in rig.arms
                 ],
-                "pairs": [{"leader": p.leader, "follower": p.follower} for p in rig.pairs],
+                "pairs": [_pair_json(rig, p) for p in rig.pairs],
             }
         )
         return 0
@@ -63,7 +143,7 @@ def run_rig_info(args: argparse.Namespace) -> int:
     ]
     print(table(["kind", "name", "arm", "parent", "xyz [m]", "rpy [deg]"], rows, align="llllrr"))
     for p in rig.pairs:
-        print(f"pair: {p.leader} → {p.follower}")
+        _print_pair(rig, p)
     return 0
 
 

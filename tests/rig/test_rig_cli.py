@@ -20,7 +20,8 @@ def test_info_lists_frames_arms_and_pairs() -> None:
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
     assert [a["arm"] for a in info["arms"]] == ["vx300s", "vx300s", "wx250s", "wx250s"]
-    assert info["n"] == 24 and info["pairs"][0] == {"leader": "left_leader", "follower": "left_follower"}
+    assert info["n"] == 24 and info["pairs"][0]["leader"] == "left_leader"
+    assert info["pairs"][0]["follower"] == "left_follower"
     np.testing.assert_allclose(info["frames"][0]["xyz_m"], [0.0, 0.0, 0.75])
     text = run_armctl("info", str(ALOHA))
     assert text.returncode == 0 and "right_follower" in text.stdout and "left_leader → left_follower" in text.stdout
