@@ -25,7 +25,7 @@ import pickle
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,9 +35,9 @@ from armctl.text import table
 if TYPE_CHECKING:
     from armctl.dynamixel.backend import DynamixelBackend
     from armctl.model.arm import Arm
-    from armctl.motion.gate import GatedCommand
+    from armctl.motion.gate import GatedCommand, SafetyGate
 
-__all__ = ["benchmark_bus", "bus_in_subprocess", "format_bus", "wire_bytes", "reference_arm"]
+__all__ = ["benchmark_bus", "brake_to_rest", "bus_in_subprocess", "format_bus", "wire_bytes", "reference_arm"]
 
 SYNC_WRITE_OVERHEAD = 14  # header 4, id, length 2, instruction, address 2, data length 2, CRC 2
 SYNC_READ_OVERHEAD = 14
@@ -152,10 +152,12 @@ def benchmark_bus(
                 if k >= warmup:
                     times.append(time.perf_counter() - t0)
                 backend.wait(gate.dt)  # not timed: the gate's period between commands
-            while gate.moving:  # to rest, through the backend: the checks timed below then all hold one pose
-                command = gate(gate.stopping_point(), grip)
+
+            def send(command: GatedCommand) -> None:
                 backend.command_positions(command)
                 backend.wait(gate.dt)
+
+            command = brake_to_rest(gate, grip, send)[-1]  # the checks timed below then all hold one pose
             # the same transactions through the bare SDK, on the same port
             link = backend.link
             ids, ticks = smap.goal_ticks(command.q, grip)
@@ -197,6 +199,26 @@ def benchmark_bus(
         "retries": retried,
         "sdk_failures": failures,
     }
+
+
+def brake_to_rest(
+    gate: SafetyGate, gripper: float | None, send: Callable[[GatedCommand], object], timeout: float = 10.0
+) -> list[GatedCommand]:
+    """Bring ``gate``'s arm to rest: brake, within the gate's limits, to the point where the joints stop if they
+    brake now, fixed once (a stopping point recomputed each tick lies ahead of the joints by their braking
+    distance, which grows as they speed up to reach it: chased, it runs away to the limits). Each command goes to
+    ``send``; returns them, the last at rest. ``timeout`` s of gate time without coming to rest is a RuntimeError."""
+    rest = gate.stopping_point()
+    commands: list[GatedCommand] = []
+    while gate.moving:
+        if len(commands) * gate.dt > timeout:
+            raise RuntimeError(f"the arm did not come to rest at {rest.tolist()} within {timeout:g} s")
+        commands.append(gate(rest, gripper))
+        send(commands[-1])
+    if not commands:  # already at rest: one command holding where the arm is
+        commands.append(gate(rest, gripper))
+        send(commands[-1])
+    return commands
 
 
 def _software_time(backend: DynamixelBackend, command: GatedCommand, cycles: int) -> float:
