@@ -129,6 +129,7 @@ def quintic_move(arm: Arm, q0: np.ndarray, q1: np.ndarray) -> Trajectory:
 def test_tick_quantised_plans_are_judged_after_smoothing_within_a_tick(arm, fraction: float) -> None:
     # a plan near its limits, read back through 4096-tick encoders: tick noise alone reads, over one control
     # tick, as 1.6-2.4x the acceleration limit; smoothed within one tick the plan's own usage shows again
+    arm = dataclasses.replace(arm, workspace=Workspace())  # a joint-space sweep, not a task: no table to hit
     v, a = arm_limits(arm)
     plan = quintic_move(arm, arm.home, arm.home + fraction * (arm.upper - arm.home))
     quantised = Trajectory(plan.t, np.round(plan.q / TICK) * TICK)
