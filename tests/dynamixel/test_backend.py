@@ -574,14 +574,24 @@ def test_joints_and_gripper_of_one_tick_come_from_one_sync_read(rig):
 
 def test_full_feedback_reads_velocity_in_the_same_sync_read(rig):
     arm = load("open_manipulator_x")
-    bus, backend = rig(arm, feedback=Feedback.FULL)
+    # no Bus Watchdog: a loaded machine's stall would stop the servos (tested on its own below), not the point here
+    bus, backend = rig(arm, feedback=Feedback.FULL, watchdog=None)
     t = time.monotonic()
-    gate = backend.safety_gate(1.0)  # one long step: the servos accelerate along their profiles
-    backend.command_positions(gate(arm.home + 0.8))
-    backend.wait(0.12)
     backend.read_positions()
-    v = backend.read_velocities()
-    assert v.shape == (arm.n,) and np.all(v > 0.5), v
+    assert backend.read_velocities().shape == (arm.n,) and np.all(backend.read_velocities() == 0.0)  # at rest
+    gate = backend.safety_gate(1.0)  # one long step: the servos accelerate along their profiles
+    seen, deadline = None, time.monotonic() + 60.0
+    for k in range(20):  # a stalled host may see a whole move end unread: then send the arm back, and look again
+        command = gate(arm.home + (0.8 if k % 2 == 0 else 0.0))
+        direction = np.sign(command.q - backend.read_positions())
+        backend.command_positions(command)
+        while np.max(np.abs(backend.read_positions() - command.q)) > 0.02 and time.monotonic() < deadline:
+            if np.all(backend.read_velocities() * direction > 0.5):  # all moving, toward the goal, in rad/s
+                seen = backend.read_velocities()
+                break
+        if seen is not None or time.monotonic() > deadline:
+            break
+    assert seen is not None, "no read caught the servos moving toward their goal"
     reads = [p for p in silent_since(bus, t) if p.instruction == Instruction.SYNC_READ]
     assert reads and all(p.params[2:4] == (10).to_bytes(2, "little") for p in reads)
     bus2, plain = rig(arm)
