@@ -7,8 +7,14 @@ with what a controller needs on top:
   armctl on the same bus gets a clear :class:`~armctl.errors.BackendError` instead of garbled packets;
 * every transaction that expects an answer is retried up to ``retries`` times on a timeout or a corrupt reply (the
   SDK's packet timeout is 2 × 16 ms + 2 ms, shorter than the 30–55 ms thread stalls some machines show, so one
-  isolated spurious timeout must not be a fault), attempt k waiting k times the SDK's timeout (a silent servo is
-  declared lost after about 34 + 68 + 102 ms), then raises :class:`CommunicationError` naming the servo;
+  isolated spurious timeout must not be a fault), attempt k waiting k times the SDK's timeout, then raises
+  :class:`CommunicationError` naming the servo;
+* a timeout counts only the time the link was watching the port: each gap between two looks counts at most
+  :data:`STALL_CAP_S`. A gap longer than that is the host not running armctl (a loaded machine, a busy Raspberry
+  Pi: pauses of 0.1–1 s), not the bus being silent: a real servo's answer waits in the port meanwhile, and an
+  emulated one (``armctl sim-bus``, :class:`~armctl.dynamixel.virtual_bus.VirtualBus`) may not have been run
+  either. A silent servo is declared lost after 34 + 68 + 102 = 204 ms of watching at 1 Mbps (2 retries): that
+  many ms of wall-clock time on a host that keeps armctl running, longer only by the pauses the host imposes;
 * the port waits for bytes in ``select`` rather than spinning as the SDK does, so a busy machine's other threads
   and processes (a simulated bus, say) are not starved of CPU while armctl waits for an answer;
 * replies are matched by id *and* length, so a late answer to an earlier request is skipped, not misread;
@@ -59,6 +65,7 @@ __all__ = [
 
 DEFAULT_RETRIES = 2  # extra attempts after a timeout or corrupt reply; attempt k waits k × the SDK's timeout
 POLL_S = 0.001  # s: longest wait for bytes in one read of the port (select: returns as soon as they arrive)
+STALL_CAP_S = 0.01  # s: most that one gap between two looks at the port counts towards a packet timeout
 STANDARD_BAUD_RATES = tuple(BAUD_RATES.values())  # the rates an X-series Baud Rate register can select
 _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
 _PORT_ERRORS = (serial.SerialException, OSError)
@@ -108,6 +115,8 @@ class _ExclusivePortHandler(PortHandler):
     stretching the packet timeout by ``timeout_scale`` (the attempt number, on retries)."""
 
     timeout_scale = 1.0
+    watched_s = 0.0
+    _looked = 0.0
     # set by the SDK's PortHandler (untyped): the port's state, and its pyserial port once open
     is_open: bool
     ser: serial.Serial | None
@@ -132,10 +141,24 @@ class _ExclusivePortHandler(PortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:
         super().setPacketTimeout(packet_length)
         self.packet_timeout *= self.timeout_scale
+        self._start_watching()
 
     def setPacketTimeoutMillis(self, msec: float) -> None:
         super().setPacketTimeoutMillis(msec)
         self.packet_timeout *= self.timeout_scale
+        self._start_watching()
+
+    def _start_watching(self) -> None:
+        self.watched_s = 0.0  # s the port has been watched since the packet timeout was set
+        self._looked = time.monotonic()
+
+    def getTimeSinceStart(self) -> float:
+        """ms of watching since the packet timeout was set (what the SDK compares with ``packet_timeout``): each
+        gap between two looks at the port counts at most :data:`STALL_CAP_S` (longer: the host did not run us)."""
+        now = time.monotonic()
+        self.watched_s += min(max(now - self._looked, 0.0), STALL_CAP_S)
+        self._looked = now
+        return self.watched_s * 1000.0
 
 
 class _StatusSyncRead(GroupSyncRead):

@@ -1,0 +1,82 @@
+"""Tests of armctl.dynamixel.link's answer timeouts: the budget a silent servo gets, counted in time spent watching.
+
+No wall-clock bound is asserted: the budget is read from the packet timeouts the link sets (hand-derived from the
+SDK's formula), and host pauses are simulated with a fake clock.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("dynamixel_sdk")
+
+from armctl.dynamixel import link as link_module
+from armctl.dynamixel.link import STALL_CAP_S, Link, _ExclusivePortHandler
+from armctl.dynamixel.virtual_bus import VirtualBus
+from armctl.errors import CommunicationError
+from tests.helpers import load
+
+
+class FakeClock:
+    """``time.monotonic`` stand-in that moves only when told to (s)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
+    fake = FakeClock()
+    monkeypatch.setattr(link_module.time, "monotonic", fake)
+    return fake
+
+
+def _port(clock: FakeClock, timeout_ms: float) -> _ExclusivePortHandler:
+    port = _ExclusivePortHandler("/dev/null")
+    port.setPacketTimeoutMillis(timeout_ms)
+    return port
+
+
+def test_a_host_pause_does_not_count_towards_the_packet_timeout(clock: FakeClock) -> None:
+    port = _port(clock, 34.0)
+    clock.now += 5.0  # the host ran something else for 5 s between two looks at the port
+    assert not port.isPacketTimeout()
+    assert port.watched_s == pytest.approx(STALL_CAP_S)
+
+
+def test_watched_silence_times_out_after_the_packet_timeout(clock: FakeClock) -> None:
+    port = _port(clock, 34.0)
+    looks = 0
+    while not port.isPacketTimeout():
+        clock.now += 0.001  # a look at the port every ms, nothing there
+        looks += 1
+        assert looks < 1000
+    assert looks == 35  # 34 ms watched: the 35th look is past it
+    assert port.isPacketTimeout()  # and it stays timed out (the SDK zeroes the timeout)
+
+
+def test_a_silent_servo_is_declared_lost_after_the_stated_budget() -> None:
+    """34 + 68 + 102 ms at 1 Mbps (plus each attempt's bytes at 10 µs): the SDK's 2 × 16 ms latency + 2 ms,
+    attempt k waiting k times that."""
+    arm = load("open_manipulator_x")
+    with VirtualBus.from_arm(arm) as bus, Link(bus.port, bus.baudrate) as link:
+        ids = tuple(bus.ids)
+        reader = link.sync_reader(132, 4, ids)
+        assert set(link.sync_read(reader)) == set(ids)
+        set_timeouts: list[float] = []
+        original = link.port.setPacketTimeout
+
+        def spy(packet_length: int) -> None:
+            original(packet_length)
+            set_timeouts.append(link.port.packet_timeout)
+
+        link.port.setPacketTimeout = spy  # type: ignore[method-assign]
+        bus.remove_servo(ids[1])
+        with pytest.raises(CommunicationError, match=f"servo {ids[1]}: .*3 attempts.*timeout"):
+            link.sync_read(reader)
+    per_attempt = 0.01 * (11 + 4) * len(ids) + 2 * 16.0 + 2.0  # ms: the SDK's formula for this Sync Read
+    assert set_timeouts == pytest.approx([per_attempt, 2 * per_attempt, 3 * per_attempt])
+    assert 204.0 < sum(set_timeouts) < 210.0  # ms: the budget the module docstring states (204 ms + wire time)
