@@ -28,7 +28,7 @@ from tests.helpers import assert_clean_error, load, run_armctl
 from tests.remote.helpers import CONFIG, Served, client_process, serve, sim_bus, wait_until
 
 ARM = load("wx250s")
-DEADMAN = "0.5"  # s: generous on a loaded machine (the 200 ms default is tested on the twin's clock)
+DEADMAN = "2.0"  # s: a loaded machine pauses client or server up to ~1 s (200 ms: tests/remote/test_control.py)
 
 
 @pytest.fixture(scope="module")
