@@ -119,8 +119,12 @@ def three(make_bus):
 def test_ping_reports_model_number_and_firmware(make_bus):
     specs = [VirtualServoSpec(i, m) for i, m in enumerate(sorted(SERVO_MODELS), start=1)]
     bus, port, ph = make_bus(specs)
+    # all pings, then all reads: a retried transaction's late answer (a starved emulator thread) then carries
+    # another id than the next request, which the SDK skips (it does not check lengths: a ping's answer would
+    # pass for the next Read of the same servo)
     for spec in specs:
         assert ok(ph.ping, port, spec.id) == SERVO_MODELS[spec.model_name].model_number
+    for spec in specs:
         assert ok(ph.read1ByteTxRx, port, spec.id, 6) == 48  # Firmware Version
     model, comm, _ = ph.ping(port, 99)
     assert comm == COMM_RX_TIMEOUT
