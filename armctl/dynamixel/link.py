@@ -7,14 +7,18 @@ with what a controller needs on top:
   armctl on the same bus gets a clear :class:`~armctl.errors.BackendError` instead of garbled packets;
 * every transaction that expects an answer is retried up to ``retries`` times on a timeout or a corrupt reply (the
   SDK's packet timeout is 2 × 16 ms + 2 ms, shorter than the 30–55 ms thread stalls some machines show, so one
-  isolated spurious timeout must not be a fault), attempt k waiting k times the SDK's timeout, then raises
-  :class:`CommunicationError` naming the servo;
+  isolated spurious timeout must not be a fault), then raises :class:`CommunicationError` naming the servo. The
+  first attempt waits the SDK's timeout (a packet lost to line noise costs 34 ms); retry k waits k times that, and
+  at least :data:`RETRY_TIMEOUTS_MS` (250 ms, then 500 ms): an emulated bus (``armctl sim-bus``,
+  :class:`~armctl.dynamixel.virtual_bus.VirtualBus`) is a program that a loaded host may not run for a few hundred
+  ms while armctl waits, as a real servo never is;
 * a timeout counts only the time the link was watching the port: each gap between two looks counts at most
   :data:`STALL_CAP_S`. A gap longer than that is the host not running armctl (a loaded machine, a busy Raspberry
   Pi: pauses of 0.1–1 s), not the bus being silent: a real servo's answer waits in the port meanwhile, and an
   emulated one (``armctl sim-bus``, :class:`~armctl.dynamixel.virtual_bus.VirtualBus`) may not have been run
-  either. A silent servo is declared lost after 34 + 68 + 102 = 204 ms of watching at 1 Mbps (2 retries): that
-  many ms of wall-clock time on a host that keeps armctl running, longer only by the pauses the host imposes;
+  either. A silent servo is declared lost after 34 + 250 + 500 = 784 ms of watching at 1 Mbps (2 retries; plus
+  the bytes' wire time): that much wall-clock time on a host that keeps armctl running, longer only by the pauses
+  the host imposes (the servos' Bus Watchdog stops them meanwhile if armctl sends nothing);
 * the port waits for bytes in ``select`` rather than spinning as the SDK does, so a busy machine's other threads
   and processes (a simulated bus, say) are not starved of CPU while armctl waits for an answer;
 * replies are matched by id *and* length, so a late answer to an earlier request is skipped, not misread;
@@ -66,6 +70,7 @@ __all__ = [
 DEFAULT_RETRIES = 2  # extra attempts after a timeout or corrupt reply; attempt k waits k × the SDK's timeout
 POLL_S = 0.001  # s: longest wait for bytes in one read of the port (select: returns as soon as they arrive)
 STALL_CAP_S = 0.01  # s: most that one gap between two looks at the port counts towards a packet timeout
+RETRY_TIMEOUTS_MS = (250.0, 500.0)  # least packet timeout of retry 1, 2 (and after), ms of watching
 STANDARD_BAUD_RATES = tuple(BAUD_RATES.values())  # the rates an X-series Baud Rate register can select
 _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
 _PORT_ERRORS = (serial.SerialException, OSError)
@@ -112,14 +117,17 @@ def usb_latency_timer(port: str, sysfs: Path = Path("/sys/bus/usb-serial/devices
 class _ExclusivePortHandler(PortHandler):
     """The SDK's PortHandler, opening the port with an exclusive lock, changing baud rate in place, waiting for
     bytes in ``select`` (up to :data:`POLL_S` per read, returning as soon as they come) instead of spinning, and
-    stretching the packet timeout by ``timeout_scale`` (the attempt number, on retries)."""
+    stretching the packet timeout by ``timeout_scale`` (the attempt number, on retries) to at least
+    ``timeout_floor_ms``."""
 
     timeout_scale = 1.0
+    timeout_floor_ms = 0.0
     watched_s = 0.0
     _looked = 0.0
     # set by the SDK's PortHandler (untyped): the port's state, and its pyserial port once open
     is_open: bool
     ser: serial.Serial | None
+    packet_timeout: float  # ms
 
     def setupPort(self, cflag_baud: int) -> bool:
         if self.is_open and self.ser is not None:
@@ -140,12 +148,12 @@ class _ExclusivePortHandler(PortHandler):
 
     def setPacketTimeout(self, packet_length: int) -> None:
         super().setPacketTimeout(packet_length)
-        self.packet_timeout *= self.timeout_scale
+        self.packet_timeout = max(self.packet_timeout * self.timeout_scale, self.timeout_floor_ms)
         self._start_watching()
 
     def setPacketTimeoutMillis(self, msec: float) -> None:
         super().setPacketTimeoutMillis(msec)
-        self.packet_timeout *= self.timeout_scale
+        self.packet_timeout = max(self.packet_timeout * self.timeout_scale, self.timeout_floor_ms)
         self._start_watching()
 
     def _start_watching(self) -> None:
@@ -251,11 +259,12 @@ class Link:
         if not self.port.is_open:
             raise PortLost(f"{self.port_name} is not open")
         self.port.is_using = False  # a transaction cut short (e.g. by Ctrl-C) must not block the next one
-        self.port.timeout_scale = 1.0
+        self.port.timeout_scale, self.port.timeout_floor_ms = 1.0, 0.0
 
     def _attempts(self) -> Iterator[int]:
         for attempt in range(self.retries + 1):
             self.port.timeout_scale = float(attempt + 1)  # a starved machine gets longer and longer to answer
+            self.port.timeout_floor_ms = RETRY_TIMEOUTS_MS[min(attempt, len(RETRY_TIMEOUTS_MS)) - 1] if attempt else 0.0
             if attempt:
                 self.retried += 1
                 try:
@@ -365,19 +374,33 @@ class Link:
         servo that did not answer after every retry."""
         self._prepare()
         result = COMM_SUCCESS
-        for _ in self._attempts():
+        for attempt in self._attempts():
             self.sync_read_sent = time.monotonic()
             try:
                 result = reader.txRxPacket()
+                if result == COMM_SUCCESS:
+                    replies = {i: (bytes(reader.data_dict[i]), reader.errors[i]) for i in reader.data_dict}
+                    if attempt:
+                        self._drop_late_answers(reader, attempt)
             except _PORT_ERRORS as exc:
                 raise self._lost(exc) from None
             self.port.is_using = False
             if result == COMM_SUCCESS:
-                return {i: (bytes(reader.data_dict[i]), reader.errors[i]) for i in reader.data_dict}
+                return replies
             if result not in _RETRYABLE:
                 break
         failed = getattr(reader, "failed_id", None)
         raise self._failure(failed, result, f"Sync Read of {what or f'address {reader.start_address}'}")
+
+    def _drop_late_answers(self, reader: _StatusSyncRead, attempts: int) -> None:
+        """After a Sync Read answered on a retry: the answers to the ``attempts`` requests before it may still come
+        (a starved emulated bus answers every request, late), and would pass for the next read's: read and drop
+        them, waiting at most one SDK timeout for each set (none comes when a request was really lost)."""
+        self.port.timeout_scale, self.port.timeout_floor_ms = 1.0, 0.0
+        for _ in range(attempts):
+            self.port.setPacketTimeout((11 + reader.data_length) * len(reader.data_dict))
+            if reader.rxPacket() != COMM_SUCCESS:
+                break
 
     def sync_writer(self, address: int, length: int) -> GroupSyncWrite:
         return GroupSyncWrite(self.port, self.ph, address, length)

@@ -6,6 +6,9 @@ SDK's formula), and host pauses are simulated with a fake clock.
 
 from __future__ import annotations
 
+import time
+from typing import Any
+
 import pytest
 
 pytest.importorskip("dynamixel_sdk")
@@ -59,8 +62,8 @@ def test_watched_silence_times_out_after_the_packet_timeout(clock: FakeClock) ->
 
 
 def test_a_silent_servo_is_declared_lost_after_the_stated_budget() -> None:
-    """34 + 68 + 102 ms at 1 Mbps (plus each attempt's bytes at 10 µs): the SDK's 2 × 16 ms latency + 2 ms,
-    attempt k waiting k times that."""
+    """34 + 250 + 500 ms at 1 Mbps (plus the bytes at 10 µs): the SDK's 2 × 16 ms latency + 2 ms, then the
+    retries' floors (k times the SDK's timeout is less at 1 Mbps)."""
     arm = load("open_manipulator_x")
     with VirtualBus.from_arm(arm) as bus, Link(bus.port, bus.baudrate) as link:
         ids = tuple(bus.ids)
@@ -78,5 +81,27 @@ def test_a_silent_servo_is_declared_lost_after_the_stated_budget() -> None:
         with pytest.raises(CommunicationError, match=f"servo {ids[1]}: .*3 attempts.*timeout"):
             link.sync_read(reader)
     per_attempt = 0.01 * (11 + 4) * len(ids) + 2 * 16.0 + 2.0  # ms: the SDK's formula for this Sync Read
-    assert set_timeouts == pytest.approx([per_attempt, 2 * per_attempt, 3 * per_attempt])
-    assert 204.0 < sum(set_timeouts) < 210.0  # ms: the budget the module docstring states (204 ms + wire time)
+    assert set_timeouts == pytest.approx([per_attempt, 250.0, 500.0])
+    assert 784.0 < sum(set_timeouts) < 786.0  # ms: the budget the module docstring states (784 ms + wire time)
+
+
+def test_an_emulated_bus_not_run_for_300_ms_is_waited_for() -> None:
+    """The emulator's thread paused 300 ms before answering (what a loaded host does to ``armctl sim-bus``): the
+    retries' longer timeouts wait for it, and the late first answer is not taken for the retry's."""
+    arm = load("open_manipulator_x")
+    with VirtualBus.from_arm(arm) as bus, Link(bus.port, bus.baudrate) as link:
+        ids = tuple(bus.ids)
+        reader = link.sync_reader(132, 4, ids)
+        process, paused = bus._process, [False]
+
+        def late(packet: Any, t_rx: float) -> Any:
+            if not paused[0]:
+                paused[0] = True
+                time.sleep(0.3)
+            return process(packet, t_rx)
+
+        bus._process = late  # type: ignore[method-assign,assignment]
+        first = link.sync_read(reader)
+        assert paused[0] and link.retried >= 1 and set(first) == set(ids)
+        bus.set_present_position_tick(ids[0], 1234)
+        assert link.sync_read(reader)[ids[0]][0] == (1234).to_bytes(4, "little")  # a fresh answer, not a late one
