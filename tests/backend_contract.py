@@ -153,6 +153,14 @@ class BackendContract:
         backend.wait(0.5)
         fallen = backend.read_positions()
         assert abs(fallen[joint] - loaded[joint]) > math.radians(3.0), "torque off: gravity must move the joint"
+        # the pose torque-on holds is the one it finds: wait until the limp arm has come to rest (a busy host can
+        # stall between reading Present Position and enabling torque, while a still-falling arm goes on falling)
+        for _ in range(100):
+            backend.wait(0.1)
+            now = backend.read_positions()
+            if np.abs(now - fallen).max() < math.radians(0.2):
+                break
+            fallen = now
         backend.set_torque(True)
         held = backend.read_positions()
         backend.wait(1.0)
