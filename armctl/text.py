@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["fmt_deg", "fmt_xyz_mm", "table"]
+__all__ = ["fmt_deg", "fmt_joint", "fmt_joint_range", "fmt_xyz_mm", "joint_scale", "joint_unit", "joints_json", "table"]
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[Any]], align: str | None = None) -> str:
@@ -43,3 +43,42 @@ def fmt_deg(values: NDArray[np.float64] | Sequence[float], digits: int = 2) -> s
 def fmt_xyz_mm(p: NDArray[np.float64]) -> str:
     """A point (3,) m as "(x, y, z) mm" for messages."""
     return "(" + ", ".join(f"{v * 1000:.1f}" for v in p) + ") mm"
+
+
+def joint_unit(prismatic: bool | np.bool_) -> str:
+    """The unit people see a joint's q in: ``"mm"`` (prismatic) or ``"deg"`` (revolute)."""
+    return "mm" if prismatic else "deg"
+
+
+def joint_scale(prismatic: bool | np.bool_) -> float:
+    """Factor from a joint's q in SI (m or rad) to what people see (mm or deg)."""
+    return 1000.0 if prismatic else 180.0 / math.pi
+
+
+def fmt_joint(value: float, prismatic: bool | np.bool_, spec: str = ".2f", per: str = "") -> str:
+    """A joint value in SI (m or rad; m/s or rad/s with ``per="/s"``) as people read it, formatted with ``spec``
+    and its unit: ``"250.00 mm"``, ``"14.32 deg"``, ``"40.0 mm/s"``."""
+    return f"{value * joint_scale(prismatic):{spec}} {joint_unit(prismatic)}{per}"
+
+
+def fmt_joint_range(lower: float, upper: float, prismatic: bool | np.bool_, spec: str = ".2f") -> str:
+    """A joint's limits in SI as ``"[0.00, 1000.00] mm"`` (or deg)."""
+    k = joint_scale(prismatic)
+    return f"[{lower * k:{spec}}, {upper * k:{spec}}] {joint_unit(prismatic)}"
+
+
+def joints_json(
+    values: NDArray[np.float64] | Sequence[float],
+    prismatic: Sequence[bool] | NDArray[np.bool_],
+    key: str = "q",
+    units: bool = True,
+) -> dict[str, list[Any]]:
+    """Joint values (n,) SI for ``--json``: ``{key}_deg`` (deg) when every joint is revolute, else ``key`` in SI
+    and, with ``units``, ``{key}_units`` naming each one's unit (``"m"`` or ``"rad"``), as ``ik --json`` does."""
+    flags = [bool(p) for p in prismatic]
+    if not any(flags):
+        return {f"{key}_deg": np.degrees(np.asarray(values, dtype=float)).tolist()}
+    out: dict[str, list[Any]] = {key: np.asarray(values, dtype=float).tolist()}
+    if units:
+        out[f"{key}_units"] = ["m" if p else "rad" for p in flags]
+    return out

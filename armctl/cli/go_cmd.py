@@ -22,6 +22,7 @@ from armctl.cli.session import ProgressBar, add_motion_options, describe_pose, m
 from armctl.errors import PlanningError, UsageError
 from armctl.model.arm import Arm
 from armctl.model.poses import named_pose, pose_names
+from armctl.text import fmt_joint, fmt_joint_range, joints_json
 
 if TYPE_CHECKING:
     from armctl.motion.controller import Controller
@@ -60,8 +61,8 @@ def _goal(args: argparse.Namespace, arm: Arm) -> tuple[str, NDArray[np.float64]]
     if outside.size:
         j = int(outside[0])
         raise UsageError(
-            f"--q: {arm.joint_names[j]} at {math.degrees(q[j]):g} deg is outside its limits "
-            f"[{math.degrees(arm.lower[j]):g}, {math.degrees(arm.upper[j]):g}] deg"
+            f"--q: {arm.joint_names[j]} at {fmt_joint(q[j], arm.prismatic[j], 'g')} is outside its limits "
+            f"{fmt_joint_range(arm.lower[j], arm.upper[j], arm.prismatic[j], 'g')}"
         )
     return "joints", q
 
@@ -98,14 +99,19 @@ def run_go(args: argparse.Namespace) -> int:
             controller.follow(plan, progress=bar)  # Ctrl-C: the arm brakes and holds, Interrupted (exit 130)
         q = controller.q
     miss = np.abs(q - q_goal)
-    success = bool(miss.max() <= REACHED_JOINTS)
+    # the tolerance is an angle; a prismatic joint's is as many mm (1 mm counts as 1 deg, Arm.per_radian)
+    success = bool((miss / arm.per_radian).max() <= REACHED_JOINTS)
     if args.json:
+        # an arm with a prismatic joint: joints in SI with their units (q_units), the error per joint in them
+        error = (
+            {"end_error": miss.tolist()} if arm.has_prismatic else {"end_error_deg": math.degrees(float(miss.max()))}
+        )
         print_json(
             {
                 **pose_json(arm, q),
                 "pose": args.pose,
-                "goal_q_deg": np.degrees(q_goal).tolist(),
-                "end_error_deg": math.degrees(float(miss.max())),
+                **joints_json(q_goal, arm.prismatic, "goal_q", units=False),
+                **error,
                 "success": success,
                 "ok": success,
                 "duration_s": plan.duration,
@@ -114,12 +120,14 @@ def run_go(args: argparse.Namespace) -> int:
     else:
         print(describe_pose(arm, q))
         where = f"pose {label}" if args.pose is not None else "the joint goal"
-        print(f"at {where}: largest joint error {math.degrees(float(miss.max())):.2f} deg after {plan.duration:.2f} s")
+        j = int(np.argmax(miss / arm.per_radian))
+        print(f"at {where}: largest joint error {fmt_joint(miss[j], arm.prismatic[j])} after {plan.duration:.2f} s")
     if not success:
-        j = int(np.argmax(miss))
+        j = int(np.argmax(miss / arm.per_radian))
+        tolerance = REACHED_JOINTS * arm.per_radian[j]
         print(
-            f"armctl go: the arm stopped short: {arm.joint_names[j]} ended {math.degrees(miss[j]):.1f} deg from "
-            f"the goal (tolerance {math.degrees(REACHED_JOINTS):.1f} deg)",
+            f"armctl go: the arm stopped short: {arm.joint_names[j]} ended {fmt_joint(miss[j], arm.prismatic[j], '.1f')} "
+            f"from the goal (tolerance {fmt_joint(tolerance, arm.prismatic[j], '.1f')})",
             file=sys.stderr,
         )
         return 1

@@ -29,6 +29,7 @@ from armctl.errors import Interrupted, UsageError
 from armctl.model.arm import Arm
 from armctl.motion.planning import LinePlan
 from armctl.motion.trajectory import Trajectory
+from armctl.text import fmt_joint
 
 if TYPE_CHECKING:
     from armctl.motion.controller import Controller
@@ -354,7 +355,8 @@ def run_replay(args: argparse.Namespace) -> int:
         q = controller.q
     # the arm, not the stream, says whether the replay happened: a jammed or stopped joint ends elsewhere
     miss = np.abs(q - trajectory.q[-1])
-    success = bool(miss.max() <= REPLAY_END_TOLERANCE)
+    # the tolerance is an angle; a prismatic joint's is as many mm (1 mm counts as 1 deg, Arm.per_radian)
+    success = bool((miss / arm.per_radian).max() <= REPLAY_END_TOLERANCE)
     if args.json:
         print_json(
             {
@@ -363,7 +365,12 @@ def run_replay(args: argparse.Namespace) -> int:
                 "ticks": report.ticks,
                 "success": success,
                 "ok": success,
-                "end_error_deg": math.degrees(float(miss.max())),
+                # an arm with a prismatic joint: the error per joint in SI, in the units q_units names
+                **(
+                    {"end_error": miss.tolist()}
+                    if arm.has_prismatic
+                    else {"end_error_deg": math.degrees(float(miss.max()))}
+                ),
                 "conditioned": conditioned.summary(),
             }
         )
@@ -371,10 +378,11 @@ def run_replay(args: argparse.Namespace) -> int:
         print(f"replayed {len(trajectory)} samples ({trajectory.duration / speed:.2f} s) from {args.file}")
         print(describe_pose(arm, q))
     if not success:
-        j = int(np.argmax(miss))
+        j = int(np.argmax(miss / arm.per_radian))
+        slides, tolerance = arm.prismatic[j], REPLAY_END_TOLERANCE * arm.per_radian[j]
         print(
-            f"armctl replay: the arm did not follow: {arm.joint_names[j]} ended {math.degrees(miss[j]):.1f} deg "
-            f"from the last sample (tolerance {math.degrees(REPLAY_END_TOLERANCE):.1f} deg)",
+            f"armctl replay: the arm did not follow: {arm.joint_names[j]} ended {fmt_joint(miss[j], slides, '.1f')} "
+            f"from the last sample (tolerance {fmt_joint(tolerance, slides, '.1f')})",
             file=sys.stderr,
         )
         return 1

@@ -81,14 +81,15 @@ def _replay_marks(arm: Arm, trajectory: Trajectory, source: str) -> ReplayMarks:
     from armctl.motion.conditioning import condition
     from armctl.motion.plot import ReplayMarks
     from armctl.motion.trajectory_file import LIMIT_TOLERANCE
+    from armctl.text import fmt_joint, fmt_joint_range
 
     outside = [(int(i), int(j)) for i, j in np.argwhere((trajectory.q < arm.lower) | (trajectory.q > arm.upper))]
     beyond = (trajectory.q < arm.lower - LIMIT_TOLERANCE) | (trajectory.q > arm.upper + LIMIT_TOLERANCE)
     if np.any(beyond):
         i, j = map(int, np.argwhere(beyond)[0])
         note = (
-            f"{arm.joint_names[j]} = {np.degrees(trajectory.q[i, j]):.2f} deg at t = {trajectory.t[i]:.2f} s is "
-            f"beyond its limits [{np.degrees(arm.lower[j]):.2f}, {np.degrees(arm.upper[j]):.2f}] deg"
+            f"{arm.joint_names[j]} = {fmt_joint(trajectory.q[i, j], arm.prismatic[j])} at t = {trajectory.t[i]:.2f} s "
+            f"is beyond its limits {fmt_joint_range(arm.lower[j], arm.upper[j], arm.prismatic[j])}"
         )
         return ReplayMarks(outside, (), note, refusal=True)
     try:

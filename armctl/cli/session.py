@@ -24,6 +24,7 @@ from armctl.cli.common import add_json_flag
 from armctl.cli.numbers import BAUD, MARGIN, RATE, SPEED, Real
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
+from armctl.text import fmt_joint, joints_json
 from armctl.transforms import rpy_from_matrix
 
 if TYPE_CHECKING:
@@ -211,12 +212,13 @@ class ProgressBar:
 
 
 def pose_json(arm: Arm, q: NDArray[np.float64]) -> dict[str, object]:
-    """The tool pose at joints ``q`` (n,) rad for ``--json``: ``xyz`` (m), ``rpy_deg``, ``q_deg``."""
+    """The tool pose at joints ``q`` (n,) rad for ``--json``: ``xyz`` (m), ``rpy_deg``, ``q_deg`` (an arm with a
+    prismatic joint: ``q`` in SI and ``q_units``, as ``ik --json``)."""
     T = arm.fk(q)
     return {
         "xyz": T[:3, 3].tolist(),
         "rpy_deg": np.degrees(rpy_from_matrix(T[:3, :3])).tolist(),
-        "q_deg": np.degrees(q).tolist(),
+        **joints_json(q, arm.prismatic),
     }
 
 
@@ -225,5 +227,8 @@ def describe_pose(arm: Arm, q: NDArray[np.float64]) -> str:
     T = arm.fk(q)
     xyz = " ".join(f"{v * 1000:.1f}" for v in T[:3, 3])
     rpy = " ".join(f"{math.degrees(v):.1f}" for v in rpy_from_matrix(T[:3, :3]))
+    if arm.has_prismatic:  # each joint with its unit (mm for a prismatic one)
+        shown = " ".join(fmt_joint(v, p, ".1f") for v, p in zip(q, arm.prismatic))
+        return f"tool xyz [mm]: {xyz}   rpy [deg]: {rpy}\njoints:  {shown}"
     joints = " ".join(f"{math.degrees(v):.1f}" for v in q)
     return f"tool xyz [mm]: {xyz}   rpy [deg]: {rpy}\njoints [deg]:  {joints}"

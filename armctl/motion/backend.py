@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from armctl.errors import BackendError, ParameterError
 from armctl.motion.gate import ForgedCommand, GatedCommand, SafetyGate
+from armctl.text import fmt_joint, fmt_joint_range
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -191,8 +192,8 @@ class Backend(ABC):
         if np.any(bad):
             j = int(np.argmax(bad))
             raise BackendError(
-                f"{names[j]}: command {math.degrees(q[j]):.3f} deg is outside its limits "
-                f"[{math.degrees(arm.lower[j]):.3f}, {math.degrees(arm.upper[j]):.3f}] deg; nothing was sent",
+                f"{names[j]}: command {fmt_joint(q[j], arm.prismatic[j], '.3f')} is outside its limits "
+                f"{fmt_joint_range(arm.lower[j], arm.upper[j], arm.prismatic[j], '.3f')}; nothing was sent",
                 joint=names[j],
             )
         g = arm.gripper
@@ -220,9 +221,10 @@ class Backend(ABC):
             j = int(np.argmax(over))
             gripper_name = self.arm.gripper.name if self.arm.gripper is not None else "gripper"
             name = self.arm.joint_names[j] if j < self.arm.n else gripper_name
+            slides = j < self.arm.n and bool(self.arm.prismatic[j])  # the gripper's step is an angle
             raise BackendError(
-                f"{name}: command steps {math.degrees(step[j]):.3f} deg {elapsed * 1000:.1f} ms after the last one, "
-                f"more than its velocity limit allows ({math.degrees(budget[j]):.3f} deg); nothing was sent",
+                f"{name}: command steps {fmt_joint(step[j], slides, '.3f')} {elapsed * 1000:.1f} ms after the last one, "
+                f"more than its velocity limit allows ({fmt_joint(budget[j], slides, '.3f')}); nothing was sent",
                 joint=name,
             )
         self._pending = (q, g_ref if gripper is None else gripper, now, budget - step)

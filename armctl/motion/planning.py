@@ -21,7 +21,7 @@ from armctl.motion.joint_path import JointPath
 from armctl.motion.line_path import Line, LineBreak, LinePath, Unfold, follow_line, line_deviation, pitch_of
 from armctl.motion.timing import arm_limits, joint_line, sample_timing, timed_samples
 from armctl.motion.trajectory import Trajectory, retime_factor
-from armctl.text import fmt_xyz_mm
+from armctl.text import fmt_joint, fmt_joint_range, fmt_xyz_mm
 from armctl.transforms import pose
 
 if TYPE_CHECKING:
@@ -260,9 +260,8 @@ def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
     if np.any(beyond > START_TOLERANCE):
         j = int(np.argmax(beyond))
         raise PlanningError(
-            f"{arm.joint_names[j]} is {math.degrees(beyond[j]):.1f} deg beyond its limit: "
-            f"bring it back within [{math.degrees(arm.lower[j]):.1f}, "
-            f"{math.degrees(arm.upper[j]):.1f}] deg first"
+            f"{arm.joint_names[j]} is {fmt_joint(beyond[j], arm.prismatic[j], '.1f')} beyond its limit: "
+            f"bring it back within {fmt_joint_range(arm.lower[j], arm.upper[j], arm.prismatic[j], '.1f')} first"
         )
     return np.clip(q, arm.lower, arm.upper)
 

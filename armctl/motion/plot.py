@@ -5,10 +5,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from armctl.text import joint_scale
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -41,7 +43,7 @@ def plot_trajectory(
     nets: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]] = (),
     marks: ReplayMarks | None = None,
 ) -> Path:
-    """Write a PNG with the joint angles (deg) against time (s) and the tool path (mm) in 3-D; returns its path.
+    """Write a PNG with the joint angles (deg; prismatic joints in mm on an axis of their own) against time (s) and the tool path (mm) in 3-D; returns its path.
 
     ``compare``: a second trajectory of the same arm (e.g. an edited copy), drawn with it: its joints dashed,
     its tool path in a second colour; ``labels`` name the two. ``nets``: control nets ``(rest, moved)``, each
@@ -59,18 +61,35 @@ def plot_trajectory(
     other = None if compare is None else arm.fk(compare.q)[:, :3, 3] * 1000.0
     fig = plt.figure(figsize=(12, 5), dpi=100)
     ax = fig.add_subplot(1, 2, 1)
+    gripper = trajectory.gripper is not None and arm.gripper is not None
+    angles = not arm.prismatic.all() or gripper  # anything in degrees: a revolute joint, the gripper
+    # the panel's own y axis is in deg; prismatic joints get a mm axis of their own (the right one, or the only one)
+    axes = {False: ax, True: (ax.twinx() if angles else ax) if arm.has_prismatic else ax}
+    colours = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * (arm.n + 1))
     for j, name in enumerate(arm.joint_names):
-        (line,) = ax.plot(trajectory.t, np.degrees(trajectory.q[:, j]), label=name)
+        on, slides = axes[bool(arm.prismatic[j])], bool(arm.prismatic[j])
+        scale = joint_scale(slides)
+        (line,) = on.plot(trajectory.t, trajectory.q[:, j] * scale, label=name, color=next(colours))
         if compare is not None:
-            ax.plot(compare.t, np.degrees(compare.q[:, j]), "--", color=line.get_color())
-    if trajectory.gripper is not None and arm.gripper is not None:
-        ax.plot(trajectory.t, np.degrees(trajectory.gripper), ":", label=arm.gripper.name)
+            on.plot(compare.t, compare.q[:, j] * scale, "--", color=line.get_color())
+    if gripper:
+        assert trajectory.gripper is not None and arm.gripper is not None
+        ax.plot(trajectory.t, np.degrees(trajectory.gripper), ":", label=arm.gripper.name, color=next(colours))
     if marks is not None:
-        _draw_marks(ax, trajectory, marks)
+        _draw_marks(axes, arm, trajectory, marks)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("joint angle [deg]" + (f" (dashed: {labels[1]})" if compare is not None else ""))
+    dashed = f" (dashed: {labels[1]})" if compare is not None else ""
+    if angles:
+        ax.set_ylabel("joint angle [deg]" + dashed)
+    if arm.has_prismatic:
+        axes[True].set_ylabel("joint position [mm]" + ("" if angles else dashed))
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    if axes[True] is ax:
+        ax.legend(fontsize="small", loc="best")
+    else:  # one legend for both axes
+        handles, names = ax.get_legend_handles_labels()
+        more, more_names = axes[True].get_legend_handles_labels()
+        axes[True].legend(handles + more, names + more_names, fontsize="small", loc="best")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     ax3.plot(
         tool[:, 0],
@@ -118,14 +137,20 @@ def plot_trajectory(
     return path
 
 
-def _draw_marks(ax: object, trajectory: Trajectory, marks: ReplayMarks) -> None:
-    """Replay's changes on the joint panel: shaded re-timed stretches, red crosses on samples beyond a limit."""
+def _draw_marks(axes: dict[bool, Any], arm: Arm, trajectory: Trajectory, marks: ReplayMarks) -> None:
+    """Replay's changes on the joint panel (``axes``: its deg axis at False, its mm axis at True): shaded
+    re-timed stretches, red crosses on samples beyond a limit (on the axis of that joint's unit)."""
     for n, (start, end) in enumerate(marks.slowed):
-        ax.axvspan(start, end, color="tab:orange", alpha=0.15, label="re-timed" if n == 0 else None)  # type: ignore[attr-defined]
+        axes[False].axvspan(start, end, color="tab:orange", alpha=0.15, label="re-timed" if n == 0 else None)
     if marks.outside:
         i, j = np.asarray(marks.outside, dtype=int).T
-        label = "beyond a limit" + (" (refused)" if marks.refusal else " (clamped)")
-        ax.plot(trajectory.t[i], np.degrees(trajectory.q[i, j]), "x", color="tab:red", markersize=5, label=label)  # type: ignore[attr-defined]
+        label: str | None = "beyond a limit" + (" (refused)" if marks.refusal else " (clamped)")
+        for slides in (False, True):
+            pick = arm.prismatic[j] == slides
+            if pick.any():
+                y = trajectory.q[i[pick], j[pick]] * joint_scale(slides)
+                axes[slides].plot(trajectory.t[i[pick]], y, "x", color="tab:red", markersize=5, label=label)
+                label = None
 
 
 def _draw_net(ax: object, P: NDArray[np.float64], style: str, color: str, label: str | None) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import TrajectoryError
+from armctl.text import fmt_joint, joint_scale
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -108,15 +109,18 @@ def check_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajectory"
     a = np.abs(trajectory.accelerations()) * speed**2 / arm.max_acceleration
     if v.size and v.max() >= (a.max() if a.size else 0.0) ** 0.5:
         i, j = np.unravel_index(int(np.argmax(v)), v.shape)
+        scale = joint_scale(arm.prismatic[j])
         what = (
-            f"{arm.joint_names[j]} moves at {math.degrees(v[i, j] * arm.max_velocity[j]):.1f} deg/s "
-            f"(limit {math.degrees(arm.max_velocity[j]):.1f}) at t = {trajectory.t[i]:.3f} s"
+            f"{arm.joint_names[j]} moves at {fmt_joint(v[i, j] * arm.max_velocity[j], arm.prismatic[j], '.1f', '/s')} "
+            f"(limit {arm.max_velocity[j] * scale:.1f}) at t = {trajectory.t[i]:.3f} s"
         )
     else:
         i, j = np.unravel_index(int(np.argmax(a)), a.shape)
+        scale = joint_scale(arm.prismatic[j])
         what = (
-            f"{arm.joint_names[j]} accelerates at {math.degrees(a[i, j] * arm.max_acceleration[j]):.0f} deg/s² "
-            f"(limit {math.degrees(arm.max_acceleration[j]):.0f})"
+            f"{arm.joint_names[j]} accelerates at "
+            f"{fmt_joint(a[i, j] * arm.max_acceleration[j], arm.prismatic[j], '.0f', '/s²')} "
+            f"(limit {arm.max_acceleration[j] * scale:.0f})"
         )
     raise TrajectoryError(f"{source}: too fast: {what}; it needs to play {factor:.2f}× slower", hint=RETIME_HINT)
 
