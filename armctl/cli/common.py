@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from armctl.cli.numbers import LengthValue
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
 from armctl.model.arm_file import load_arm
@@ -37,6 +38,24 @@ def joint_angles_deg(arm: Arm, values: Sequence[float] | None, flag: str) -> NDA
     q = np.radians(np.asarray(values, dtype=float))
     if not np.all(np.isfinite(q)):
         raise UsageError(f"{flag}: angles must be finite numbers")
+    return q
+
+
+def joint_values(arm: Arm, values: Sequence[float] | None, flag: str) -> NDArray[np.float64]:
+    """``--q``/``--q0`` → q (n,) in SI: a bare number is deg (mm for a prismatic joint), a :class:`LengthValue` is
+    m and only a prismatic joint takes one; None → home. An arm without prismatic joints: as everywhere else."""
+    if values is None or not arm.has_prismatic:
+        if values is not None and any(isinstance(v, LengthValue) for v in values):
+            raise UsageError(f"{flag}: a length is a prismatic joint's value; {arm.name} has none (angles in deg)")
+        return joint_angles_deg(arm, values, flag)
+    if len(values) != arm.n:
+        units = ", ".join(f"{j.name} [{j.unit}]" for j in arm.joints)
+        raise UsageError(f"{flag} needs {arm.n} values ({units}), got {len(values)}")
+    q = np.empty(arm.n)
+    for i, (v, joint) in enumerate(zip(values, arm.joints)):
+        if isinstance(v, LengthValue) and not joint.prismatic:
+            raise UsageError(f"{flag}: {joint.name} is revolute: give degrees, not a length ({float(v):g} m)")
+        q[i] = float(v) if isinstance(v, LengthValue) else float(v) / joint.to_display
     return q
 
 

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg, print_json
-from armctl.cli.numbers import JOG_DURATION, JOINT_ANGLE
+from armctl.cli.common import add_config_argument, arm_from, joint_values, print_json
+from armctl.cli.numbers import JOG_DURATION, JOINT_VALUE
 from armctl.cli.session import ProgressBar, add_motion_options, describe_pose, motion_session, pose_json
 from armctl.errors import PlanningError, UsageError
 from armctl.model.arm import Arm
@@ -37,7 +37,13 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("go", help="move in joint space to a named pose (home, sleep, ready...) or to --q angles")
     add_config_argument(p)
     p.add_argument("pose", nargs="?", metavar="POSE", help="a pose name: home or one of the config's [poses]")
-    p.add_argument("--q", nargs="+", type=JOINT_ANGLE, metavar="DEG", help="joint angles instead of a pose name, deg")
+    p.add_argument(
+        "--q",
+        nargs="+",
+        type=JOINT_VALUE,
+        metavar="DEG",
+        help=f"joint angles instead of a pose name, {JOINT_VALUE.describe()}",
+    )
     p.add_argument(
         "--duration",
         type=JOG_DURATION,
@@ -56,7 +62,7 @@ def _goal(args: argparse.Namespace, arm: Arm) -> tuple[str, NDArray[np.float64]]
         raise UsageError(f"give a pose name ({', '.join(pose_names(arm))}) or joint angles (--q DEG...)")
     if args.pose is not None:
         return args.pose, named_pose(arm, args.pose)
-    q = joint_angles_deg(arm, args.q, "--q")
+    q = joint_values(arm, args.q, "--q")
     outside = np.flatnonzero((q < arm.lower - 1e-9) | (q > arm.upper + 1e-9))
     if outside.size:
         j = int(outside[0])

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_angles_deg, print_json
-from armctl.cli.numbers import ANGLE, JOINT_VALUE, POSITION, SEED, LengthValue
+from armctl.cli.common import add_config_argument, add_json_flag, arm_from, joint_values, print_json
+from armctl.cli.numbers import ANGLE, JOINT_VALUE, POSITION, SEED
 from armctl.cli.rig_cmds import is_rig_file, run_rig_fk, run_rig_ik, run_rig_info
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
@@ -69,24 +69,6 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=SEED, default=0, help=f"seed of the random restarts, {SEED.describe()} (default 0)")
     add_json_flag(p)
     p.set_defaults(run=run_ik)
-
-
-def _joint_values(arm: Arm, values: list[float] | None, flag: str) -> np.ndarray:
-    """``--q``/``--q0`` → q (n,) in SI: a bare number is deg (mm for a prismatic joint), a :class:`LengthValue` is
-    m and only a prismatic joint takes one; None → home. An arm without prismatic joints: as everywhere else."""
-    if values is None or not arm.has_prismatic:
-        if values is not None and any(isinstance(v, LengthValue) for v in values):
-            raise UsageError(f"{flag}: a length is a prismatic joint's value; {arm.name} has none (angles in deg)")
-        return joint_angles_deg(arm, values, flag)
-    if len(values) != arm.n:
-        units = ", ".join(f"{j.name} [{j.unit}]" for j in arm.joints)
-        raise UsageError(f"{flag} needs {arm.n} values ({units}), got {len(values)}")
-    q = np.empty(arm.n)
-    for i, (v, joint) in enumerate(zip(values, arm.joints)):
-        if isinstance(v, LengthValue) and not joint.prismatic:
-            raise UsageError(f"{flag}: {joint.name} is revolute: give degrees, not a length ({float(v):g} m)")
-        q[i] = float(v) if isinstance(v, LengthValue) else float(v) / joint.to_display
-    return q
 
 
 def _show_q(arm: Arm, q: np.ndarray, digits: int = 2) -> str:
@@ -239,7 +221,7 @@ def run_fk(args: argparse.Namespace) -> int:
     if is_rig_file(args.config):
         return run_rig_fk(args)
     arm = arm_from(args)
-    q = _joint_values(arm, args.q, "--q")
+    q = joint_values(arm, args.q, "--q")
     T = arm.fk(q)
     xyz, rpy = T[:3, 3], rpy_from_matrix(T[:3, :3])
     if args.json:
@@ -258,7 +240,7 @@ def run_ik(args: argparse.Namespace) -> int:
     if args.xyz is None or args.goal:
         raise UsageError("an arm needs --xyz X Y Z (--goal is for rigs)")
     arm = arm_from(args)
-    q0 = _joint_values(arm, args.q0, "--q0")
+    q0 = joint_values(arm, args.q0, "--q0")
     rpy = np.radians(args.rpy) if args.rpy is not None else np.zeros(3)
     goal = pose(args.xyz, rpy)
     if not np.all(np.isfinite(goal)):

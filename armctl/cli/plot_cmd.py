@@ -84,7 +84,8 @@ def _replay_marks(arm: Arm, trajectory: Trajectory, source: str) -> ReplayMarks:
     from armctl.text import fmt_joint, fmt_joint_range
 
     outside = [(int(i), int(j)) for i, j in np.argwhere((trajectory.q < arm.lower) | (trajectory.q > arm.upper))]
-    beyond = (trajectory.q < arm.lower - LIMIT_TOLERANCE) | (trajectory.q > arm.upper + LIMIT_TOLERANCE)
+    slack = LIMIT_TOLERANCE * arm.per_radian  # as the reader's: 2 deg, 2 mm on a prismatic joint
+    beyond = (trajectory.q < arm.lower - slack) | (trajectory.q > arm.upper + slack)
     if np.any(beyond):
         i, j = map(int, np.argwhere(beyond)[0])
         note = (
