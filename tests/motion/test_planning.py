@@ -89,3 +89,22 @@ def test_orientation_the_arm_cannot_control_is_named_and_dropped() -> None:
     assert np.all(mask == [1, 1, 1, 0, 0, 0]) and notes and "x, y" in notes[0]
     wx = load("wx250s")
     assert task_goal(wx, [0.3, 0.1, 0.25], np.radians([0, 30, 0]))[2] == []
+
+
+def test_a_slide_measured_past_its_limit_is_named_in_mm() -> None:
+    rail = load("linear_rail")  # 0 … 1000 mm
+    with pytest.raises(PlanningError) as info:
+        joint_move(rail, np.array([1.05]), np.array([0.5]), dt=0.01)  # measured 50 mm past the end
+    assert str(info.value) == "carriage is 50.0 mm beyond its limit: bring it back within [0.0, 1000.0] mm first"
+
+
+def test_a_revolute_joint_measured_past_its_limit_is_named_in_degrees_as_before() -> None:
+    arm = load("wx250s")
+    q = arm.home.copy()
+    q[2] = arm.upper[2] + math.radians(5.0)
+    with pytest.raises(PlanningError) as info:
+        joint_move(arm, q, arm.home, dt=0.01)
+    assert str(info.value) == (
+        f"elbow is 5.0 deg beyond its limit: bring it back within [{math.degrees(arm.lower[2]):.1f}, "
+        f"{math.degrees(arm.upper[2]):.1f}] deg first"
+    )

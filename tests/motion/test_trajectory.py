@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -53,3 +54,26 @@ def test_limit_usage_is_the_time_scale_that_just_touches_a_limit() -> None:
     assert usage == pytest.approx(0.5)
     assert retime_factor(ARM, Trajectory(t, q)) == 1.0
     assert limit_usage(ARM, Trajectory(t, np.zeros((101, ARM.n)))) == 0.0
+
+
+def test_a_slide_too_fast_for_its_limit_is_named_in_mm_per_second() -> None:
+    rail = load("linear_rail")  # 40 mm/s, 200 mm/s²
+    t = np.arange(101) * 0.01
+    ramp = Trajectory(t, (0.3 + 0.08 * t)[:, None])  # 80 mm/s, steady: twice the limit, no acceleration
+    with pytest.raises(TrajectoryError) as info:
+        check_limits(rail, ramp, source="rail.csv")
+    assert re.match(r"^rail\.csv: too fast: carriage moves at 80\.0 mm/s \(limit 40\.0\) at t = ", str(info.value))
+
+
+def test_a_slide_accelerating_too_hard_is_named_in_mm_per_second_squared() -> None:
+    rail = load("linear_rail")
+    t = np.arange(201) * 0.005
+    w = 2 * math.pi * 5.0  # 1 mm at 5 Hz: 31 mm/s at most (within 40), 987 mm/s² at most (5× the 200 allowed)
+    shake = Trajectory(t, (0.5 + 0.001 * np.sin(w * t))[:, None])
+    with pytest.raises(TrajectoryError) as info:
+        check_limits(rail, shake)
+    found = re.search(r"carriage accelerates at (\d+) mm/s² \(limit 200\)", str(info.value))
+    assert found is not None, str(info.value)
+    shown = float(found.group(1))
+    assert shown == pytest.approx(np.abs(shake.accelerations()).max() * 1000.0, abs=0.5)  # the estimate, in mm/s²
+    assert 0.7 * 0.001 * w**2 * 1000 < shown <= 0.001 * w**2 * 1000 + 1  # by hand: A·ω² = 987 mm/s², smoothed
