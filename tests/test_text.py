@@ -26,4 +26,6 @@ def test_joints_json_keeps_q_deg_for_revolute_arms_and_gives_si_with_units_other
     assert joints_json(q, [False, False]) == {"q_deg": [math.degrees(0.1), math.degrees(-0.2)]}
     assert joints_json(q, [True, False]) == {"q": [0.1, -0.2], "q_units": ["m", "rad"]}
     assert joints_json(q, np.array([True, False]), "goal_q", units=False) == {"goal_q": [0.1, -0.2]}
-    assert joints_json(q, [False, False], "goal_q", units=False) == {"goal_q_deg": [math.degrees(0.1), math.degrees(-0.2)]}
+    assert joints_json(q, [False, False], "goal_q", units=False) == {
+        "goal_q_deg": [math.degrees(0.1), math.degrees(-0.2)]
+    }
