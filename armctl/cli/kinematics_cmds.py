@@ -14,7 +14,7 @@ from armctl.cli.rig_cmds import is_rig_file, run_rig_fk, run_rig_ik, run_rig_inf
 from armctl.errors import UsageError
 from armctl.model.arm import Arm
 from armctl.model.poses import named_pose, pose_names
-from armctl.text import fmt_deg, table
+from armctl.text import fmt_deg, fmt_joint, joints_json, table
 from armctl.transforms import pose, rpy_from_matrix
 
 
@@ -75,7 +75,7 @@ def _show_q(arm: Arm, q: np.ndarray, digits: int = 2) -> str:
     """Joint values as people read them: degrees; an arm with a prismatic joint says each value's unit."""
     if not arm.has_prismatic:
         return fmt_deg(q, digits)
-    return " ".join(f"{v * j.to_display:.{digits}f} {j.unit}" for v, j in zip(q, arm.joints))
+    return " ".join(fmt_joint(v, j.prismatic, f".{digits}f") for v, j in zip(q, arm.joints))
 
 
 def _calibration_info(arm: Arm) -> dict[str, Any] | None:
@@ -254,11 +254,7 @@ def run_ik(args: argparse.Namespace) -> int:
             {
                 "success": r.success,
                 "status": r.status.value,
-                **(
-                    {"q": r.q.tolist(), "q_units": ["m" if j.prismatic else "rad" for j in arm.joints]}
-                    if arm.has_prismatic
-                    else {"q_deg": np.degrees(r.q).tolist()}
-                ),
+                **joints_json(r.q, arm.prismatic),
                 "pos_err_m": r.pos_err,
                 "rot_err_deg": math.degrees(r.rot_err),
                 "iterations": r.iterations,

@@ -15,7 +15,7 @@ from armctl.rig.ik import solve_rig
 from armctl.rig.kinematics import fk_frames
 from armctl.rig.rig_file import is_rig_file, load_rig
 from armctl.rig.tree import Rig
-from armctl.text import fmt_deg, table
+from armctl.text import fmt_deg, fmt_joint, joints_json, table
 from armctl.transforms import pose, rpy_from_matrix
 
 __all__ = ["is_rig_file", "run_rig_info", "run_rig_fk", "run_rig_ik"]
@@ -137,11 +137,7 @@ def run_rig_ik(args: argparse.Namespace) -> int:
         print_json(
             {
                 "success": r.success,
-                **(
-                    {"q": r.q.tolist(), "q_units": ["m" if p else "rad" for p in _prismatic(rig)]}
-                    if _prismatic(rig).any()
-                    else {"q_deg": np.degrees(r.q).tolist()}
-                ),
+                **joints_json(r.q, _prismatic(rig)),
                 "joints": list(rig.joint_names),
                 "pos_err_m": r.pos_err,
                 "rot_err_deg": {k: math.degrees(v) for k, v in r.rot_err.items()},
@@ -156,7 +152,7 @@ def run_rig_ik(args: argparse.Namespace) -> int:
             if arm.has_prismatic:
                 print(
                     f"{rig_arm.name} q: "
-                    + " ".join(f"{v * j.to_display:.3f} {j.unit}" for v, j in zip(q_arm, arm.joints))
+                    + " ".join(fmt_joint(v, j.prismatic, ".3f") for v, j in zip(q_arm, arm.joints))
                 )
             else:
                 print(f"{rig_arm.name} q [deg]: {fmt_deg(q_arm, 3)}")

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.model.servos import ServoModel
+from armctl.text import fmt_joint
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -119,7 +120,7 @@ class Channel:
 
     def show(self, q: float) -> str:
         """A joint position (rad or m) as people read it: ``"12.50 deg"`` or ``"12.50 mm"``."""
-        return f"{q * 1000.0:.2f} mm" if self.lead is not None else f"{math.degrees(q):.2f} deg"
+        return fmt_joint(q, self.lead is not None)
 
     @property
     def unclipped_range(self) -> tuple[int, int]:
