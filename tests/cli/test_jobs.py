@@ -42,14 +42,19 @@ def test_jog_reaches_the_goal_within_1mm_and_half_a_degree(name: str) -> None:
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     assert data["success"] is True
-    assert {"xyz", "rpy_deg", "q_deg", "pos_err_m", "success"} <= set(data)
+    # joints: q_deg, or on an arm with a prismatic joint q in SI with q_units (as ik --json)
+    joints = "q" if arm.has_prismatic else "q_deg"
+    assert {"xyz", "rpy_deg", joints, "pos_err_m", "success"} <= set(data)
+    q = np.array(data["q"]) if arm.has_prismatic else np.radians(data["q_deg"])
+    if arm.has_prismatic:
+        assert data["q_units"] == ["m" if p else "rad" for p in arm.prismatic] and "q_deg" not in data
     measured = np.array(data["xyz"])
     assert np.linalg.norm(measured - T[:3, 3]) < 1e-3
     if full_pose:
         R = armctl.rpy_to_matrix(np.radians(data["rpy_deg"]))
         angle = np.linalg.norm(armctl.transforms.rotvec_from_matrix(R @ T[:3, :3].T))
         assert math.degrees(angle) < 0.5
-    assert arm.fk(np.radians(data["q_deg"]))[:3, 3] == pytest.approx(measured, abs=1e-9)
+    assert arm.fk(q)[:3, 3] == pytest.approx(measured, abs=1e-9)
 
 
 @pytest.mark.parametrize("name", ["wx250s", "open_manipulator_x"])
