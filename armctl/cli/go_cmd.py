@@ -16,12 +16,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg, print_json
-from armctl.cli.numbers import JOG_DURATION, JOINT_ANGLE
+from armctl.cli.common import add_config_argument, arm_from, joint_values, print_json
+from armctl.cli.numbers import JOG_DURATION, JOINT_VALUE
 from armctl.cli.session import ProgressBar, add_motion_options, describe_pose, motion_session, pose_json
 from armctl.errors import PlanningError, UsageError
 from armctl.model.arm import Arm
 from armctl.model.poses import named_pose, pose_names
+from armctl.text import fmt_joint, fmt_joint_range, joints_json
 
 if TYPE_CHECKING:
     from armctl.motion.controller import Controller
@@ -36,7 +37,13 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("go", help="move in joint space to a named pose (home, sleep, ready...) or to --q angles")
     add_config_argument(p)
     p.add_argument("pose", nargs="?", metavar="POSE", help="a pose name: home or one of the config's [poses]")
-    p.add_argument("--q", nargs="+", type=JOINT_ANGLE, metavar="DEG", help="joint angles instead of a pose name, deg")
+    p.add_argument(
+        "--q",
+        nargs="+",
+        type=JOINT_VALUE,
+        metavar="DEG",
+        help=f"joint angles instead of a pose name, {JOINT_VALUE.describe()}",
+    )
     p.add_argument(
         "--duration",
         type=JOG_DURATION,
@@ -55,13 +62,13 @@ def _goal(args: argparse.Namespace, arm: Arm) -> tuple[str, NDArray[np.float64]]
         raise UsageError(f"give a pose name ({', '.join(pose_names(arm))}) or joint angles (--q DEG...)")
     if args.pose is not None:
         return args.pose, named_pose(arm, args.pose)
-    q = joint_angles_deg(arm, args.q, "--q")
+    q = joint_values(arm, args.q, "--q")
     outside = np.flatnonzero((q < arm.lower - 1e-9) | (q > arm.upper + 1e-9))
     if outside.size:
         j = int(outside[0])
         raise UsageError(
-            f"--q: {arm.joint_names[j]} at {math.degrees(q[j]):g} deg is outside its limits "
-            f"[{math.degrees(arm.lower[j]):g}, {math.degrees(arm.upper[j]):g}] deg"
+            f"--q: {arm.joint_names[j]} at {fmt_joint(q[j], arm.prismatic[j], 'g')} is outside its limits "
+            f"{fmt_joint_range(arm.lower[j], arm.upper[j], arm.prismatic[j], 'g')}"
         )
     return "joints", q
 
@@ -98,14 +105,19 @@ def run_go(args: argparse.Namespace) -> int:
             controller.follow(plan, progress=bar)  # Ctrl-C: the arm brakes and holds, Interrupted (exit 130)
         q = controller.q
     miss = np.abs(q - q_goal)
-    success = bool(miss.max() <= REACHED_JOINTS)
+    # the tolerance is an angle; a prismatic joint's is as many mm (1 mm counts as 1 deg, Arm.per_radian)
+    success = bool((miss / arm.per_radian).max() <= REACHED_JOINTS)
     if args.json:
+        # an arm with a prismatic joint: joints in SI with their units (q_units), the error per joint in them
+        error = (
+            {"end_error": miss.tolist()} if arm.has_prismatic else {"end_error_deg": math.degrees(float(miss.max()))}
+        )
         print_json(
             {
                 **pose_json(arm, q),
                 "pose": args.pose,
-                "goal_q_deg": np.degrees(q_goal).tolist(),
-                "end_error_deg": math.degrees(float(miss.max())),
+                **joints_json(q_goal, arm.prismatic, "goal_q", units=False),
+                **error,
                 "success": success,
                 "ok": success,
                 "duration_s": plan.duration,
@@ -114,12 +126,14 @@ def run_go(args: argparse.Namespace) -> int:
     else:
         print(describe_pose(arm, q))
         where = f"pose {label}" if args.pose is not None else "the joint goal"
-        print(f"at {where}: largest joint error {math.degrees(float(miss.max())):.2f} deg after {plan.duration:.2f} s")
+        j = int(np.argmax(miss / arm.per_radian))
+        print(f"at {where}: largest joint error {fmt_joint(miss[j], arm.prismatic[j])} after {plan.duration:.2f} s")
     if not success:
-        j = int(np.argmax(miss))
+        j = int(np.argmax(miss / arm.per_radian))
+        tolerance = REACHED_JOINTS * arm.per_radian[j]
         print(
-            f"armctl go: the arm stopped short: {arm.joint_names[j]} ended {math.degrees(miss[j]):.1f} deg from "
-            f"the goal (tolerance {math.degrees(REACHED_JOINTS):.1f} deg)",
+            f"armctl go: the arm stopped short: {arm.joint_names[j]} ended {fmt_joint(miss[j], arm.prismatic[j], '.1f')} "
+            f"from the goal (tolerance {fmt_joint(tolerance, arm.prismatic[j], '.1f')})",
             file=sys.stderr,
         )
         return 1
