@@ -18,6 +18,9 @@ The pipeline of :func:`edit_trajectory`:
    too fast) — without being asked when that makes it at most
    :data:`~armctl.motion.conditioning.AUTO_RETIME` times longer, with ``retime=True`` by whatever it needs;
    otherwise it is refused, the error naming the factor ``retime=True`` applies (the same computation).
+   A *measured* input (one the gate would not pass unchanged: a recording) is judged as replay will judge it,
+   by :func:`~armctl.motion.conditioning.condition`: the result keeps its timing when replay would play it no
+   longer than the input (the edit made nothing faster; replay re-times what the recording itself needs).
 
 An *edit* is any callable ``edit(poses (N, 4, 4), times (N,) s, orientation) -> poses (N, 4, 4)``:
 
@@ -55,11 +58,11 @@ from armctl.deform import Taper, Twist, attenuated_warp_poses, deform_poses
 from armctl.deform.base import Deformation, TimeVaryingDeformation, as_float, as_int
 from armctl.errors import DeformError, PlanningError, TrajectoryError, UnreachableError
 from armctl.kinematics.ik import default_mask
-from armctl.motion.conditioning import AUTO_RETIME, MEASURED_USAGE
+from armctl.motion.conditioning import AUTO_RETIME, condition
 from armctl.motion.gate import SafetyGate
-from armctl.motion.retiming import measurement_tolerance, retime_measured
+from armctl.motion.retiming import retime_measured
 from armctl.motion.tracking import TrackFailure, track_poses
-from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, limit_usage
+from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits
 from armctl.text import fmt_xyz_mm
 from armctl.transforms import rotvec_from_matrix
 
@@ -93,6 +96,9 @@ _GATE_TOLERANCE = 1e-9
 # A locally re-timed trajectory the gate would still limit (it should not: the timing is checked as the gate sees
 # a stream) is slowed uniformly by this factor, at most this many times.
 _GATE_SLOWDOWN, _GATE_PASSES = 1.02, 25
+# An edit of a measured file keeps its timing while replay would play it no longer than the file, within this
+# fraction of its duration (or one control period): rounding of the re-timing, not a change anyone measures.
+_SAME_TIMING = 1e-3
 # Failing samples listed by name in an UnreachableError message.
 _LISTED = 5
 
@@ -335,16 +341,14 @@ def edit_trajectory(
         raise _unreachable(arm, trajectory, failures)
     result = edited = Trajectory(trajectory.t, Q, trajectory.gripper)
     summary, new_time = "", (lambda t: t)
-    # a measured input (the gate would smooth its noise, within a servo's tracking overshoot) is judged as
-    # replay judges it: an edit that keeps it within that overshoot keeps its timing
+    # one rule, replay's: a measured input (one the gate would not pass unchanged: replay conditions it,
+    # armctl.motion.conditioning) keeps its timing when replay would play the result no slower than it plays
+    # the input — an edit that makes nothing faster leaves replay's re-timing to replay, as for the input itself
     measured = not _replays_unchanged(arm, trajectory, period, source)
-    as_measured = measured and len(result) > 2 and limit_usage(arm, result) <= MEASURED_USAGE
-    if as_measured:  # ... and the gate changes it by no more than measurement noise (two encoder ticks)
-        try:
-            gate_dry_run(arm, result, dt=period, source=source, tolerance=2.0 * float(measurement_tolerance(arm).max()))
-        except PlanningError:
-            as_measured = False
-    if not as_measured and not _replays_unchanged(arm, result, period, source):
+    keep = measured and _replay_duration(arm, result, period, source) <= _replay_duration(
+        arm, trajectory, period, source
+    ) + max(period, _SAME_TIMING * trajectory.duration)
+    if not keep and not _replays_unchanged(arm, result, period, source):
         result, summary, new_time = _retimed(arm, result, period, source)
         factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
         if factor > AUTO_RETIME and not retime:
@@ -376,6 +380,16 @@ def edit_trajectory(
         summary,
         edited,
     )
+
+
+def _replay_duration(arm: Arm, trajectory: Trajectory, dt: float, source: str) -> float:
+    """How long (s) replay plays ``trajectory`` at period ``dt`` s: its duration as
+    :func:`~armctl.motion.conditioning.condition` times it (re-timed by whatever it needs; infinite when replay
+    would refuse it)."""
+    try:
+        return condition(arm, trajectory, retime=True, dt=dt, source=source).trajectory.duration
+    except TrajectoryError:
+        return math.inf
 
 
 def _replays_unchanged(arm: Arm, trajectory: Trajectory, dt: float, source: str) -> bool:

@@ -7,8 +7,8 @@ LIMIT_TOLERANCE` of the joint limits. :func:`condition` then
 
 1. **clamps** every joint and the gripper into its limits (counting the samples it moved and how far);
 2. **judges speeds** as the replay check does (:func:`~armctl.motion.trajectory.limit_usage`); a file within
-   the limits is left exactly as it is (an edit of a measured file keeps its timing while within
-   :data:`MEASURED_USAGE`, a servo's tracking overshoot: replay then re-times the little it needs);
+   the limits is left exactly as it is (an edit of a measured file keeps its timing while replay plays it
+   no longer than the file: :mod:`armctl.edit.path_edit`);
 3. otherwise **re-times it locally** (:func:`armctl.motion.retiming.retime_measured`): the samples are smoothed
    within the measurement's own noise (one encoder tick plus 2 ms of the joint's speed) before accelerations are
    judged, and only the stretches still too fast are slowed, time-optimally. When that lengthens it at most

@@ -12,7 +12,7 @@ from armctl.deform import Lattice
 from armctl.edit.path_edit import edit_trajectory, gate_dry_run, tool_poses, warp_edit
 from armctl.errors import PlanningError, UnreachableError
 from armctl.motion import planning
-from armctl.motion.conditioning import AUTO_RETIME
+from armctl.motion.conditioning import AUTO_RETIME, condition
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits, retime_factor
 from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix
 from tests.helpers import load
@@ -158,11 +158,39 @@ def test_the_gate_dry_run_catches_a_step_that_check_limits_lets_through() -> Non
     with pytest.raises(PlanningError, match="safety gate") as caught:
         gate_dry_run(arm, bad)
     assert "shoulder" in str(caught.value) and "t = 0.300 s" in str(caught.value)
-    # an edit of it is re-timed where the step is (the gate then passes it), or refused naming the factor
-    try:
-        result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses)
-    except PlanningError as exc:
-        assert "re-timing would slow it" in str(exc) and exc.hint == RETIME_HINT and "--" not in str(exc)
-        result = edit_trajectory(arm, bad, lambda poses, times, orientation: poses, retime=True)
-    gate_dry_run(arm, result.trajectory, dt=0.01)
+
+
+def kinked(arm: armctl.Arm) -> Trajectory:
+    """A recording a host stall left a kink in: a 1.4 deg step of the shoulder, within the speed limit and the
+    windowed acceleration limit (the reader and replay's conditioning leave it as it is) but limited by the gate."""
+    t = np.arange(60) * 0.01
+    q = np.tile(np.radians(START["wx250s"]), (60, 1))
+    q[30:, 1] += 0.025
+    return Trajectory(t, q)
+
+
+def test_an_edit_that_makes_a_recording_no_faster_keeps_its_timing() -> None:
+    """One rule, replay's: the identity edit and a 0.1 mm warp of a kinked recording keep its timing (replay
+    plays them exactly as it plays the recording: conditioning leaves all three as they are)."""
+    arm = load("wx250s")
+    bad = kinked(arm)
+    with pytest.raises(PlanningError, match="safety gate"):
+        gate_dry_run(arm, bad)  # the stricter rule, which re-timed such edits, would not pass it
+    assert not condition(arm, bad).changed  # replay plays the recording as it is
+    for edit in (lambda poses, times, orientation: poses, warp_edit(30, [0.0, 0.0, 1e-4], 10, 0.0)):
+        result = edit_trajectory(arm, bad, edit)
+        assert result.retime_factor == 1.0 and not result.retime_summary
+        np.testing.assert_array_equal(result.trajectory.t, bad.t)
+        assert not condition(arm, result.trajectory).changed
+
+
+def test_an_edit_that_makes_a_recording_faster_is_re_timed() -> None:
+    """A warp of the kinked recording that makes it faster than replay would play it (here 2 cm across 5
+    samples) is re-timed, so that the gate passes it unchanged."""
+    arm = load("wx250s")
+    bad = kinked(arm)
+    edit = warp_edit(15, [0.0, 0.0, 0.02], 3, 0.0)
+    result = edit_trajectory(arm, bad, edit, retime=True)
     assert result.retime_factor > 1.0 and result.retime_summary
+    gate_dry_run(arm, result.trajectory, dt=0.01)
+    check_limits(arm, result.trajectory)
