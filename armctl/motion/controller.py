@@ -42,6 +42,11 @@ APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's f
 # and only as far as the plan's speed and acceleration leave room under the limits — its rate changing by at
 # most CATCH_UP_RAMP per tick (so the change of rate adds little acceleration of its own).
 MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
+# A tick later than this (s, beyond its period) is a host stall, counted and announced (RunReport.stalls). The
+# stream stays on its path through it: its plan time advances by at most MAX_CATCH_UP periods a tick whatever
+# the wall clock did. (Restarting from rest after a stall, giving up the time, was measured: it left the twin
+# behind sim-bus farther from the path, 1.1-1.3 deg against 0.6-1.1 deg for two 0.3 s stalls.)
+STALL = 0.05
 GRIPPER_TOLERANCE = math.radians(2.0)  # rad: a gripper this close to its target got there
 GRIPPER_SETTLE = 0.5  # s a gripper move may take beyond what its velocity limit needs
 SETTLE_TICKS = 1.01  # encoder ticks: the finest settle tolerance a servo's reading can meet (see Controller)
@@ -53,12 +58,17 @@ Notice = Callable[[str], None]
 class RunReport:
     """What one streamed motion did, in fixed memory: ``ticks`` sent (``limited_ticks`` of them changed by the
     gate), ``resumed_stops`` protective stops resumed from at rest, the largest |commanded − measured| per joint
-    (rad), and the last ``history`` ticks' plan time (s), commands and measured joints (rad) in ring buffers."""
+    (rad), and the last ``history`` ticks' plan time (s), commands and measured joints (rad) in ring buffers.
+    ``stalls``: ticks later than :data:`STALL` (the host stalled), the ``longest_stall`` (s), and ``late`` (s):
+    how much later than planned the stream ended (what catching up could not make up)."""
 
     def __init__(self, n: int, history: int = REPORT_HISTORY) -> None:
         self.ticks = 0
         self.limited_ticks = 0
         self.resumed_stops = 0
+        self.stalls = 0
+        self.longest_stall = 0.0
+        self.late = 0.0
         self.max_tracking_error = np.zeros(n)
         self._t = np.empty(history)
         self._commanded = np.empty((history, n))
@@ -76,6 +86,14 @@ class RunReport:
 
     def __len__(self) -> int:
         return self.ticks
+
+    def stall_summary(self) -> str:
+        """One line on the host's stalls, e.g. ``"ended 0.4 s late: the host stalled 3 times, longest 310 ms"``
+        ("" when it did not stall)."""
+        if not self.stalls:
+            return ""
+        times = "once" if self.stalls == 1 else f"{self.stalls} times"
+        return f"ended {self.late:.1f} s late: the host stalled {times}, longest {self.longest_stall * 1000:.0f} ms"
 
     def _window(self, buffer: NDArray[np.float64]) -> NDArray[np.float64]:
         size = len(self._t)
@@ -213,6 +231,8 @@ class Controller:
         due — skipping ahead would make the arm chase a plan ahead of it, overshooting one that already brakes at
         the limits — and the stream then catches up by playing faster, within the room the plan leaves under the
         speed and acceleration limits (see :data:`MAX_CATCH_UP`); with no room it stays late, on the same path.
+        Ticks later than :data:`STALL` (the host stalled) are counted in the report and, with how late the
+        stream ended, announced through ``on_notice`` at the end.
         ``gripper_lead`` (s): the gripper servo's tracking lag, when it has no feed-forward (see :meth:`replay`),
         made up by commanding the gripper that much ahead of the joints.
 
@@ -231,8 +251,14 @@ class Controller:
         fastest = max(1.0, fastest - CATCH_UP_RAMP)  # the rate's own ramp adds a little acceleration
         tau, rate, origin = 0.0, 1.0, self.backend.now()  # plan time (s) sent, its rate, the stream's start
         on_time = 0.0  # how far behind the plan a tick normally starts (the read-back's time): not lateness
+        previous = origin  # when the last tick started
         try:
             while True:
+                now = self.backend.now()
+                stalled, previous = now - previous - dt, now
+                if report.ticks and stalled > STALL:
+                    report.stalls += 1
+                    report.longest_stall = max(report.longest_stall, stalled)
                 # the sample for plan time tau is due at origin + tau - dt (one tick ahead of the arm)
                 behind = (self.backend.now() - origin) - tau
                 if rate == 1.0:
@@ -249,6 +275,7 @@ class Controller:
                 if progress is not None:
                     progress(tau / duration if duration > 0 else 1.0)
                 if tau >= duration:
+                    report.late = max(0.0, (self.backend.now() - origin) - tau - on_time)
                     break
             if settle:
                 g_final = None if trajectory.gripper is None else float(trajectory.gripper[-1])
@@ -258,6 +285,8 @@ class Controller:
             raise Interrupted(report) from None
         finally:
             report.resumed_stops = self.backend.protective_stops - stops_before
+        if report.stalls and self.on_notice is not None:
+            self.on_notice(report.stall_summary())
         return report
 
     @staticmethod

@@ -230,6 +230,30 @@ def test_a_stall_never_makes_the_arm_chase_or_overshoot_its_plan(tmp_path: Path,
         _assert_commands_within_limits(backend.arm, backend.sent, 0.01)
 
 
+@pytest.mark.parametrize("speed", [1.0, 0.5])
+def test_a_stall_is_counted_and_announced_with_how_late_the_stream_ended(speed: float) -> None:
+    """A 0.5 s stall (the twin's clock: exact) of a plan at the limits (no room to catch up: it ends 0.5 s late)
+    and of one at half the limits (it makes up some: measured 0.17 s); one notice at the end, none unstalled."""
+    arm = load("open_manipulator_x")
+    goal = np.clip(arm.home + np.radians([70, 20, -20, 30]), arm.lower, arm.upper)
+    for stall in (0.0, 0.5):
+        notices: list[str] = []
+        with StallingBackend(arm, 40 if stall else None, stall) as backend:
+            controller = Controller(backend, on_notice=notices.append)
+            plan = joint_move(arm, controller.q, goal, dt=controller.dt, speed=speed)
+            report = controller.follow(plan, settle=False)
+        if not stall:
+            assert report.stalls == 0 and report.late < 1e-9 and not notices
+            continue
+        assert report.stalls == 1 and report.longest_stall == pytest.approx(stall, abs=0.002)
+        if speed == 1.0:
+            assert report.late == pytest.approx(stall, abs=0.015)
+        else:
+            assert 0.0 < report.late < stall - 0.1
+        assert notices == [report.stall_summary()]
+        assert notices[0] == f"ended {report.late:.1f} s late: the host stalled once, longest 500 ms"
+
+
 def test_a_joint_a_little_beyond_a_limit_starts_there_and_one_far_beyond_is_refused() -> None:
     from armctl.motion.planning import START_TOLERANCE, start_within_limits
 
