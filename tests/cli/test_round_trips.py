@@ -194,11 +194,11 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
 
 def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bus: str, tmp_path: Path) -> None:
     """1 % of a recording's duration must be more than its sample period for the bound to mean anything: the
-    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick). The
-    duration compared is the recording's as replay would play it (its own conditioning): on an idle host that
-    is the file's own; a host that stalled the jog's loop leaves kinks in the recording that replay re-times
-    whether it is edited or not (measured beside two busy loops: 1.9 % for the raw file), and the edit must add
-    nothing to that."""
+    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick). Both
+    durations are compared: the files' own, and the files' as replay plays them (their conditioning). A host
+    that stalled the jog's loop leaves kinks in the recording that replay re-times whether it is edited or not
+    (measured beside two busy loops: 1.3-3.1 %); the edit, judged by the same rule, leaves that to replay and
+    adds nothing to it."""
     flags = backend_flags("sim-bus", bus)
     name, rec, warped = config(arm_name), tmp_path / "jog.csv", tmp_path / "warped.csv"
     run_ok("jog", name, "--to", "0.20", "0.0", "0.15", "--path", "joint", *flags)  # from where the last case left it
@@ -207,7 +207,9 @@ def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bu
     recording = read_trajectory(rec, arm)
     mid = str(len(recording) // 2)
     result = run_ok("warp", name, str(rec), "--sample", mid, "--by", "0", "0", "0.0001", "-o", str(warped))
+    edited = read_trajectory(warped, arm)
+    assert np.isfinite(edited.duration)
+    assert abs(edited.duration / recording.duration - 1.0) < 0.01, (recording.duration, edited.duration, result.stdout)
     before = condition(arm, recording, source=str(rec)).trajectory.duration
-    after = read_trajectory(warped, arm).duration
+    after = condition(arm, edited, source=str(warped)).trajectory.duration
     assert abs(after / before - 1.0) < 0.01, (recording.duration, before, after, result.stdout)
-    assert np.isfinite(after)
