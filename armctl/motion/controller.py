@@ -46,7 +46,7 @@ MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
 # stream stays on its path through it: its plan time advances by at most MAX_CATCH_UP periods a tick whatever
 # the wall clock did. (Restarting from rest after a stall, giving up the time, was measured: it left the twin
 # behind sim-bus farther from the path, 1.1-1.3 deg against 0.6-1.1 deg for two 0.3 s stalls.)
-STALL = 0.05
+STALL = 0.1
 GRIPPER_TOLERANCE = math.radians(2.0)  # rad: a gripper this close to its target got there
 GRIPPER_SETTLE = 0.5  # s a gripper move may take beyond what its velocity limit needs
 SETTLE_TICKS = 1.01  # encoder ticks: the finest settle tolerance a servo's reading can meet (see Controller)
