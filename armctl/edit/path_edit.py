@@ -20,7 +20,9 @@ The pipeline of :func:`edit_trajectory`:
    otherwise it is refused, the error naming the factor ``retime=True`` applies (the same computation).
    A *measured* input (one the gate would not pass unchanged: a recording) is judged as replay will judge it,
    by :func:`~armctl.motion.conditioning.condition`: the result keeps its timing when replay would play it no
-   longer than the input (the edit made nothing faster; replay re-times what the recording itself needs).
+   longer than the input (the edit made nothing faster; replay re-times what the recording itself needs), and
+   it is refused only for what the edit adds: more than :data:`~armctl.motion.conditioning.AUTO_RETIME` times
+   as long as replay plays the input.
 
 An *edit* is any callable ``edit(poses (N, 4, 4), times (N,) s, orientation) -> poses (N, 4, 4)``:
 
@@ -344,14 +346,17 @@ def edit_trajectory(
     # one rule, replay's: a measured input (one the gate would not pass unchanged: replay conditions it,
     # armctl.motion.conditioning) keeps its timing when replay would play the result no slower than it plays
     # the input — an edit that makes nothing faster leaves replay's re-timing to replay, as for the input itself
+    # (and what the edit adds to replay's re-timing is what it is refused for: the input's own is replay's)
     measured = not _replays_unchanged(arm, trajectory, period, source)
-    keep = measured and _replay_duration(arm, result, period, source) <= _replay_duration(
-        arm, trajectory, period, source
-    ) + max(period, _SAME_TIMING * trajectory.duration)
+    base = _replay_duration(arm, trajectory, period, source) if measured else trajectory.duration
+    keep = measured and _replay_duration(arm, result, period, source) <= base + max(
+        period, _SAME_TIMING * trajectory.duration
+    )
     if not keep and not _replays_unchanged(arm, result, period, source):
         result, summary, new_time = _retimed(arm, result, period, source)
         factor = result.duration / trajectory.duration if trajectory.duration > 0 else 1.0
-        if factor > AUTO_RETIME and not retime:
+        own = result.duration / base if 0 < base < math.inf else factor
+        if own > AUTO_RETIME and not retime:
             raise PlanningError(
                 f"{source}: too fast for the joint limits: re-timing would slow it {factor:.2f}× ({summary})",
                 hint=RETIME_HINT,
