@@ -194,3 +194,21 @@ def test_an_edit_that_makes_a_recording_faster_is_re_timed() -> None:
     assert result.retime_factor > 1.0 and result.retime_summary
     gate_dry_run(arm, result.trajectory, dt=0.01)
     check_limits(arm, result.trajectory)
+
+
+def test_an_edit_of_a_recording_is_refused_only_for_the_re_timing_it_adds() -> None:
+    """A file 1.25× too fast for the limits (replay re-times it to the plan's 0.70 s): a 2 cm warp needs 1.70×
+    the file's time but only 1.36× what replay needs for the file itself, and is re-timed unasked; a 4 cm one
+    adds 1.59× (more than AUTO_RETIME) and is refused, naming the factor retime=True applies."""
+    arm, traj = plan("wx250s", speed=1.0)
+    fast = traj.scaled(1 / 1.25)
+    replayed = condition(arm, fast).trajectory.duration
+    assert replayed == pytest.approx(traj.duration, abs=0.011)
+    result = edit_trajectory(arm, fast, warp_edit(len(fast) // 2, [0.0, 0.0, 0.02], 8, 0.0))
+    assert result.retime_factor > AUTO_RETIME and result.trajectory.duration / replayed <= AUTO_RETIME
+    gate_dry_run(arm, result.trajectory, dt=0.01)
+    edit = warp_edit(len(fast) // 2, [0.0, 0.0, 0.04], 8, 0.0)
+    with pytest.raises(PlanningError, match="re-timing would slow it") as caught:
+        edit_trajectory(arm, fast, edit)
+    promised = float(str(caught.value).split("would slow it ")[1].split("×")[0])
+    assert edit_trajectory(arm, fast, edit, retime=True).retime_factor == pytest.approx(promised, abs=0.005)
