@@ -9,7 +9,7 @@ import pytest
 
 import armctl
 from armctl.deform import Lattice
-from armctl.edit.path_edit import edit_trajectory, gate_dry_run, tool_poses, warp_edit
+from armctl.edit.path_edit import control_period, edit_trajectory, gate_dry_run, tool_poses, warp_edit
 from armctl.errors import PlanningError, UnreachableError
 from armctl.motion import planning
 from armctl.motion.conditioning import AUTO_RETIME, condition
@@ -206,7 +206,7 @@ def test_an_edit_of_a_recording_is_refused_only_for_the_re_timing_it_adds() -> N
     assert replayed == pytest.approx(traj.duration, abs=0.011)
     result = edit_trajectory(arm, fast, warp_edit(len(fast) // 2, [0.0, 0.0, 0.02], 8, 0.0))
     assert result.retime_factor > AUTO_RETIME and result.trajectory.duration / replayed <= AUTO_RETIME
-    gate_dry_run(arm, result.trajectory, dt=0.01)
+    gate_dry_run(arm, result.trajectory, dt=control_period(fast))  # the period it is edited for: 8 ms
     edit = warp_edit(len(fast) // 2, [0.0, 0.0, 0.04], 8, 0.0)
     with pytest.raises(PlanningError, match="re-timing would slow it") as caught:
         edit_trajectory(arm, fast, edit)
