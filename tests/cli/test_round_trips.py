@@ -71,7 +71,7 @@ def backend_flags(backend: str, port: str) -> list[str]:
 # What a busy host does to a job on sim-bus (issue 11, item 4, handled apart): the emulator, another process,
 # answers late (a Ping or a read unanswered) or armctl's loop stalls past the Bus Watchdog. Such a job is run
 # again, at most RETRIES times in all; any other failure fails the test at once. (Beside two busy loops, with
-# the link's present timeouts, a job met three such failures in a row in 5 of 24 sim-bus cases: the link's
+# the link's present timeouts, a job met three such failures in a row in 7 of 16 sim-bus cases: the link's
 # timeouts under load are being changed apart, armctl.dynamixel.link.)
 HOST_STALLS = ("no answer (timeout)", "no answer to Ping", "by the Bus Watchdog")
 RETRIES = 5
