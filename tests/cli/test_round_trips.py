@@ -22,6 +22,7 @@ import re
 import shlex
 import shutil
 import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -74,7 +75,7 @@ def backend_flags(backend: str, port: str) -> list[str]:
 # the link's present timeouts, a job met three such failures in a row in 7 of 16 sim-bus cases: the link's
 # timeouts under load are being changed apart, armctl.dynamixel.link.)
 HOST_STALLS = ("no answer (timeout)", "no answer to Ping", "by the Bus Watchdog")
-RETRIES = 5
+RETRIES, RETRY_PAUSE = 5, 1.0  # attempts, s between them
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -89,7 +90,9 @@ def run_ok(*args: str, subprocess_run: bool = False) -> subprocess.CompletedProc
     """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS: jobs that write a
     file are given ``--force``, since the stalled attempt may have begun it); ``subprocess_run``: the installed
     command in a process of its own, as a user runs it."""
-    for _ in range(RETRIES):
+    for attempt in range(RETRIES):
+        if attempt:
+            time.sleep(RETRY_PAUSE)  # the next attempt outside the stall, not inside it
         result = run_armctl(*args, timeout=TIMEOUT) if subprocess_run else run(*args)
         if result.returncode == 0 or not any(stall in result.stderr for stall in HOST_STALLS):
             break
