@@ -22,6 +22,7 @@ import re
 import shlex
 import shutil
 import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -70,9 +71,11 @@ def backend_flags(backend: str, port: str) -> list[str]:
 
 # What a busy host does to a job on sim-bus (issue 11, item 4, handled apart): the emulator, another process,
 # answers late (a Ping or a read unanswered) or armctl's loop stalls past the Bus Watchdog. Such a job is run
-# again, at most RETRIES times in all; any other failure fails the test at once.
+# again, at most RETRIES times in all; any other failure fails the test at once. (Beside two busy loops, with
+# the link's present timeouts, a job met three such failures in a row in 7 of 16 sim-bus cases: the link's
+# timeouts under load are being changed apart, armctl.dynamixel.link.)
 HOST_STALLS = ("no answer (timeout)", "no answer to Ping", "by the Bus Watchdog")
-RETRIES = 3
+RETRIES, RETRY_PAUSE = 5, 1.0  # attempts, s between them
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -87,7 +90,9 @@ def run_ok(*args: str, subprocess_run: bool = False) -> subprocess.CompletedProc
     """``armctl ARGS`` that must exit 0 (run again if the host stalled it, see HOST_STALLS: jobs that write a
     file are given ``--force``, since the stalled attempt may have begun it); ``subprocess_run``: the installed
     command in a process of its own, as a user runs it."""
-    for _ in range(RETRIES):
+    for attempt in range(RETRIES):
+        if attempt:
+            time.sleep(RETRY_PAUSE)  # the next attempt outside the stall, not inside it
         result = run_armctl(*args, timeout=TIMEOUT) if subprocess_run else run(*args)
         if result.returncode == 0 or not any(stall in result.stderr for stall in HOST_STALLS):
             break
@@ -194,11 +199,11 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
 
 def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bus: str, tmp_path: Path) -> None:
     """1 % of a recording's duration must be more than its sample period for the bound to mean anything: the
-    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick). The
-    duration compared is the recording's as replay would play it (its own conditioning): on an idle host that
-    is the file's own; a host that stalled the jog's loop leaves kinks in the recording that replay re-times
-    whether it is edited or not (measured beside two busy loops: 1.9 % for the raw file), and the edit must add
-    nothing to that."""
+    jog takes 1.5 s (a time-optimal one of 30 mm takes 0.3 s, 1 % of which is a third of a 10 ms tick). Both
+    durations are compared: the files' own, and the files' as replay plays them (their conditioning). A host
+    that stalled the jog's loop leaves kinks in the recording that replay re-times whether it is edited or not
+    (measured beside two busy loops: 1.3-3.1 %); the edit, judged by the same rule, leaves that to replay and
+    adds nothing to it."""
     flags = backend_flags("sim-bus", bus)
     name, rec, warped = config(arm_name), tmp_path / "jog.csv", tmp_path / "warped.csv"
     run_ok("jog", name, "--to", "0.20", "0.0", "0.15", "--path", "joint", *flags)  # from where the last case left it
@@ -207,7 +212,9 @@ def test_a_tiny_warp_of_a_sim_bus_recording_keeps_its_duration(arm_name: str, bu
     recording = read_trajectory(rec, arm)
     mid = str(len(recording) // 2)
     result = run_ok("warp", name, str(rec), "--sample", mid, "--by", "0", "0", "0.0001", "-o", str(warped))
+    edited = read_trajectory(warped, arm)
+    assert np.isfinite(edited.duration)
+    assert abs(edited.duration / recording.duration - 1.0) < 0.01, (recording.duration, edited.duration, result.stdout)
     before = condition(arm, recording, source=str(rec)).trajectory.duration
-    after = read_trajectory(warped, arm).duration
+    after = condition(arm, edited, source=str(warped)).trajectory.duration
     assert abs(after / before - 1.0) < 0.01, (recording.duration, before, after, result.stdout)
-    assert np.isfinite(after)
