@@ -9,15 +9,16 @@ with what a controller needs on top:
   SDK's packet timeout is 2 × 16 ms + 2 ms, shorter than the 30–55 ms thread stalls some machines show, so one
   isolated spurious timeout must not be a fault), then raises :class:`CommunicationError` naming the servo. The
   first attempt waits the SDK's timeout (a packet lost to line noise costs 34 ms); retry k waits k times that, and
-  at least :data:`RETRY_TIMEOUTS_MS` (0.5 s, then 1.5 s): an emulated bus (``armctl sim-bus``,
+  at least :data:`RETRY_TIMEOUTS_MS` (0.25 s, then 0.5 s): an emulated bus (``armctl sim-bus``,
   :class:`~armctl.dynamixel.virtual_bus.VirtualBus`) is a program that a loaded host may not run for over half a
   second while armctl waits (measured: 0.66 s at load 12 on 2 cores), as a real servo never is;
 * a timeout counts only the time the link was watching the port: each gap between two looks counts at most
   :data:`STALL_CAP_S`. A gap longer than that is the host not running armctl (a loaded machine, a busy Raspberry
   Pi: pauses of 0.1–1 s), not the bus being silent: a real servo's answer waits in the port meanwhile, and an
   emulated one (``armctl sim-bus``, :class:`~armctl.dynamixel.virtual_bus.VirtualBus`) may not have been run
-  either. A silent servo is declared lost after 34 + 500 + 1500 ms ≈ 2.0 s of watching at 1 Mbps (2 retries; plus
-  the bytes' wire time): that much wall-clock time on a host that keeps armctl running, longer only by the pauses
+  either. A silent servo is declared lost after 34 + 250 + 500 ms ≈ 0.8 s of watching at 1 Mbps (2 retries; plus
+  the bytes' wire time; under the Bus Watchdog's 1 s, so that a loop blocked on one bus does not starve another
+  arm's servos into a stop): that much wall-clock time on a host that keeps armctl running, longer only by the pauses
   the host imposes. Nothing is sent meanwhile: the servos hold their last goal (their Bus Watchdog stops them);
 * the port waits for bytes in ``select`` rather than spinning as the SDK does, so a busy machine's other threads
   and processes (a simulated bus, say) are not starved of CPU while armctl waits for an answer;
@@ -70,7 +71,7 @@ __all__ = [
 DEFAULT_RETRIES = 2  # extra attempts after a timeout or corrupt reply; attempt k waits k × the SDK's timeout
 POLL_S = 0.001  # s: longest wait for bytes in one read of the port (select: returns as soon as they arrive)
 STALL_CAP_S = 0.01  # s: most that one gap between two looks at the port counts towards a packet timeout
-RETRY_TIMEOUTS_MS = (500.0, 1500.0)  # least packet timeout of retry 1, 2 (and after), ms of watching
+RETRY_TIMEOUTS_MS = (250.0, 500.0)  # least packet timeout of retry 1, 2 (and after), ms of watching
 STANDARD_BAUD_RATES = tuple(BAUD_RATES.values())  # the rates an X-series Baud Rate register can select
 _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
 _PORT_ERRORS = (serial.SerialException, OSError)

@@ -382,9 +382,10 @@ class TwinPhysics:
             if ramp.period > 0:
                 s = min(1.0, (t - ramp.t0) / ramp.period)
                 data.ctrl[ctrl + POS] = ramp.start + s * (ramp.goal - ramp.start)
+                if s >= 1.0:  # at the goal, the reference stands: no rate past it (a late goal must not overshoot)
+                    v = a = 0.0
                 if t > ramp.t0 + ramp.period + STREAM_TIMEOUT:  # the stream stopped: hold there
                     self._drive[index] = _Ramp.hold(ramp.goal, ramp.t0)
-                    v = a = 0.0
             else:
                 data.ctrl[ctrl + POS] = ramp.goal
             velocity[k], acceleration[k] = v, a

@@ -62,7 +62,7 @@ def test_watched_silence_times_out_after_the_packet_timeout(clock: FakeClock) ->
 
 
 def test_a_silent_servo_is_declared_lost_after_the_stated_budget() -> None:
-    """34 + 500 + 1500 ms at 1 Mbps (plus the bytes at 10 µs): the SDK's 2 × 16 ms latency + 2 ms, then the
+    """34 + 250 + 500 ms at 1 Mbps (plus the bytes at 10 µs): the SDK's 2 × 16 ms latency + 2 ms, then the
     retries' floors (k times the SDK's timeout is less at 1 Mbps)."""
     arm = load("open_manipulator_x")
     with VirtualBus.from_arm(arm) as bus, Link(bus.port, bus.baudrate) as link:
@@ -81,13 +81,14 @@ def test_a_silent_servo_is_declared_lost_after_the_stated_budget() -> None:
         with pytest.raises(CommunicationError, match=f"servo {ids[1]}: .*3 attempts.*timeout"):
             link.sync_read(reader)
     per_attempt = 0.01 * (11 + 4) * len(ids) + 2 * 16.0 + 2.0  # ms: the SDK's formula for this Sync Read
-    assert set_timeouts == pytest.approx([per_attempt, 500.0, 1500.0])
-    assert 2034.0 < sum(set_timeouts) < 2036.0  # ms: the budget the module docstring states (+ wire time)
+    assert set_timeouts == pytest.approx([per_attempt, 250.0, 500.0])
+    assert 784.0 < sum(set_timeouts) < 786.0  # ms: the budget the module docstring states (+ wire time)
 
 
-def test_an_emulated_bus_not_run_for_a_second_is_waited_for() -> None:
-    """The emulator's thread paused 1 s before answering (what a loaded host does to ``armctl sim-bus``): the
-    retries' longer timeouts wait for it, and the late first answer is not taken for the retry's."""
+def test_an_emulated_bus_not_run_for_over_half_a_second_is_waited_for() -> None:
+    """The emulator's thread paused 0.6 s before answering (what a loaded host does to ``armctl sim-bus``: 0.66 s
+    measured at load 12 on 2 cores): the retries' longer timeouts wait for it, and the late first answer is not
+    taken for the retry's."""
     arm = load("open_manipulator_x")
     with VirtualBus.from_arm(arm) as bus, Link(bus.port, bus.baudrate) as link:
         ids = tuple(bus.ids)
@@ -97,7 +98,7 @@ def test_an_emulated_bus_not_run_for_a_second_is_waited_for() -> None:
         def late(packet: Any, t_rx: float) -> Any:
             if not paused[0]:
                 paused[0] = True
-                time.sleep(1.0)
+                time.sleep(0.6)
             return process(packet, t_rx)
 
         bus._process = late  # type: ignore[method-assign,assignment]

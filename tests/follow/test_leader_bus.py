@@ -37,7 +37,7 @@ def run(event: str) -> tuple[PairLink, bool, BaseException | None]:
                         bus.close_port()
 
             try:
-                FollowLoop([link]).run(1.5, inject)
+                FollowLoop([link]).run(2.5, inject)  # the dropped read costs the link's ~0.8 s of retries
             except LeaderLost as exc:
                 return link, leader.connected and leader.fault is None, exc
             return link, leader.connected and leader.fault is None, None
