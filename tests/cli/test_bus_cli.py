@@ -152,12 +152,13 @@ def test_calibrate_records_zero_ticks_next_to_the_config(tmp_path, omx_bus):
 
 
 def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fed(sim_bus):
-    """``armctl sim-bus`` stopped for 150 ms (SIGSTOP: a machine too busy to schedule it) while armctl keeps
-    sending goals every 10 ms: those goals were sent in time, so a real servo would have taken them; the
-    emulator must not fire the Bus Watchdog on a silence it did not see."""
+    """``armctl sim-bus`` stopped for 0.6 s (SIGSTOP: a machine too busy to schedule it), longer than its 0.5 s Bus
+    Watchdog, while armctl keeps sending goals every 10 ms: those goals were sent in time, so a real servo would
+    have taken them; the emulator must not fire the Bus Watchdog on a silence it did not see. (The watchdog is
+    0.5 s, not 0.1 s, so that a stall of this test's own process cannot fire it legitimately.)"""
     arm = load("open_manipulator_x")
     port, process = sim_bus(OMX, "--physics", "profile")
-    with DynamixelBackend(arm, port=port, calibration_file=False, watchdog=0.1) as backend:
+    with DynamixelBackend(arm, port=port, calibration_file=False, watchdog=0.5) as backend:
         gate = backend.safety_gate(0.01)
         for _ in range(20):
             backend.command_positions(gate(arm.home))
@@ -165,7 +166,7 @@ def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fe
             backend.read_positions()
         process.send_signal(signal.SIGSTOP)
         try:
-            for _ in range(15):  # Sync Writes only (no answer expected), into the pty's buffer
+            for _ in range(60):  # Sync Writes only (no answer expected), into the pty's buffer
                 backend.command_positions(gate(arm.home))
                 time.sleep(0.01)
         finally:
@@ -176,6 +177,6 @@ def test_a_bus_process_held_up_does_not_fire_the_watchdog_of_servos_that_were_fe
             backend.wait(0.01)
         # the joints' servos were sent a goal every 10 ms throughout (the gripper's only its reads)
         joints = [c.servo_id for c in backend.servo_map.channels if c.index < arm.n]
-        assert [backend.link.read(i, 98, 1)[0][0] for i in joints] == [5] * len(joints)  # none fired
+        assert [backend.link.read(i, 98, 1)[0][0] for i in joints] == [25] * len(joints)  # none fired (25 × 20 ms)
         assert np.abs(backend.read_positions() - goal).max() < math.radians(1.0)
         assert backend.watchdog_rearms == 0

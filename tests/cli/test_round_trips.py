@@ -185,7 +185,11 @@ def test_every_file_armctl_writes_replays_and_plots(arm_name: str, backend: str,
     run_ok("replay", name, str(files["jog"]), *flags, "--record", str(files["replay"]), "--force")
     mid = str(len(read_trajectory(files["jog"], arm)) // 2)
     files["warp"], files["deform"] = tmp_path / "warp.csv", tmp_path / "deform.csv"
-    run_ok("warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "-o", str(files["warp"]))
+    # a jog is timed at its limits (time-optimal), so a path 20 mm longer cannot keep its time: --retime slows
+    # only where the warp needs it (without it warp refuses, naming the factor; the tiny warp below needs none)
+    run_ok(
+        "warp", name, str(files["jog"]), "--sample", mid, "--by", "0", "0", "20", "--retime", "-o", str(files["warp"])
+    )
     # the twist turns the tool frames too, which the wx250s's home (a wrist singularity) follows only slowly
     run_ok("deform", name, str(files["jog"]), "--twist", "20", "--retime", "-o", str(files["deform"]))
     # torque off last: the limp arm falls onto the table (replay follows it up to the first touch)
