@@ -147,17 +147,26 @@ def _random_joints(arm: Arm, rng: np.random.Generator, fraction: float = 0.9) ->
 
 
 def _joint_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[str, Any]:
+    from armctl.errors import PlanningError
     from armctl.motion.planning import joint_move
     from armctl.motion.timing import arm_limits, joint_line_duration
 
     v, a = arm_limits(arm)
     planner: list[float] = []
     optimal: list[float] = []
-    for _ in range(n):
+    refused = 0
+    for _ in range(50 * n):
+        if len(planner) == n:
+            break
         q0, q1 = _random_joints(arm, rng), _random_joints(arm, rng)
-        planner.append(joint_move(arm, q0, q1, dt=dt).duration)
+        try:  # a straight joint line between two random poses may pass through the table: refused, counted
+            plan = joint_move(arm, q0, q1, dt=dt)
+        except PlanningError:
+            refused += 1
+            continue
+        planner.append(plan.duration)
         optimal.append(joint_line_duration(q1 - q0, v, a))
-    return _summary(planner, optimal, {})
+    return _summary(planner, optimal, {"refused_by_planner": refused})
 
 
 def _line_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[str, Any]:

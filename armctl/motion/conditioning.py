@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from armctl.errors import TrajectoryError
 from armctl.motion.joint_path import MAX_STEP
 from armctl.motion.retiming import Retiming, retime_measured
-from armctl.motion.trajectory import RETIME_HINT, Trajectory, limit_usage
+from armctl.motion.trajectory import RETIME_HINT, USAGE_TOLERANCE, Trajectory, limit_usage
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -133,7 +133,7 @@ def condition(
     result, cut = cut_at_rest_contact(arm, clamped.trajectory)
     count, largest = clamped.clamped, clamped.clamped_max
     # (a cut file ends in motion: re-timed, it comes to rest within the limits)
-    if len(result) < 3 or (cut is None and limit_usage(arm, result.scaled(1.0 / speed)) <= 1.0):
+    if len(result) < 3 or (cut is None and limit_usage(arm, result.scaled(1.0 / speed)) <= 1.0 + USAGE_TOLERANCE):
         return Conditioned(result, count, largest, cut=cut)
     period = None if dt is None else dt * speed
     retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)

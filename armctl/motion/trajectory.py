@@ -19,11 +19,25 @@ from armctl.text import fmt_joint, joint_scale
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Trajectory", "limit_usage", "retime_factor", "retime", "check_limits", "ACCEL_WINDOW", "RETIME_HINT"]
+__all__ = [
+    "Trajectory",
+    "limit_usage",
+    "retime_factor",
+    "retime",
+    "check_limits",
+    "ACCEL_WINDOW",
+    "RETIME_HINT",
+    "USAGE_TOLERANCE",
+]
 
 # Accelerations are judged over this window (s): recorded servo positions carry encoder-tick noise that second
 # differences at 100 Hz would turn into spurious accelerations.
 ACCEL_WINDOW = 0.05
+# A limit usage this close above 1 counts as at the limit: the precision a trajectory file carries. Its times are
+# written to 1 us (armctl.motion.trajectory_file); a stamp rounded by 0.5 us moves a speed over one 10 ms sample
+# by 1e-4 of itself and an acceleration over ACCEL_WINDOW by 2e-4 of the limit (usage, its square root: 1e-4).
+# A plan at its limits (time-optimal) reads 1 + 2e-14 in memory, from float rounding alone.
+USAGE_TOLERANCE = 1e-4
 # The advice a too-fast trajectory's error carries (ArmctlError.hint): re-timing it (locally: armctl.motion.retiming;
 # uniformly: retime) makes it fit.
 RETIME_HINT = "re-time it: slow it down where it is too fast for the limits"
@@ -135,8 +149,10 @@ def limit_usage(arm: Arm, trajectory: Trajectory) -> float:
 
 
 def retime_factor(arm: Arm, trajectory: Trajectory) -> float:
-    """How many times slower ``trajectory`` must play to respect every speed and acceleration limit (≥ 1)."""
-    return max(1.0, limit_usage(arm, trajectory))
+    """How many times slower ``trajectory`` must play to respect every speed and acceleration limit (≥ 1; 1
+    within :data:`USAGE_TOLERANCE` of the limits)."""
+    usage = limit_usage(arm, trajectory)
+    return 1.0 if usage <= 1.0 + USAGE_TOLERANCE else usage
 
 
 def retime(arm: Arm, trajectory: Trajectory, margin: float = 1.02) -> Trajectory:

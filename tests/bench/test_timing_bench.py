@@ -31,3 +31,15 @@ def test_timing_benchmark_runs_and_reports_every_section() -> None:
             assert edit["local_gate_passes"] and math.isfinite(edit["local_max_deviation_deg"])
     text = format_timing([report])
     assert "open_manipulator_x" in text and "warp 20 mm" in text
+
+
+def test_joint_moves_through_the_table_are_refused_and_counted_not_fatal() -> None:
+    """``armctl bench --timing`` (60 moves, seed 0) met a random joint line through the OM-X's table and died on
+    the planner's refusal: such a move is counted and another drawn."""
+    import numpy as np
+
+    from armctl.bench.timing import _joint_moves
+
+    moves = _joint_moves(load("open_manipulator_x"), np.random.default_rng(0), 60, 0.01)
+    assert moves["moves"] == 60 and moves["refused_by_planner"] >= 1
+    assert 1.0 <= moves["ratio_median"] <= moves["ratio_worst"]

@@ -77,3 +77,24 @@ def test_a_slide_accelerating_too_hard_is_named_in_mm_per_second_squared() -> No
     shown = float(found.group(1))
     assert shown == pytest.approx(np.abs(shake.accelerations()).max() * 1000.0, abs=0.5)  # the estimate, in mm/s²
     assert 0.7 * 0.001 * w**2 * 1000 < shown <= 0.001 * w**2 * 1000 + 1  # by hand: A·ω² = 987 mm/s², smoothed
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 120.0])  # 120 Hz: stamps rounded to the file's 1 us
+def test_a_time_optimal_plan_written_to_a_file_replays_as_it_is(tmp_path, rate_hz: float) -> None:
+    """A plan at its limits (time-optimal) touches them to the last bit: read back it is not "too fast" by a
+    rounding (limit usage 1 + 2e-14, or 1 + 1e-5 from 1 us stamps), and conditioning leaves it as it is; 0.1 %
+    faster is still too fast."""
+    from armctl.motion.conditioning import condition
+    from armctl.motion.planning import joint_move
+    from armctl.motion.trajectory_file import read_trajectory, write_trajectory
+
+    q0, q1 = np.radians([-23.1, -3.8, 35.9, -0.5, -1.2, 0.0]), np.radians([-0.1, -63.1, 50.5, 1.3, 2.5, 0.0])
+    plan = joint_move(ARM, q0, q1, dt=1.0 / rate_hz)
+    path = write_trajectory(tmp_path / "plan.csv", ARM, plan, rate_hz=rate_hz)
+    read = read_trajectory(path, ARM)
+    check_limits(ARM, read, source="plan.csv")
+    conditioned = condition(ARM, read, source="plan.csv")
+    assert not conditioned.changed, conditioned.summary()
+    np.testing.assert_array_equal(conditioned.trajectory.q, read.q)
+    with pytest.raises(TrajectoryError, match="too fast"):
+        check_limits(ARM, read.scaled(1 / 1.001))
