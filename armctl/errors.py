@@ -48,6 +48,7 @@ __all__ = [
     "ConfigError",
     "DeformError",
     "Interrupted",
+    "WatchdogStop",
     "MissingDependencyError",
     "ParameterError",
     "PeerMismatchError",
@@ -149,6 +150,26 @@ class BackendError(ArmctlError):
 
 class CommunicationError(BackendError):
     """A servo did not answer (or answered garbage) after every retry."""
+
+
+class WatchdogStop(BackendError):
+    """Servos stopped themselves by their Bus Watchdog while armctl was commanding a motion (the host went
+    silent past the watchdog's period). Latched like any fault; a backend may recover from it once the arm has
+    come to rest healthy (:meth:`armctl.motion.backend.Backend.recover_from_stop`). ``silence``: the time (s)
+    armctl sent nothing; ``period``: the watchdog's (s)."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        servo_id: int | None = None,
+        joint: str | None = None,
+        hint: str | None = None,
+        silence: float = 0.0,
+        period: float = 0.0,
+    ) -> None:
+        super().__init__(message, servo_id=servo_id, joint=joint, hint=hint)
+        self.silence, self.period = silence, period
 
 
 class PortLost(BackendError):

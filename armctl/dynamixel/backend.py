@@ -62,7 +62,7 @@ from armctl.dynamixel.protocol2 import ALERT_BIT
 from armctl.dynamixel.servo_map import Role, ServoMap
 from armctl.dynamixel.torque import switch_torque
 from armctl.dynamixel.watchdog import check_watchdog_stop, fired_watchdogs, watchdog_units
-from armctl.errors import BackendError
+from armctl.errors import BackendError, WatchdogStop
 from armctl.motion.backend import Backend
 from armctl.motion.gate import GatedCommand
 
@@ -79,6 +79,11 @@ __all__ = ["DynamixelBackend", "CloseAction", "Feedback", "LatencyTimerWarning",
 # holds; the watchdog's job is to call a silence long enough to matter a protective stop, not to fire on a
 # busy host's hiccup.
 DEFAULT_WATCHDOG = 1.0
+# After a Bus Watchdog stop mid-motion (recover_from_stop): the arm is at rest when no servo has moved more than
+# REST_TICKS encoder ticks (its reading's own rounding, and one tick of sag) for REST_SPAN s; it is given
+# REST_WAIT s to get there (an X-series servo stopped at the wx250s's 3.1 rad/s brakes at its profile
+# acceleration, 12.6 rad/s², in 0.25 s) before the stop stays a fault.
+REST_TICKS, REST_SPAN, REST_WAIT = 2, 0.1, 2.0
 
 
 class CloseAction(Enum):
@@ -166,6 +171,7 @@ class DynamixelBackend(Backend):
         self.overruns = 0  # wait() calls that found the previous tick already over
         self.eeprom_changes: list[str] = []  # what the last connect() wrote to EEPROM
         self.watchdog_rearms = 0  # silences after which servos stopped at rest by their watchdog were re-armed
+        self.stops_recovered = 0  # watchdog stops mid-motion recovered from at rest (recover_from_stop)
         self._last_goal: dict[int, int] = {}  # last Goal Position sent to each servo, ticks
         self._armed = False  # Bus Watchdog armed (with the first command after connect)
         self._fresh: float | None = None  # the gripper angle of the last read, until something is sent or waited
@@ -518,6 +524,44 @@ class DynamixelBackend(Backend):
             f"{self._watchdog_s * 1000:.0f} ms); re-armed, continuing from where the arm is"
         )
         return True
+
+    def recover_from_stop(self) -> str | None:
+        """After a latched :class:`~armctl.errors.WatchdogStop`: watch the arm come to rest (within
+        :data:`REST_TICKS` for :data:`REST_SPAN` s, at most :data:`REST_WAIT` s), every servo answering without a
+        status error all along (a hardware error is read as one), then clear and re-arm the watchdogs that fired,
+        take the servos' goals (the present position they stopped at) as the last sent, and restart the gate from
+        the measured joints. None when the arm can be commanded again, else why not (the fault stays latched):
+        another fault, torque off, an arm still moving after :data:`REST_WAIT` s, a servo that errs."""
+        if not isinstance(self._fault, WatchdogStop):
+            return "the fault is not a watchdog stop" if self._fault is not None else "nothing to recover from"
+        if self._link is None or not self._torque:
+            return "the arm is not connected with torque on"
+        poll = min(0.02, self._watchdog_s / 3.0)  # the reads keep the servos that did not fire fed
+        try:
+            started = time.monotonic()
+            history = [(started, self._present_ticks())]  # (time, ticks) over the last REST_SPAN s
+            while True:
+                time.sleep(poll)
+                now, ticks = time.monotonic(), self._present_ticks()
+                history = [h for h in history if now - h[0] <= REST_SPAN] + [(now, ticks)]
+                still = all(int(np.abs(h[1] - ticks).max()) <= REST_TICKS for h in history)
+                if still and now - history[0][0] >= 0.9 * REST_SPAN:
+                    break
+                if now - started > REST_WAIT:
+                    return f"the arm was still moving {REST_WAIT:g} s after the stop"
+            present = dict(zip(self.servo_map.ids, ticks.tolist()))
+            for servo_id in fired_watchdogs(self.link, self.regs, self.servo_map):
+                self._write(servo_id, Item.BUS_WATCHDOG, 0)
+                self._write(servo_id, Item.BUS_WATCHDOG, self._watchdog_units)
+                self._last_goal[servo_id] = present[servo_id]
+        except BackendError as exc:
+            self._fault = self._named(exc)  # that is the fault now
+            return f"a servo is not healthy ({self._fault})"
+        self._fault = None
+        self._last_io = time.monotonic()
+        self.resync_gate(force=True)
+        self.stops_recovered += 1
+        return None
 
     def _sync_write_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]) -> None:
         self.link.sync_write(self._encode_goal(ids, ticks))

@@ -13,7 +13,7 @@ from armctl.dynamixel import control_table_data as ctd
 from armctl.dynamixel.control_table import Item, Registers
 from armctl.dynamixel.link import Link
 from armctl.dynamixel.servo_map import ServoMap
-from armctl.errors import BackendError
+from armctl.errors import WatchdogStop
 
 __all__ = ["watchdog_units", "fired_watchdogs", "check_watchdog_stop"]
 
@@ -41,16 +41,18 @@ def fired_watchdogs(link: Link, regs: Registers, servo_map: ServoMap) -> list[in
 
 
 def check_watchdog_stop(servo_map: ServoMap, fired: list[int], moving: bool, silence: float, period: float) -> None:
-    """Raise :class:`BackendError` if servos in ``fired`` were stopped by their Bus Watchdog while the last command
+    """Raise :class:`~armctl.errors.WatchdogStop` if servos in ``fired`` were stopped by their Bus Watchdog while the last command
     sent ``moving`` the arm (its commanded velocity not zero), after ``silence`` s without an instruction (the
     watchdog's ``period`` s). A stop while the arm was held still is not a fault (the caller re-arms)."""
     if not fired or not moving:
         return
     c = servo_map.channel(fired[0])
-    raise BackendError(
+    raise WatchdogStop(
         f"{', '.join(servo_map.channel(i).label for i in fired)} stopped by the Bus Watchdog while moving: armctl "
         f"sent nothing for {silence * 1000:.0f} ms (limit {period * 1000:.0f} ms); it holds where it stopped; "
         "connect again to resume",
         servo_id=c.servo_id,
         joint=c.name,
+        silence=silence,
+        period=period,
     )

@@ -105,6 +105,13 @@ class Backend(ABC):
         self.protective_stops += 1
         self.last_notice = text
 
+    def recover_from_stop(self) -> str | None:
+        """After a :class:`~armctl.errors.WatchdogStop` (the servos stopped themselves mid-motion): wait for the
+        arm to come to rest, check that every servo is healthy, clear the stop and restart the gate from the
+        measured joints. None when the arm can be commanded again, else why not (a phrase; the fault stays
+        latched). A backend without such stops has nothing to recover from."""
+        return "this backend has no stop to recover from"
+
     def safety_gate(self, dt: float, *, margin: float = 0.0) -> SafetyGate:
         """This connection's one :class:`SafetyGate` at period ``dt`` s and ``margin`` rad, started from the
         measured joints: the same gate for every caller. Another period or margin while it exists is a

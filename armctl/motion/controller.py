@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armctl.errors import Interrupted, ParameterError
+from armctl.errors import Interrupted, ParameterError, WatchdogStop
 from armctl.motion.gate import GatedCommand, SafetyGate, check_margin
 from armctl.motion.planning import check_workspace, goal_joints, joint_move, line_move
 from armctl.motion.retiming import measurement_tolerance
@@ -38,6 +38,9 @@ if TYPE_CHECKING:
 __all__ = ["Controller", "RunReport", "APPROACH_SPEED", "REPORT_HISTORY", "GRIPPER_TOLERANCE"]
 
 APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's first sample
+# A stream stopped mid-motion by the servos' Bus Watchdog (the host silent past its period) resumes from where the
+# arm came to rest, healthy, at most this many times per stream; the next such stop is a fault.
+MAX_RESUMES = 3
 # After a late tick a stream catches up with its own clock by playing faster — at most this many times as fast,
 # and only as far as the plan's speed and acceleration leave room under the limits — its rate changing by at
 # most CATCH_UP_RAMP per tick (so the change of rate adds little acceleration of its own).
@@ -57,7 +60,8 @@ Notice = Callable[[str], None]
 
 class RunReport:
     """What one streamed motion did, in fixed memory: ``ticks`` sent (``limited_ticks`` of them changed by the
-    gate), ``resumed_stops`` protective stops resumed from at rest, the largest |commanded − measured| per joint
+    gate), ``resumed_stops`` protective stops resumed from at rest, ``resumed_moving_stops`` watchdog stops
+    mid-motion resumed from where the arm came to rest (:data:`MAX_RESUMES` at most), the largest |commanded − measured| per joint
     (rad), and the last ``history`` ticks' plan time (s), commands and measured joints (rad) in ring buffers.
     ``stalls``: ticks later than :data:`STALL` (the host stalled), the ``longest_stall`` (s), and ``late`` (s):
     how much later than planned the stream ended (what catching up could not make up)."""
@@ -66,6 +70,7 @@ class RunReport:
         self.ticks = 0
         self.limited_ticks = 0
         self.resumed_stops = 0
+        self.resumed_moving_stops = 0
         self.stalls = 0
         self.longest_stall = 0.0
         self.late = 0.0
@@ -242,8 +247,11 @@ class Controller:
         ``gripper_lead`` (s): the gripper servo's tracking lag, when it has no feed-forward (see :meth:`replay`),
         made up by commanding the gripper that much ahead of the joints.
 
-        Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
-        once (the backend sends nothing more after a fault).
+        A :class:`~armctl.errors.WatchdogStop` (the servos stopped themselves: the host was silent past their
+        Bus Watchdog) is resumed once the arm is at rest and healthy: announced, a gentle approach from where it
+        stopped to the last sample sent, and the stream goes on from there (at most :data:`MAX_RESUMES` times).
+        Ctrl-C brings the arm to rest and raises :class:`Interrupted`; any other :class:`BackendError` propagates
+        at once (the backend sends nothing more after a fault).
         """
         report = RunReport(self.arm.n)
         if gripper_lead > 0.0:
@@ -258,6 +266,7 @@ class Controller:
         tau, rate, origin = 0.0, 1.0, self.backend.now()  # plan time (s) sent, its rate, the stream's start
         on_time = 0.0  # how far behind the plan a tick normally starts (the read-back's time): not lateness
         previous = origin  # when the last tick started
+        sent = 0.0  # the plan time of the last sample sent
         try:
             while True:
                 now = self.backend.now()
@@ -277,7 +286,16 @@ class Controller:
                     rate = 1.0
                 tau = min(tau + rate * dt, duration)
                 q, g = trajectory.sample(t0 + tau)
-                self._log(report, self.tick(q, g), tau)
+                try:
+                    command = self.tick(q, g)
+                except WatchdogStop as stop:  # the servos stopped themselves: resume from where they came to rest
+                    tau, rate = sent, 1.0
+                    self._resume_after_stop(stop, report, trajectory, t0 + tau)
+                    origin = previous = self.backend.now()
+                    origin -= tau
+                    continue
+                sent = tau
+                self._log(report, command, tau)
                 if progress is not None:
                     progress(tau / duration if duration > 0 else 1.0)
                 if tau >= duration:
@@ -294,6 +312,39 @@ class Controller:
         if report.stalls and self.on_notice is not None:
             self.on_notice(report.stall_summary())
         return report
+
+    def _resume_after_stop(self, stop: WatchdogStop, report: RunReport, trajectory: Trajectory, t: float) -> None:
+        """After ``stop`` (the servos stopped themselves mid-stream): once the backend finds the arm at rest and
+        healthy, announce it and approach the stream's sample at ``t`` (its last sent) gently from where the arm
+        came to rest, to go on from there; a stop during that approach is resumed alike. Re-raises ``stop`` (with
+        why) after :data:`MAX_RESUMES` or when the backend cannot recover."""
+        while True:
+            why = "it stopped too often" if report.resumed_moving_stops >= MAX_RESUMES else None
+            why = why or self.backend.recover_from_stop()
+            if why is not None:
+                raise WatchdogStop(
+                    f"{stop}; not resumed: {why}",
+                    servo_id=stop.servo_id,
+                    joint=stop.joint,
+                    silence=stop.silence,
+                    period=stop.period,
+                ) from None
+            report.resumed_moving_stops += 1
+            self._q = self.backend.read_positions()
+            q, g = trajectory.sample(t)
+            if self.on_notice is not None:
+                self.on_notice(
+                    f"the Bus Watchdog stopped the arm mid-motion after {stop.silence * 1000:.0f} ms without a "
+                    f"command (limit {stop.period * 1000:.0f} ms); it came to rest healthy: resuming the remaining "
+                    f"{trajectory.t[-1] - t:.2f} s of the motion from where it is"
+                )
+            approach = joint_move(self.plan_arm, self._q, q, dt=self.dt, speed=APPROACH_SPEED * self.speed)
+            try:
+                for k in range(1, len(approach)):
+                    self.tick(approach.q[k], g)
+                return
+            except WatchdogStop as again:
+                stop = again
 
     @staticmethod
     def _gripper_led(trajectory: Trajectory, lead: float) -> Trajectory:

@@ -45,12 +45,15 @@ __all__ = [
 ]
 
 MIN_DURATION = 0.1  # s: no move is planned shorter than this
-# Time-optimal plans switch acceleration at once (infinite jerk); servos answer a step in acceleration with an
-# overshoot, and a replay of the recording of such a move overshoots again (sim-bus: 1.4 deg after a teleop step).
-# Plans are therefore averaged over this window (s) (jerk_bounded): jerk ≤ 2·a_max/JERK_WINDOW, 50 ms longer. With
-# 30 ms a sim-bus record → replay round trip of a joint jog still differed by 1.12 deg (tests/cli/test_jobs_on_bus.py
-# bounds it at 1 deg); with 60 ms it passed.
-JERK_WINDOW = 0.06
+# Time-optimal plans switch acceleration at once (infinite jerk). Plans are averaged over this window (s)
+# (jerk_bounded): jerk ≤ 2·a_max/JERK_WINDOW, an acceleration change spread over three control ticks at 100 Hz, and
+# the move one window less a tick (20 ms) longer. Record → replay round trips of full-speed joint jogs, measured
+# 2026-12-18 at windows from none to 60 ms: on the twin 0.09-0.12 deg whatever the window; through sim-bus (load
+# 1.5-3.6) mostly 0.1-0.9 deg with outliers of 1-5 deg at every window, 60 ms included: the emulator's physics
+# starved by the host, not the plan's jerk. The 60 ms used before (chosen when sim-bus carried a goal's rate past
+# the goal, which made late goals overshoot) cost OM-X joint moves 5.5 % over their time-optimal median; 30 ms
+# costs 2.5 % (armctl bench --timing).
+JERK_WINDOW = 0.03
 # A joint measured this far (rad) beyond a limit starts a plan at the limit: a servo braked to a stop at a limit
 # overshoots it a little (the twin: 0.3 deg after a stream clamped there). Farther out, something is wrong.
 START_TOLERANCE = math.radians(1.0)

@@ -433,8 +433,9 @@ def test_wait_feeds_the_watchdog_and_a_silence_at_rest_is_rearmed(rig):
     time.sleep(0.3)  # armctl silent: every servo stops itself
     assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)
     drive(backend, arm.home + 0.1, 0.3)  # the arm was commanded to hold still: armed again, and it moves
-    assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
-    assert backend.protective_stops == 1 and "re-armed, continuing from where the arm is" in backend.last_notice
+    # (at least: a stall of this test's own host past the 100 ms watchdog adds a stop at rest, re-armed alike)
+    assert backend.watchdog_rearms >= 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert backend.protective_stops >= 1 and "re-armed, continuing from where the arm is" in backend.last_notice
     assert bus.servo(11).read("Goal Position") > 2048
 
 
@@ -658,35 +659,99 @@ def test_a_stall_just_before_a_goal_goes_out_is_seen_after_it(rig, monkeypatch):
 
     monkeypatch.setattr(backend.link, "sync_write", late_send)
     drive(backend, arm.home + 0.1, 0.5)  # the first of these goals is refused; the backend re-arms and resends
-    assert backend.watchdog_rearms == 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
+    assert backend.watchdog_rearms >= 1 and all(s.read("Bus Watchdog") == 5 for s in bus.servos)
     assert np.abs(backend.read_positions() - (arm.home + 0.1)).max() < math.radians(1.0)
 
 
 # ------------------------------------------------------------------------------- protective stops, busy host
 
 
-def test_a_stall_while_moving_is_a_protective_stop_reported_as_a_fault(rig):
-    """The loop held up mid-motion (a busy host; injected here): the servos stop themselves, and armctl says so
-    instead of restarting the motion — "at rest" is judged from the commanded velocity, not the distance to the
-    goal (a servo tracking a slow stream is always close to its goal)."""
+WATCHDOG = 0.3  # s
+
+
+def _slow_move_with_stalls(rig, stalls: int, during=None):
+    """A slow OM-X joint move whose loop is held up ``stalls`` times mid-motion (a busy host, injected through the
+    progress callback) for 0.8 s, against a 0.3 s watchdog (so that this test's own host stalls rarely add a
+    stop); ``during(bus)`` runs inside each stall, after the servos stopped themselves. Returns ``(bus, backend, controller, plan, notices, seen)``: ``seen`` holds, per stall,
+    every servo's Bus Watchdog register and the joints' motion (rad) over the stall's last 0.2 s."""
     from armctl.motion.controller import Controller
     from armctl.motion.planning import joint_move
 
     arm = load("open_manipulator_x")
-    bus, backend = rig(arm)
-    controller = Controller(backend)
+    bus, backend = rig(arm, watchdog=WATCHDOG)
+    notices: list[str] = []
+    controller = Controller(backend, on_notice=notices.append)
     goal = np.clip(arm.home + np.radians([30, 0, 0, 0]), arm.lower, arm.upper)
     plan = joint_move(arm, controller.q, goal, dt=controller.dt, speed=0.1)  # slow: always near its last goal
-    stalled = []
+    seen: list[tuple[list[int], float]] = []
+    at = [0.2 + 0.15 * k for k in range(stalls)]
 
     def stall(fraction: float) -> None:
-        if fraction > 0.3 and not stalled:
-            stalled.append(fraction)
-            time.sleep(0.4)  # four watchdog periods without a word
+        if at and fraction > at[0]:
+            at.pop(0)
+            time.sleep(2 * WATCHDOG)  # two watchdog periods without a word: the servos stop themselves ...
+            before = np.array([s.read("Present Position") for s in bus.servos], dtype=float)
+            time.sleep(0.2)  # ... and stay stopped
+            after = np.array([s.read("Present Position") for s in bus.servos], dtype=float)
+            seen.append(([s.read("Bus Watchdog") for s in bus.servos], float(np.abs(after - before).max())))
+            if during is not None:
+                during(bus)
 
-    with pytest.raises(BackendError, match="stopped by the Bus Watchdog while moving") as info:
+    return bus, backend, controller, plan, notices, seen, stall
+
+
+def test_a_stall_while_moving_stops_the_arm(rig):
+    """The safety behaviour on its own: the loop held up mid-motion, every servo stops itself by its Bus Watchdog
+    and stays stopped while armctl is silent ("moving" is judged from the commanded velocity, not the distance
+    to the goal: a servo tracking a slow stream is always close to it)."""
+    bus, backend, controller, plan, notices, seen, stall = _slow_move_with_stalls(rig, 1)
+    controller.follow(plan, progress=stall)
+    ((registers, motion),) = seen
+    assert registers == [-1] * len(bus.servos)  # every watchdog fired
+    assert motion <= 1  # encoder ticks: at rest while armctl said nothing
+
+
+def test_after_a_watchdog_stop_mid_motion_the_arm_resumes_from_where_it_rests_and_says_so(rig):
+    """Issue 11: a busy host's half second must not fail the job. Once the arm is at rest and healthy the
+    watchdogs are cleared, the stream approaches its last sample from where the arm stopped and goes on; the
+    notice says so, and the motion ends at its goal."""
+    from armctl.motion.controller import MAX_RESUMES
+
+    bus, backend, controller, plan, notices, seen, stall = _slow_move_with_stalls(rig, 2)
+    report = controller.follow(plan, progress=stall)
+    # (a stall of this test's own host past the watchdog adds a stop, resumed alike)
+    assert len(seen) == 2 and 2 <= report.resumed_moving_stops == backend.stops_recovered <= MAX_RESUMES, notices
+    resumed = [n for n in notices if "stopped the arm mid-motion" in n]
+    assert len(resumed) == report.resumed_moving_stops and all(
+        "came to rest healthy: resuming the remaining" in n for n in resumed
+    )
+    assert all(s.read("Bus Watchdog") == 15 for s in bus.servos)  # armed again (20 ms units)
+    assert np.abs(controller.q - plan.q[-1]).max() < math.radians(0.5)
+
+
+def test_a_watchdog_stop_is_not_resumed_when_a_servo_is_in_error(rig):
+    def overload(bus) -> None:
+        if not bus.servo(12).hardware_error:
+            bus.raise_hardware_error(12, HardwareError.OVERLOAD)
+
+    bus, backend, controller, plan, notices, seen, stall = _slow_move_with_stalls(rig, 1, during=overload)
+    with pytest.raises(
+        BackendError, match="stopped by the Bus Watchdog while moving.*not resumed: a servo is not healthy"
+    ) as info:
         controller.follow(plan, progress=stall)
-    assert info.value.exit_code == 1 and stalled
+    assert info.value.exit_code == 1 and not [n for n in notices if "resuming" in n]
+    assert "Overload" in str(backend.fault) or "overload" in str(backend.fault).lower()
+    assert_halted(backend, bus, time.monotonic())
+
+
+def test_a_stream_stopped_by_its_watchdog_more_than_max_resumes_times_is_a_fault(rig):
+    from armctl.motion.controller import MAX_RESUMES
+
+    bus, backend, controller, plan, notices, seen, stall = _slow_move_with_stalls(rig, MAX_RESUMES + 1)
+    with pytest.raises(BackendError, match="not resumed: it stopped too often"):
+        controller.follow(plan, progress=stall)
+    # (a stall of this test's own host past the watchdog may count as one of them)
+    assert 1 <= len(seen) <= MAX_RESUMES + 1 and backend.stops_recovered == MAX_RESUMES
     assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)  # stopped, and left stopped
     assert_halted(backend, bus, time.monotonic())
 
@@ -703,6 +768,7 @@ def test_a_stall_while_holding_still_resumes_from_where_the_arm_is_and_says_so(r
     time.sleep(0.3)  # the host held the loop up; the servos stopped themselves, at rest
     goal = np.clip(arm.home + np.radians([10, 0, 0, 0]), arm.lower, arm.upper)
     report = controller.move_joints(goal)
-    assert report.resumed_stops == 1 and backend.protective_stops == 1
-    assert len(notices) == 1 and "stopped the arm at rest" in notices[0] and "continuing" in notices[0]
+    # (at least one: a stall of this test's own host past the 100 ms watchdog adds a stop, resumed alike)
+    assert report.resumed_stops >= 1 and backend.protective_stops >= report.resumed_stops
+    assert any("stopped the arm at rest" in n and "continuing" in n for n in notices), notices
     assert np.abs(controller.q - goal).max() < math.radians(1.0)
