@@ -538,14 +538,14 @@ class DynamixelBackend(Backend):
             return "the arm is not connected with torque on"
         poll = min(0.02, self._watchdog_s / 3.0)  # the reads keep the servos that did not fire fed
         try:
-            started = time.monotonic()
-            history = [(started, self._present_ticks())]  # (time, ticks) over the last REST_SPAN s
+            started = still_since = time.monotonic()
+            reference = ticks = self._present_ticks()  # where the arm has been, within REST_TICKS, since still_since
             while True:
                 time.sleep(poll)
                 now, ticks = time.monotonic(), self._present_ticks()
-                history = [h for h in history if now - h[0] <= REST_SPAN] + [(now, ticks)]
-                still = all(int(np.abs(h[1] - ticks).max()) <= REST_TICKS for h in history)
-                if still and now - history[0][0] >= 0.9 * REST_SPAN:
+                if int(np.abs(ticks - reference).max()) > REST_TICKS:
+                    reference, still_since = ticks, now
+                elif now - still_since >= REST_SPAN:
                     break
                 if now - started > REST_WAIT:
                     return f"the arm was still moving {REST_WAIT:g} s after the stop"

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 import threading
 import time
@@ -156,3 +157,38 @@ def test_a_replay_the_arm_did_not_follow_exits_1(tmp_path: Path) -> None:
             holder.join()
     assert_clean_error(result, 1, "did not follow")
     assert "joint1" in result.stderr
+
+
+def test_a_jog_held_up_past_the_watchdog_mid_motion_resumes_and_reaches_its_goal() -> None:
+    """Issue 11: ``jog`` stopped by the host (SIGSTOP, 1.6 s: longer than the 1 s Bus Watchdog) while the arm
+    moves: the servos stop themselves (asserted: nothing moves while armctl is stopped), and once armctl runs
+    again it finds the arm at rest and healthy, says so, resumes the rest of the motion and exits 0 at its goal."""
+    arm = load(NAME)
+    with VirtualBus.from_arm(arm) as bus:
+        proc = subprocess.Popen(
+            [*command_line(), "jog", CONFIG, "--to", "0.12", "0.12", "0.2", "--speed", "0.1", "--json"]
+            + ["--backend", "dynamixel", "--port", bus.port],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
+        waist = arm.joints[0].servo.id
+        start = bus.servo(waist).read("Present Position")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and abs(bus.servo(waist).read("Present Position") - start) < 40:
+            time.sleep(0.01)  # until the waist has turned 40 ticks (3.5 deg) of its ~40 deg
+        proc.send_signal(signal.SIGSTOP)
+        try:
+            time.sleep(1.3)  # the 1 s watchdog fires ...
+            held = [s.read("Present Position") for s in bus.servos]
+            time.sleep(0.3)  # ... and the arm stays where it stopped
+            assert [s.read("Present Position") for s in bus.servos] == held
+            assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert "stopped the arm mid-motion" in stderr and "resuming the remaining" in stderr, stderr
+    data = json.loads(stdout)
+    assert data["success"] and np.linalg.norm(np.array(data["xyz"]) - [0.12, 0.12, 0.2]) < 1e-3
