@@ -113,11 +113,17 @@ def _loop(teleop: Teleop, screen: _Screen, title: str) -> None:
 
 
 def readout(status: Status, title: str, width: int = 80, keys: tuple[str, ...] = HELP) -> list[str]:
-    """The screen's lines: pose in mm and deg, joints in deg, gripper, frame, step, activity, message, ``keys``
-    (the help lines: the arm's own, :func:`armctl.motion.teleop.help_lines`)."""
+    """The screen's lines: pose in mm and deg, joints in deg (mm for a prismatic joint), gripper, frame, step,
+    activity, message, ``keys`` (the help lines: the arm's own, :func:`armctl.motion.teleop.help_lines`)."""
     x, y, z = (_tidy(v) for v in status.xyz_mm)
     roll, pitch, yaw = (_tidy(v) for v in status.rpy_deg)
-    joints = "  ".join(f"{name} {_tidy(deg):+.1f}" for name, deg in status.joints_deg)
+    units = {unit for _, _, unit in status.joints}
+    if len(units) == 1:  # one unit for all (deg; mm on a rail): in the heading
+        heading = f"joints [{units.pop()}]"
+        joints = "  ".join(f"{name} {_tidy(value):+.1f}" for name, value, _ in status.joints)
+    else:  # revolute and prismatic joints: each with its own
+        heading = "joints"
+        joints = "  ".join(f"{name} {_tidy(value):+.1f} {unit}" for name, value, unit in status.joints)
     gripper = "none" if status.gripper_deg is None else f"{status.gripper_deg:.1f} deg"
     state = f"moving: {status.moving}" if status.moving else "idle"
     if status.mode is Mode.STEP:
@@ -129,7 +135,7 @@ def readout(status: Status, title: str, width: int = 80, keys: tuple[str, ...] =
         "",
         f"tool [mm]    x {x:+8.1f}   y {y:+8.1f}   z {z:+8.1f}",
         f"tool [deg]   roll {roll:+7.1f}   pitch {pitch:+7.1f}   yaw {yaw:+7.1f}",
-        *textwrap.wrap(f"joints [deg] {joints}", width, subsequent_indent=" " * 13),
+        *textwrap.wrap(f"{heading} {joints}", width, subsequent_indent=" " * (len(heading) + 1)),
         f"gripper {gripper}   frame {status.frame.value}   {size}",
         state,
         *textwrap.wrap(f"> {status.message}", width, subsequent_indent="  ", max_lines=3),

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.cli.common import add_config_argument, arm_from, joint_angles_deg, output_path
-from armctl.cli.numbers import JOINT_ANGLE, Integer
+from armctl.cli.common import add_config_argument, arm_from, joint_values, output_path
+from armctl.cli.numbers import JOINT_ANGLE, JOINT_VALUE, Integer, LengthValue
 from armctl.errors import UsageError
 
 if TYPE_CHECKING:
@@ -38,9 +38,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--q",
         nargs="+",
-        type=JOINT_ANGLE,
+        type=JOINT_VALUE,
         metavar="DEG",
-        help=f"joint angles, {JOINT_ANGLE.describe()}, one per joint (a rig: all its joints in order; default: home)",
+        help=f"joint angles, {JOINT_VALUE.describe()}, one per joint (a rig: all its joints in order; default: home)",
     )
     p.add_argument(
         "--gripper",
@@ -100,7 +100,7 @@ def run_render(args: argparse.Namespace) -> int:
         )
     else:
         arm = arm_from(args)
-        q = joint_angles_deg(arm, args.q, "--q")
+        q = joint_values(arm, args.q, "--q")  # deg, mm for a prismatic joint, as go --q
         if not arm.within_limits(q):
             raise UsageError("--q is outside the joint limits (see armctl info)")
         output_path(args.out, "-o")
@@ -112,12 +112,24 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def _rig_angles(rig: Rig, values: list[float] | None) -> NDArray[np.float64]:
-    """``--q`` for a rig: all its joints in degrees → rad (N_total,), inside the limits; None → the rig's home."""
+    """``--q`` for a rig: all its joints, each in its own unit (deg, mm for a prismatic joint, or a length with a
+    unit: ``250mm``) → SI (N_total,), inside the limits; None → the rig's home."""
     if values is None:
         return np.array(rig.home)
+    joints = [joint for rig_arm in rig.arms for joint in rig_arm.arm.joints]
     if len(values) != rig.n:
+        if any(joint.prismatic for joint in joints):
+            units = ", ".join(f"{name} [{joint.unit}]" for name, joint in zip(rig.joint_names, joints))
+            raise UsageError(f"--q needs {rig.n} values ({units}), got {len(values)}")
         raise UsageError(f"--q needs {rig.n} angles in degrees ({', '.join(rig.joint_names)}), got {len(values)}")
-    q = np.radians(np.asarray(values, dtype=float))
+    q = np.empty(rig.n)
+    for i, (name, v, joint) in enumerate(zip(rig.joint_names, values, joints)):
+        if isinstance(v, LengthValue) and not joint.prismatic:
+            raise UsageError(f"--q: {name} is revolute: give degrees, not a length ({float(v):g} m)")
+        if isinstance(v, LengthValue):
+            q[i] = float(v)
+        else:
+            q[i] = float(v) / joint.to_display if joint.prismatic else math.radians(v)
     if not np.all(np.isfinite(q)):
         raise UsageError("--q: angles must be finite numbers")
     if not rig.within_limits(q):

@@ -65,7 +65,7 @@ from armctl.motion.gate import SafetyGate
 from armctl.motion.retiming import retime_measured
 from armctl.motion.tracking import TrackFailure, track_poses
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, check_limits
-from armctl.text import fmt_xyz_mm
+from armctl.text import fmt_joint, fmt_xyz_mm
 from armctl.transforms import rotvec_from_matrix
 
 if TYPE_CHECKING:
@@ -273,8 +273,8 @@ def gate_dry_run(
             i = int(np.argmin(np.abs(trajectory.t - t)))
             raise PlanningError(
                 f"{source}: the safety gate would limit {arm.joint_names[j]} at t = {t:.3f} s "
-                f"(near sample {i}): commanded {math.degrees(q[j]):.3f} deg, sent "
-                f"{math.degrees(sent[j]):.3f} deg (too abrupt for its speed and acceleration "
+                f"(near sample {i}): commanded {fmt_joint(q[j], arm.prismatic[j], '.3f')}, sent "
+                f"{fmt_joint(sent[j], arm.prismatic[j], '.3f')} (too abrupt for its speed and acceleration "
                 f"limits)",
                 hint=RETIME_HINT,
             )

@@ -24,6 +24,7 @@ from armctl.kinematics.ik import IKStatus
 from armctl.motion.collision import outside_now, workspace_violation
 from armctl.motion.line_path import pitch_of
 from armctl.motion.planning import JERK_WINDOW
+from armctl.text import fmt_joint, joint_scale
 from armctl.transforms import pose, rpy_to_matrix
 
 if TYPE_CHECKING:
@@ -166,9 +167,9 @@ class CartesianJog:
         names = arm.joint_names
         if status is not IKStatus.CONVERGED:
             if status is IKStatus.JOINT_LIMITS:
-                room = np.minimum(q - arm.lower, arm.upper - q)
+                room = np.minimum(q - arm.lower, arm.upper - q) / arm.per_radian  # a slide's mm counted as deg
                 j = int(np.argmin(room))
-                return f"a joint limit ({names[j]} at {math.degrees(float(q[j])):.1f} deg)"
+                return f"a joint limit ({names[j]} at {fmt_joint(float(q[j]), arm.prismatic[j], '.1f')})"
             if status is IKStatus.SINGULAR or self._near_singular():
                 return "a singularity"
             return "the edge of the reach"
@@ -176,11 +177,13 @@ class CartesianJog:
         j = int(np.argmax(speed))
         if speed[j] > 1.0:
             room = min(self.q_goal[j] - arm.lower[j], arm.upper[j] - self.q_goal[j])
-            if room < _AT_LIMIT:  # a joint of a full turn, wrapped to its other end: it is at its limit
-                return f"a joint limit ({names[j]} at {math.degrees(float(self.q_goal[j])):.1f} deg)"
+            slides = arm.prismatic[j]
+            if room < _AT_LIMIT * arm.per_radian[j]:  # a joint of a full turn, wrapped to its other end: at its limit
+                return f"a joint limit ({names[j]} at {fmt_joint(float(self.q_goal[j]), slides, '.1f')})"
+            need, most = float(speed[j] * self.vmax[j]), float(self.vmax[j])
             return (
-                f"a singularity ({names[j]} would have to turn {math.degrees(float(speed[j] * self.vmax[j])):.0f} "
-                f"deg/s, over its {math.degrees(float(self.vmax[j])):.0f})"
+                f"a singularity ({names[j]} would have to {'move' if slides else 'turn'} "
+                f"{fmt_joint(need, slides, '.0f', per='/s')}, over its {most * joint_scale(slides):.0f})"
             )
         if outside_now(arm, q)[0]:
             return f"the edge of the workspace ({workspace_violation(arm, q)})"

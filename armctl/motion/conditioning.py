@@ -24,8 +24,9 @@ torque off) falls onto the table, bounces and lies there, its link capsules read
 commanding the arm into it. A file that passes through the keep-out and ends clear of it (by more than
 :data:`CONTACT_END`) is no resting arm: replay refuses it, naming the sample.
 
-A jump between samples (more than :data:`~armctl.motion.joint_path.MAX_STEP`) is refused with the file's line
-and column. :meth:`Conditioned.summary` says in one line what was done. SI units: rad, s.
+A jump between samples (more than :data:`~armctl.motion.joint_path.MAX_STEP`, as many mm on a prismatic joint)
+is refused with the file's line and column. :meth:`Conditioned.summary` says in one line what was done. SI units:
+rad (m for a prismatic joint), s.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from armctl.errors import TrajectoryError
 from armctl.motion.joint_path import MAX_STEP
 from armctl.motion.retiming import Retiming, retime_measured
 from armctl.motion.trajectory import RETIME_HINT, Trajectory, limit_usage
+from armctl.text import fmt_joint
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -79,7 +81,8 @@ MEASURED_USAGE = math.sqrt(1.08)
 @dataclass(frozen=True)
 class Conditioned:
     """A trajectory ready to replay (``trajectory``) and what was done to the file's samples: ``clamped``
-    samples moved into the limits, by at most ``clamped_max`` rad; ``retiming``: the local re-timing applied
+    samples moved into the limits, by at most ``clamped_max`` rad (revolute joints and the gripper) and
+    ``clamped_max_m`` m (prismatic joints); ``retiming``: the local re-timing applied
     (None: the timing is the file's own); ``cut``: where (file time, s) and why a file coming to rest against
     the workspace was cut (None: not cut)."""
 
@@ -88,6 +91,7 @@ class Conditioned:
     clamped_max: float = 0.0
     retiming: Retiming | None = None
     cut: tuple[float, str] | None = None
+    clamped_max_m: float = 0.0
 
     @property
     def changed(self) -> bool:
@@ -95,12 +99,18 @@ class Conditioned:
 
     def summary(self) -> str:
         """One line: ``"3 samples clamped ≤ 0.47 deg into the limits; 2.0 % slower (...): 1.30× at 1.20–1.40 s"``
-        ("" when nothing was changed)."""
+        (``≤ 1.50 mm`` for prismatic joints; "" when nothing was changed)."""
         parts = []
         if self.clamped:
+            by = (
+                [f"≤ {math.degrees(self.clamped_max):.2f} deg"]
+                if self.clamped_max > 0 or not self.clamped_max_m
+                else []
+            )
+            if self.clamped_max_m > 0:
+                by.append(f"≤ {self.clamped_max_m * 1000.0:.2f} mm")
             parts.append(
-                f"{self.clamped} sample{'s' if self.clamped != 1 else ''} clamped "
-                f"≤ {math.degrees(self.clamped_max):.2f} deg into the limits"
+                f"{self.clamped} sample{'s' if self.clamped != 1 else ''} clamped {' and '.join(by)} into the limits"
             )
         if self.cut is not None:
             parts.append(
@@ -131,10 +141,10 @@ def condition(
 
     clamped = clamp_into_limits(arm, trajectory, source=source)
     result, cut = cut_at_rest_contact(arm, clamped.trajectory)
-    count, largest = clamped.clamped, clamped.clamped_max
+    count, largest, largest_m = clamped.clamped, clamped.clamped_max, clamped.clamped_max_m
     # (a cut file ends in motion: re-timed, it comes to rest within the limits)
     if len(result) < 3 or (cut is None and limit_usage(arm, result.scaled(1.0 / speed)) <= 1.0):
-        return Conditioned(result, count, largest, cut=cut)
+        return Conditioned(result, count, largest, cut=cut, clamped_max_m=largest_m)
     period = None if dt is None else dt * speed
     retiming = retime_measured(arm, result, speed=speed, dt=period, source=source)
     for _ in range(_CUT_PASSES if cut is not None else 0):
@@ -157,7 +167,7 @@ def condition(
             f"{source}: too fast for the joint limits: re-timing would slow it {retiming.factor:.2f}×{where}",
             hint=RETIME_HINT,
         )
-    return Conditioned(retiming.trajectory, count, largest, retiming, cut)
+    return Conditioned(retiming.trajectory, count, largest, retiming, cut, largest_m)
 
 
 def cut_at_rest_contact(arm: Arm, trajectory: Trajectory) -> tuple[Trajectory, tuple[float, str] | None]:
@@ -186,14 +196,18 @@ def clamp_into_limits(arm: Arm, trajectory: Trajectory, *, source: str = "trajec
     every joint and the gripper clamped into its limits, and a jump between samples refused (``file:line:
     column`` when ``source`` is the file)."""
     q, q_moved = _clamp(trajectory.q, arm.lower, arm.upper)
-    gripper, g_moved = trajectory.gripper, np.zeros(len(trajectory))
+    gripper, g_moved = trajectory.gripper, np.zeros((len(trajectory), 1))
     if gripper is not None and arm.gripper is not None:
         g, g_moved = _clamp(gripper[:, None], np.array([arm.gripper.lower]), np.array([arm.gripper.upper]))
         gripper = g[:, 0]
-    moved = np.maximum(q_moved, g_moved)
+    turned = np.hstack([q_moved[:, ~arm.prismatic], g_moved]).max(axis=1)  # (N,) rad
+    slid = q_moved[:, arm.prismatic].max(axis=1, initial=0.0)  # (N,) m
     _check_jumps(arm, q, source)
     return Conditioned(
-        Trajectory(trajectory.t, q, gripper), int(np.count_nonzero(moved > 0)), float(moved.max(initial=0.0))
+        Trajectory(trajectory.t, q, gripper),
+        int(np.count_nonzero((turned > 0) | (slid > 0))),
+        float(turned.max(initial=0.0)),
+        clamped_max_m=float(slid.max(initial=0.0)),
     )
 
 
@@ -215,22 +229,24 @@ def sample_lines(path: str | Path) -> list[int]:
 def _clamp(
     q: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``q`` (N, n) clamped into ``lower``/``upper`` (n,), and how far (N,) rad each sample moved (its largest
-    joint)."""
+    """``q`` (N, n) clamped into ``lower``/``upper`` (n,), and how far (N, n) each joint of each sample moved
+    (rad, or m)."""
     clamped = np.clip(q, lower, upper)
-    return clamped, np.abs(clamped - q).max(axis=1)
+    return clamped, np.abs(clamped - q)
 
 
 def _check_jumps(arm: Arm, q: NDArray[np.float64], source: str) -> None:
     """Refuse a step over MAX_STEP between consecutive samples, naming the file's line and column when
     ``source`` is a readable file."""
+    limit = MAX_STEP * arm.per_radian  # 20 deg; 20 mm on a prismatic joint
     step = np.abs(np.diff(q, axis=0))
-    if not np.any(step > MAX_STEP):
+    if not np.any(step > limit):
         return
-    i, j = map(int, np.argwhere(step > MAX_STEP)[0])
+    i, j = map(int, np.argwhere(step > limit)[0])
+    slides = arm.prismatic[j]
     message = (
-        f"{arm.joint_names[j]} jumps {math.degrees(step[i, j]):.1f} deg from the previous sample (more than "
-        f"{math.degrees(MAX_STEP):.0f} deg): not a continuous path"
+        f"{arm.joint_names[j]} jumps {fmt_joint(step[i, j], slides, '.1f')} from the previous sample (more than "
+        f"{fmt_joint(limit[j], slides, '.0f')}): not a continuous path"
     )
     try:
         lines = sample_lines(source)

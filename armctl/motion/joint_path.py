@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.errors import ArmctlError, PlanningError
+from armctl.model.arm import MM_PER_DEG
+from armctl.text import fmt_joint
 
 __all__ = ["JointPath", "check_samples", "MAX_STEP"]
 
@@ -38,9 +40,11 @@ def check_samples(
     source: str = "path",
     error: type[ArmctlError] = PlanningError,
     joint_names: Sequence[str] | None = None,
+    prismatic: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """``q`` as (N, n) float samples of a continuous path, or ``error`` naming ``source``, the sample and the
-    joint: a non-finite value, or a step over :data:`MAX_STEP` between consecutive samples."""
+    joint: a non-finite value, or a step over :data:`MAX_STEP` between consecutive samples (``prismatic`` (n,)
+    bool, default none: those joints' q is m, their step limit as many mm as MAX_STEP is degrees)."""
     Q = np.asarray(q, dtype=float)
     if Q.ndim != 2 or len(Q) < 2 or Q.shape[1] < 1:
         raise ValueError(f"a path needs samples of shape (N ≥ 2, n), got {Q.shape}")
@@ -52,12 +56,15 @@ def check_samples(
     if np.any(bad):
         i, j = map(int, np.argwhere(bad)[0])
         raise error(f"{source}: sample {i}: {name(j)} is {Q[i, j]} (not a number): the path cannot be timed")
+    slides = np.zeros(Q.shape[1], dtype=bool) if prismatic is None else np.asarray(prismatic, dtype=bool)
+    limit = np.where(slides, MAX_STEP * MM_PER_DEG, MAX_STEP)  # 20 deg; 20 mm on a prismatic joint
     step = np.abs(np.diff(Q, axis=0))
-    if np.any(step > MAX_STEP):
-        i, j = map(int, np.argwhere(step > MAX_STEP)[0])
+    if np.any(step > limit):
+        i, j = map(int, np.argwhere(step > limit)[0])
         raise error(
-            f"{source}: sample {i + 1}: {name(j)} jumps {math.degrees(step[i, j]):.1f} deg from the previous "
-            f"sample (more than {math.degrees(MAX_STEP):.0f} deg): the path is not continuous, it cannot be timed"
+            f"{source}: sample {i + 1}: {name(j)} jumps {fmt_joint(step[i, j], slides[j], '.1f')} from the previous "
+            f"sample (more than {fmt_joint(limit[j], slides[j], '.0f')}): the path is not continuous, it cannot be "
+            "timed"
         )
     return Q
 
@@ -116,6 +123,7 @@ class JointPath:
         error: type[ArmctlError] = PlanningError,
         source: str = "path",
         joint_names: Sequence[str] | None = None,
+        prismatic: ArrayLike | None = None,
     ) -> JointPath:
         """The path through samples ``q`` (N, n) rad at parameters ``s`` (N,), strictly increasing (default: the
         joint-space arc length, keeping only samples at least :data:`_MIN_SPACING` of the path's length apart:
@@ -128,11 +136,11 @@ class JointPath:
         samples moved inside the limits by its tolerance (at most a quarter of its range), an interpolated one
         that touches a limit by the shape-preserving cubic (PCHIP, Fritsch & Carlson 1980: it never overshoots
         its samples, at the price of a second derivative that jumps at the samples). Bad samples raise
-        ``error`` (:func:`check_samples`).
+        ``error`` (:func:`check_samples`, given ``joint_names`` and ``prismatic``).
         """
         from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
 
-        Q = check_samples(q, source, error, joint_names)
+        Q = check_samples(q, source, error, joint_names, prismatic)
         tol = np.broadcast_to(np.asarray(tolerance, dtype=float), Q.shape)  # scalar, (n,) or (N, n)
         if np.any(tol < 0) or not np.all(np.isfinite(tol)):
             raise ValueError(f"tolerance must be finite and ≥ 0, got {tolerance!r}")

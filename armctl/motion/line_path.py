@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from armctl.kinematics.ik import IKStatus, pose_error
 from armctl.motion.tracking import TrackFailure, track_poses
+from armctl.text import fmt_joint
 from armctl.transforms import matrix_from_rotvec, rotvec_from_matrix, rpy_to_matrix
 
 if TYPE_CHECKING:
@@ -106,16 +107,19 @@ class Line:
 @dataclass(frozen=True)
 class Unfold:
     """A joint-space stretch of the path at line parameter ``s`` (the tool held near the line): the joints that
-    turned most, and by how much (rad), and the tool's largest deviation on the way (m, rad)."""
+    turned most, and by how much (rad; m for those ``prismatic`` says), and the tool's largest deviation on the
+    way (m, rad)."""
 
     s: float
     joints: tuple[str, ...]
     turns: tuple[float, ...]
     deviation: float
     rotation: float
+    prismatic: tuple[bool, ...] = ()  # per joint of ``joints`` (default: all revolute)
 
     def describe(self) -> str:
-        moved = ", ".join(f"{name} {math.degrees(a):+.0f} deg" for name, a in zip(self.joints, self.turns))
+        slides = self.prismatic or (False,) * len(self.joints)
+        moved = ", ".join(f"{name} {fmt_joint(a, p, '+.0f')}" for name, a, p in zip(self.joints, self.turns, slides))
         return f"unfolded at {self.s:.0%} of the way ({moved}), the tool within {self.deviation * 1000:.2f} mm"
 
 
@@ -207,7 +211,7 @@ def _unfold(
         tried.append(q_c)
         if len(tried) > 8:
             break
-        m = max(2, int(math.ceil(np.max(np.abs(q_c - q_prev)) / _UNFOLD_STEP)) + 1)
+        m = max(2, int(math.ceil(np.max(np.abs(q_c - q_prev) / arm.per_radian) / _UNFOLD_STEP)) + 1)
         u = np.linspace(0.0, 1.0, m)
         steps = q_prev + u[:, None] * (q_c - q_prev)
         dev = line_deviation(arm, line, s[k - 1] + u * (s[k] - s[k - 1]), steps)
@@ -217,13 +221,15 @@ def _unfold(
         if len(ahead) and track_poses(arm, ahead, q_c, line.mask, stop_at_first=True)[1]:
             continue
         turn = q_c - q_prev
-        moved = [j for j in np.argsort(-np.abs(turn)) if abs(turn[j]) > math.radians(0.5)][:3]
+        shared = np.abs(turn) / arm.per_radian  # rad; a prismatic joint's mm counted as degrees
+        moved = [j for j in np.argsort(-shared) if shared[j] > math.radians(0.5)][:3]
         info = Unfold(
             float(s[k]),
             tuple(arm.joint_names[j] for j in moved),
             tuple(float(turn[j]) for j in moved),
             float(dev[:, 0].max()),
             float(dev[:, 1].max()),
+            tuple(bool(arm.prismatic[j]) for j in moved),
         )
         return steps, info
     return None
@@ -242,19 +248,19 @@ def _why(
     if failure.status is IKStatus.JOINT_LIMITS:
         return LineBreak("joint_limit", s, position, _at_limit(arm, failure.q) + " (the line needs more)")
     jump = np.abs(anywhere.q - q_prev)
-    j = int(np.argmax(jump))
+    j = int(np.argmax(jump / arm.per_radian))  # the largest, a prismatic joint's mm counted as degrees
     return LineBreak(
         "singularity",
         s,
         position,
-        f"{arm.joint_names[j]} would have to jump {math.degrees(jump[j]):.0f} deg, the tool leaving the line by more "
-        f"than {DEVIATION_LIMIT * 1000:.0f} mm",
+        f"{arm.joint_names[j]} would have to jump {fmt_joint(jump[j], arm.prismatic[j], '.0f')}, the tool leaving "
+        f"the line by more than {DEVIATION_LIMIT * 1000:.0f} mm",
     )
 
 
 def _at_limit(arm: Arm, q: NDArray[np.float64]) -> str:
-    room = np.minimum(q - arm.lower, arm.upper - q)
+    room = np.minimum(q - arm.lower, arm.upper - q) / arm.per_radian  # a prismatic joint's mm counted as degrees
     j = int(np.argmin(room))
     side = "lower" if q[j] - arm.lower[j] <= arm.upper[j] - q[j] else "upper"
     limit = arm.lower[j] if side == "lower" else arm.upper[j]
-    return f"{arm.joint_names[j]} is at its {side} limit ({math.degrees(limit):.1f} deg)"
+    return f"{arm.joint_names[j]} is at its {side} limit ({fmt_joint(limit, arm.prismatic[j], '.1f')})"

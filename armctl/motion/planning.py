@@ -254,11 +254,13 @@ def _wrapped(angle: float) -> float:
 
 def start_within_limits(arm: Arm, q_measured: ArrayLike) -> NDArray[np.float64]:
     """The measured joints (n,) rad as a plan's start: a joint a hair beyond a limit (a servo pressing on it,
-    up to :data:`START_TOLERANCE`) starts at the limit; one farther out is a PlanningError naming it."""
+    up to :data:`START_TOLERANCE`, 1 deg; 1 mm on a prismatic joint) starts at the limit; one farther out is a
+    PlanningError naming it."""
     q = np.asarray(q_measured, dtype=float)
     beyond = np.maximum(arm.lower - q, q - arm.upper)
-    if np.any(beyond > START_TOLERANCE):
-        j = int(np.argmax(beyond))
+    allowed = START_TOLERANCE * arm.per_radian  # (n,): 1 deg, 1 mm on a prismatic joint
+    if np.any(beyond > allowed):
+        j = int(np.argmax(beyond / arm.per_radian))
         raise PlanningError(
             f"{arm.joint_names[j]} is {fmt_joint(beyond[j], arm.prismatic[j], '.1f')} beyond its limit: "
             f"bring it back within {fmt_joint_range(arm.lower[j], arm.upper[j], arm.prismatic[j], '.1f')} first"

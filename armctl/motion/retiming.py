@@ -88,9 +88,11 @@ class SlowedInterval:
 @dataclass(frozen=True)
 class Retiming:
     """What :func:`retime_local` did: the re-timed ``trajectory``; the durations (s) before and after; the
-    stretches slowed (original times); ``max_deviation`` (rad): how far the smoothed path passes from the
-    original samples (0 when the trajectory was returned unchanged); ``timing``: the new timing (path parameter:
-    the original time of the trajectory; times from its first sample), None when unchanged."""
+    stretches slowed (original times); ``max_deviation`` (rad; m on a prismatic joint): how far the smoothed path
+    passes from the original samples (0 when the trajectory was returned unchanged), ``max_deviation_m`` the
+    same over the prismatic joints alone (m; ``max_deviation`` is then the revolute joints', 0 without any);
+    ``timing``: the new timing (path parameter: the original time of the trajectory; times from its first
+    sample), None when unchanged."""
 
     trajectory: Trajectory
     original_duration: float
@@ -98,6 +100,7 @@ class Retiming:
     slowed: tuple[SlowedInterval, ...]
     max_deviation: float = 0.0
     timing: PathTiming | None = None
+    max_deviation_m: float = 0.0
 
     @property
     def factor(self) -> float:
@@ -106,14 +109,19 @@ class Retiming:
 
     @property
     def changed(self) -> bool:
-        return self.max_deviation > 0.0 or bool(self.slowed)
+        return self.max_deviation > 0.0 or self.max_deviation_m > 0.0 or bool(self.slowed)
 
     def summary(self, listed: int = 3) -> str:
         """One line: ``"2.0 % slower (3.06 s → 3.12 s): 1.30× at 1.20–1.40 s"`` (original times), the
         ``listed`` largest stretches first."""
         if not self.slowed:
+            within = []
             if self.max_deviation > 0.0:
-                return f"timing unchanged (smoothed within {math.degrees(self.max_deviation):.3f} deg)"
+                within.append(f"{math.degrees(self.max_deviation):.3f} deg")
+            if self.max_deviation_m > 0.0:
+                within.append(f"{self.max_deviation_m * 1000.0:.3f} mm")
+            if within:
+                return f"timing unchanged (smoothed within {' and '.join(within)})"
             return "timing unchanged"
         head = f"{(self.factor - 1.0) * 100:.1f} % slower ({self.original_duration:.2f} s → {self.duration:.2f} s)"
         top = sorted(self.slowed, key=lambda r: r.added, reverse=True)[:listed]
@@ -132,6 +140,7 @@ def retime_local(
     bounds: tuple[ArrayLike, ArrayLike] | None = None,
     dt: float | None = None,
     source: str = "trajectory",
+    prismatic: ArrayLike | None = None,
 ) -> Retiming:
     """``trajectory`` slowed only where it is too fast for ``v_max``, ``a_max`` (n,), never faster anywhere.
 
@@ -146,22 +155,27 @@ def retime_local(
     spacing), kept within ``bounds`` (lower (n,), upper (n,)) rad if given; the gripper, if any, follows the
     path parameter.
 
+    ``prismatic`` (n,) bool (default none): the joints whose q is m (their jumps and deviations said in mm).
+
     Raises :class:`TrajectoryError` (naming ``source``) for a path that cannot be timed (a non-finite sample,
     a jump between samples).
     """
     v, a = as_limits(v_max, a_max, trajectory.q.shape[1])
     t_orig = trajectory.t
     period = float(np.median(np.diff(t_orig))) if dt is None and len(t_orig) > 1 else float(dt or 0.01)
-    check_samples(trajectory.q, source, TrajectoryError)
+    slides = np.zeros(trajectory.q.shape[1], dtype=bool) if prismatic is None else np.asarray(prismatic, dtype=bool)
+    check_samples(trajectory.q, source, TrajectoryError, prismatic=slides)
     if len(trajectory) < 3 or tick_usage(streamed(trajectory, period), period, v, a) <= GATE_EXACT:
         return Retiming(trajectory, trajectory.duration, trajectory.duration, ())
     tol = np.broadcast_to(np.asarray(tolerance, dtype=float), trajectory.q.shape)
     if time_uncertainty > 0.0 and np.any(tol > 0):
         # a sample taken up to time_uncertainty s off its stamp is off by up to that times the joint's speed
-        first = JointPath.from_samples(trajectory.q, t_orig, tolerance=tol, error=TrajectoryError, source=source)
+        first = JointPath.from_samples(
+            trajectory.q, t_orig, tolerance=tol, error=TrajectoryError, source=source, prismatic=slides
+        )
         tol = tol + time_uncertainty * np.abs(first(t_orig, 1))
     path = JointPath.from_samples(
-        trajectory.q, t_orig, tolerance=tol, bounds=bounds, error=TrajectoryError, source=source
+        trajectory.q, t_orig, tolerance=tol, bounds=bounds, error=TrajectoryError, source=source, prismatic=slides
     )
     # a path at rest at an end (as a recording starts and ends) keeps its own timing there
     ends = [1.0 if _at_rest(path, a, period, end) else 0.0 for end in path.interval]
@@ -176,9 +190,10 @@ def retime_local(
         raise TrajectoryError(f"{source}: {exc}") from None
     gripper = None if trajectory.gripper is None else np.interp(s, t_orig, trajectory.gripper)
     result = Trajectory(t, q, gripper)
-    deviation = float(np.max(np.abs(path(t_orig) - trajectory.q)))
+    off = np.abs(path(t_orig) - trajectory.q).max(axis=0)  # (n,) rad, m on a prismatic joint
+    deviation, deviation_m = float(off[~slides].max(initial=0.0)), float(off[slides].max(initial=0.0))
     slowed = _slowed_intervals(timing, period)
-    return Retiming(result, trajectory.duration, result.duration, slowed, deviation, timing)
+    return Retiming(result, trajectory.duration, result.duration, slowed, deviation, timing, deviation_m)
 
 
 def retime_measured(
@@ -199,6 +214,7 @@ def retime_measured(
         bounds=(arm.lower, arm.upper),
         dt=dt,
         source=source,
+        prismatic=arm.prismatic,
     )
 
 

@@ -33,6 +33,7 @@ from armctl.kinematics.ik import arm_task, pose_error
 from armctl.model.poses import named_pose
 from armctl.motion.cartesian_jog import RAMP_TIME, CartesianJog
 from armctl.motion.planning import joint_move, relative_goal
+from armctl.text import joint_scale, joint_unit
 from armctl.transforms import rotation_angle, rpy_from_matrix
 
 if TYPE_CHECKING:
@@ -187,13 +188,13 @@ _SNAP_POSITION, _SNAP_ROTATION = 1e-3, math.radians(0.5)
 
 @dataclass(frozen=True)
 class Status:
-    """What the readout shows: the measured tool pose in mm and deg, the joints in deg, the gripper servo angle in
-    deg (None without one), the frame and step size, the motion running (None when idle), the last message, the
-    mode and the continuous speed (mm/s, deg/s)."""
+    """What the readout shows: the measured tool pose in mm and deg, the joints (name, value, unit: deg, or mm for
+    a prismatic joint), the gripper servo angle in deg (None without one), the frame and step size, the motion
+    running (None when idle), the last message, the mode and the continuous speed (mm/s, deg/s)."""
 
     xyz_mm: tuple[float, float, float]
     rpy_deg: tuple[float, float, float]
-    joints_deg: tuple[tuple[str, float], ...]
+    joints: tuple[tuple[str, float, str], ...]
     gripper_deg: float | None
     frame: Frame
     step_mm: float
@@ -306,7 +307,10 @@ class Teleop:
         return Status(
             (x, y, z),
             (roll, pitch, yaw),
-            tuple((name, math.degrees(float(v))) for name, v in zip(self.arm.joint_names, q)),
+            tuple(
+                (j.name, float(v) * joint_scale(j.prismatic), joint_unit(j.prismatic))
+                for j, v in zip(self.arm.joints, q)
+            ),
             None if gripper is None else math.degrees(gripper),
             self.frame,
             mm,

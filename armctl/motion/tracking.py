@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armctl.kinematics.ik import IKStatus, default_mask, limit_gradient, null_space_step
+from armctl.text import fmt_joint
 
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
@@ -27,9 +28,10 @@ BRANCH_JUMP = math.radians(20.0)
 _MAX_SECONDARY_STEP = math.radians(0.5)  # rad per sample: the most the limit-avoiding secondary task moves a joint
 
 
-def _bounded(step: NDArray[np.float64], largest: float) -> NDArray[np.float64]:
-    """``step`` scaled down so no joint moves more than ``largest`` rad."""
-    peak = float(np.max(np.abs(step))) if step.size else 0.0
+def _bounded(step: NDArray[np.float64], largest: float, per_radian: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``step`` scaled down so no joint moves more than ``largest`` rad (``largest · per_radian`` m for a
+    prismatic joint: :attr:`Arm.per_radian`)."""
+    peak = float(np.max(np.abs(step) / per_radian)) if step.size else 0.0
     return step if peak <= largest else step * (largest / peak)
 
 
@@ -39,8 +41,8 @@ class TrackFailure:
 
     ``status`` is the IK status when the sample was not reached (``pos_err`` m and ``rot_err`` rad: how far the
     best pose found stays from the target, over the masked components); None when IK converged but the solution
-    jumped: then ``joint`` (index) moved ``jump`` rad from the prediction, more than the branch-jump threshold
-    (default :data:`BRANCH_JUMP`).
+    jumped: then ``joint`` (index) moved ``jump`` rad (m if prismatic) from the prediction, more than the
+    branch-jump threshold (default :data:`BRANCH_JUMP`; as many mm on a prismatic joint as it is degrees).
     ``q`` (n,) rad is the best solution found (tracking continued from it); ``target`` the (4, 4) goal.
     """
 
@@ -67,7 +69,7 @@ class TrackFailure:
             return f"not reachable ({self.status.value}), the closest pose found is {away} away"
         assert self.joint is not None
         return (
-            f"{arm.joint_names[self.joint]} would jump {math.degrees(self.jump):.0f} deg "
+            f"{arm.joint_names[self.joint]} would jump {fmt_joint(self.jump, arm.prismatic[self.joint], '.0f')} "
             f"(a branch change or a singularity)"
         )
 
@@ -91,11 +93,11 @@ def track_poses(
 
     Sample k is solved with one search seeded by its prediction: the solution of sample k − 1 (``q_start`` for
     the first), plus — when ``reference`` (N, n) rad, the joints the targets were made from, is given — the
-    reference's own step ``reference[k] − reference[k−1]``. A solution more than ``branch_jump`` rad from the
-    prediction in any joint has jumped branch (or passed a singularity) and is refused; the first sample is
-    checked against ``q_start`` only with ``check_first`` (``q_start`` is then the sample before the targets,
-    not merely a seed). ``retries`` > 0 lets a sample that fails its one search try that many random restarts
-    too; a restart's solution is accepted only if it stays within ``branch_jump`` of the prediction, so
+    reference's own step ``reference[k] − reference[k−1]``. A solution more than ``branch_jump`` rad (as many mm
+    on a prismatic joint as it is degrees) from the prediction in any joint has jumped branch (or passed a
+    singularity) and is refused; the first sample is checked against ``q_start`` only with ``check_first``
+    (``q_start`` is then the sample before the targets, not merely a seed). ``retries`` > 0 lets a sample that
+    fails its one search try that many random restarts too; a restart's solution is accepted only if it stays within ``branch_jump`` of the prediction, so
     continuity holds either way.
 
     Returns the joints (N, n) rad and every failing sample (:class:`TrackFailure`, in order). After a failure the
@@ -118,6 +120,7 @@ def track_poses(
     if ref is not None and ref.shape != (len(T), arm.n):
         raise ValueError(f"reference must have shape ({len(T)}, {arm.n}), got {ref.shape}")
     w = default_mask(arm) if mask is None else np.asarray(mask, dtype=float)
+    limit = branch_jump * arm.per_radian  # (n,): a prismatic joint's as many mm as branch_jump is degrees
     Q = np.empty((len(T), arm.n))
     failures: list[TrackFailure] = []
     continuous = check_first  # whether the previous sample was reached, so a jump from it means something
@@ -125,19 +128,20 @@ def track_poses(
         predicted = prev if ref is None or k == 0 else prev + (ref[k] - ref[k - 1])
         if avoid_limits > 0.0:
             step = null_space_step(arm.jacobian(prev), w, limit_gradient(arm, prev))
-            predicted = np.clip(predicted + avoid_limits * _bounded(step, _MAX_SECONDARY_STEP), arm.lower, arm.upper)
+            bounded = _bounded(step, _MAX_SECONDARY_STEP, arm.per_radian)
+            predicted = np.clip(predicted + avoid_limits * bounded, arm.lower, arm.upper)
         r = arm.ik(T[k], q0=predicted, mask=w, max_searches=1, pos_tol=pos_tol, rot_tol=rot_tol)
         if not r.success and retries > 0:
             again = arm.ik(
                 T[k], q0=predicted, mask=w, max_searches=1 + retries, seed=k, pos_tol=pos_tol, rot_tol=rot_tol
             )
-            if again.success and np.max(np.abs(again.q - predicted)) <= branch_jump:
+            if again.success and np.all(np.abs(again.q - predicted) <= limit):
                 r = again
         jump = np.abs(r.q - predicted)
         if not r.success:
             failures.append(TrackFailure(k, T[k].copy(), r.q, r.status, r.pos_err, r.rot_err))
-        elif continuous and np.any(jump > branch_jump):
-            j = int(np.argmax(jump))
+        elif continuous and np.any(jump > limit):
+            j = int(np.argmax(jump / arm.per_radian))
             failures.append(TrackFailure(k, T[k].copy(), r.q, None, joint=j, jump=float(jump[j])))
         continuous = r.success
         if failures and stop_at_first:

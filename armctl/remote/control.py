@@ -30,12 +30,14 @@ from armctl.remote.jobs import RUNNERS
 from armctl.remote.lease import Lease
 from armctl.remote.requests import StreamTarget
 from armctl.remote.stream import DEFAULT_STREAM_DELAY, TargetStream
+from armctl.text import fmt_joint, joint_scale
 from armctl.transforms import rpy_from_matrix
 
 __all__ = ["STREAM_START_TOLERANCE", "Job", "Replier", "ServedArm", "StateSample", "TickStats"]
 
-# a stream's first target must be this close (rad, every joint) to where the arm is commanded: a stream tracks,
-# it does not travel (a trajectory or a jog approaches a far pose within the limits)
+# a stream's first target must be this close (rad, every joint; a prismatic joint as many mm as this is degrees,
+# Arm.per_radian) to where the arm is commanded: a stream tracks, it does not travel (a trajectory or a jog
+# approaches a far pose within the limits)
 STREAM_START_TOLERANCE = math.radians(2.0)
 
 
@@ -171,11 +173,14 @@ class ServedArm:
             assert target.q is not None
             if stream is None or stream.ended:
                 gap = np.abs(target.q - self._commanded)
-                if np.max(gap) > STREAM_START_TOLERANCE:
-                    j = int(np.argmax(gap))
+                allowed = STREAM_START_TOLERANCE * self.arm.per_radian  # 2 deg; 2 mm on a prismatic joint
+                if np.any(gap > allowed):
+                    j = int(np.argmax(gap / self.arm.per_radian))
+                    slides = self.arm.prismatic[j]
                     raise RemoteError(
                         f"a stream's first target must start where the arm is: {self.arm.joint_names[j]} is "
-                        f"{math.degrees(gap[j]):.1f} deg away (at most {math.degrees(STREAM_START_TOLERANCE):.0f}); "
+                        f"{fmt_joint(gap[j], slides, '.1f')} away (at most "
+                        f"{allowed[j] * joint_scale(slides):.0f}); "
                         "move there with a trajectory or a jog first",
                         kind="bad_request",
                     )

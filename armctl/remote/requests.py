@@ -40,6 +40,7 @@ from armctl.model.arm import Arm
 from armctl.motion.trajectory import Trajectory, check_limits
 from armctl.motion.trajectory_file import LIMIT_TOLERANCE
 from armctl.remote.messages import MAX_JOINTS, MAX_POINTS, MAX_TRAJECTORY_BYTES, check_times, decode_joint_trajectory
+from armctl.text import fmt_joint
 from armctl.transforms import pose
 
 __all__ = [
@@ -142,8 +143,8 @@ def _trajectory_for(
     arm: Arm, names: Sequence[str], t: NDArray[np.float64], positions: NDArray[np.float64]
 ) -> Trajectory:
     """The arm's Trajectory (its joint order, times from 0) from named columns, checked as a trajectory file is:
-    every joint named once, positions within the limits (a hair beyond, up to 0.25°, clamped), then speeds and
-    accelerations (TrajectoryError → kind ``trajectory``)."""
+    every joint named once, positions within the limits (a hair beyond, up to 2°, 2 mm on a prismatic joint,
+    clamped), then speeds and accelerations (TrajectoryError → kind ``trajectory``)."""
     gripper_name = arm.gripper.name if arm.gripper is not None else None
     index = {name: i for i, name in enumerate(names)}
     unknown = [n for n in names if n not in arm.joint_names and n != gripper_name]
@@ -153,11 +154,12 @@ def _trajectory_for(
     if missing:
         raise _bad(f"trajectory: no positions for {', '.join(missing)}")
     q = positions[:, [index[n] for n in arm.joint_names]]
-    below, above = q < arm.lower - LIMIT_TOLERANCE, q > arm.upper + LIMIT_TOLERANCE
+    slack = LIMIT_TOLERANCE * arm.per_radian  # as a trajectory file's: 2 deg, 2 mm on a prismatic joint
+    below, above = q < arm.lower - slack, q > arm.upper + slack
     if np.any(below | above):
         i, j = map(int, np.argwhere(below | above)[0])
         raise _bad(
-            f"trajectory point {i}: {arm.joint_names[j]} = {math.degrees(q[i, j]):.2f} deg is beyond its "
+            f"trajectory point {i}: {arm.joint_names[j]} = {fmt_joint(q[i, j], arm.prismatic[j])} is beyond its "
             f"{'lower' if below[i, j] else 'upper'} limit"
         )
     gripper = None
