@@ -344,3 +344,23 @@ def test_holding_a_key_in_a_real_terminal_moves_the_tool_and_letting_go_stops_it
     tmux.keys("q")
     screen = tmux.wait_for(lambda s: "tty-end" in s, "armctl to exit")
     assert "teleop-exit=0" in screen
+
+
+def test_readout_shows_a_prismatic_joint_in_mm(session) -> None:
+    """The rail's one joint in mm in the heading; an arm of both kinds (planar x, y slides and a turning θ)
+    each value with its own unit."""
+    import armctl
+
+    rail = session("linear_rail", q=np.array([0.25]))
+    text = "\n".join(readout(rail.status(), "title"))
+    assert "joints [mm] carriage +250.0" in text, text
+    backend = make_backend(armctl.load_arm(ROOT / "tests" / "data" / "planar_xy_theta.toml"), "sim")
+    backend.connect()
+    try:
+        backend.place(np.array([0.25, -0.1, math.radians(30.0)]))
+        planar = Teleop(Controller(backend), mode=Mode.STEP)
+        assert planar.status().joints[1] == ("y", pytest.approx(-100.0), "mm")
+        text = "\n".join(readout(planar.status(), "title"))
+        assert "joints x +250.0 mm  y -100.0 mm  theta +30.0 deg" in text, text
+    finally:
+        backend.close()

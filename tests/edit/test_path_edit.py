@@ -212,3 +212,17 @@ def test_an_edit_of_a_recording_is_refused_only_for_the_re_timing_it_adds() -> N
         edit_trajectory(arm, fast, edit)
     promised = float(str(caught.value).split("would slow it ")[1].split("×")[0])
     assert edit_trajectory(arm, fast, edit, retime=True).retime_factor == pytest.approx(promised, abs=0.005)
+
+
+def test_the_gate_dry_run_names_a_prismatic_joint_in_mm() -> None:
+    """A 0.3 mm step of the rail's carriage from rest: within its 40 mm/s, but the gate's first tick from rest
+    may move it only a·dt² = 200 mm/s² × (10 ms)² = 0.02 mm; the refusal says so in mm, as the file does."""
+    arm = load("linear_rail")
+    t = np.arange(60) * 0.01
+    q = np.full((60, 1), 0.5)
+    q[30:, 0] += 0.0003
+    bad = Trajectory(t, q)
+    check_limits(arm, bad)
+    with pytest.raises(PlanningError, match="safety gate") as caught:
+        gate_dry_run(arm, bad)
+    assert "carriage at t = 0.300 s (near sample 30): commanded 500.300 mm, sent 500.020 mm (" in str(caught.value)

@@ -61,3 +61,34 @@ def test_a_file_clear_of_the_workspace_is_left_as_it_is() -> None:
     clear = elbow_sweep(np.linspace(0.0, 20.0, 40))
     assert not np.any(outside(OMX, clear.q))
     assert cut_at_rest_contact(OMX, clear) == (clear, None)
+
+
+def test_clamps_and_jumps_of_a_prismatic_joint_are_said_in_mm() -> None:
+    """The rail's carriage read 0.5 mm and 1.5 mm past its 1000 mm limit is clamped, said in mm; an arm of both
+    kinds says both; a 25 mm step is a jump (20 mm on a prismatic joint, as 20 deg on a revolute one)."""
+    import pytest
+
+    import armctl
+    from armctl.errors import TrajectoryError
+    from armctl.motion.conditioning import clamp_into_limits
+    from tests.helpers import ROOT
+
+    rail = load("linear_rail")
+    t = np.arange(5) * 0.01
+    clamped = clamp_into_limits(rail, Trajectory(t, np.array([[0.999], [0.9995], [1.0005], [1.0015], [1.0]])))
+    assert clamped.trajectory.q[:, 0].max() == 1.0
+    assert clamped.summary() == "2 samples clamped ≤ 1.50 mm into the limits"
+    planar = armctl.load_arm(ROOT / "tests" / "data" / "planar_xy_theta.toml")
+    q = np.array([[0.495, 0.0, math.radians(179.0)]] * 3 + [[0.5015, 0.0, math.radians(180.5)]] * 2)
+    assert clamp_into_limits(planar, Trajectory(t, q)).summary() == (
+        "2 samples clamped ≤ 0.50 deg and ≤ 1.50 mm into the limits"
+    )
+    q = np.zeros((5, 4))
+    q[:, 3] = OMX.upper[3] - math.radians(1.0)
+    q[-1, 3] = OMX.upper[3] + math.radians(0.5)
+    assert clamp_into_limits(OMX, Trajectory(t, q)).summary() == "1 sample clamped ≤ 0.50 deg into the limits"
+    with pytest.raises(TrajectoryError) as caught:
+        clamp_into_limits(rail, Trajectory(t, np.array([[0.5], [0.5], [0.525], [0.525], [0.525]])))
+    assert str(caught.value) == (
+        "trajectory: sample 2: carriage jumps 25.0 mm from the previous sample (more than 20 mm): not a continuous path"
+    )

@@ -105,3 +105,20 @@ def test_a_line_through_the_hole_of_an_annular_workspace_is_the_workspace_edge()
     with pytest.raises(PlanningError, match=r"leaves the reachable workspace at \d+% of the way") as info:
         line_move(arm, q0, goal, dt=0.01, mask=POSITION_ONLY)
     assert "singular" not in str(info.value)
+
+
+def test_a_line_into_a_prismatic_joints_limit_names_it_in_mm() -> None:
+    """Planar x, y slides and a turning θ (tests/data/planar_xy_theta.toml), the tool 0.2 m out along θ: its
+    yaw turning 150° → 30° at y = −150 mm puts joint y = −150 − 200·sin(yaw) mm at −250 mm at both ends (both
+    reachable) but past its −300 mm limit at yaw 90°, so the line runs into y's limit, said in mm."""
+    import armctl
+    from tests.helpers import ROOT
+
+    planar = armctl.load_arm(ROOT / "tests" / "data" / "planar_xy_theta.toml")
+    mask = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0])
+    start = planar.ik(pose([0.0, -0.15, 0.0], [0.0, 0.0, math.radians(150.0)]), mask=mask, seed=0)
+    assert start.success and start.q[1] == pytest.approx(-0.25)
+    goal = pose([0.05, -0.15, 0.0], [0.0, 0.0, math.radians(30.0)])
+    with pytest.raises(PlanningError, match="runs into a joint limit") as caught:
+        line_move(planar, start.q, goal, dt=0.01, mask=mask)
+    assert "y is at its lower limit (-300.0 mm) (the line needs more)" in str(caught.value)

@@ -108,3 +108,27 @@ def test_a_revolute_joint_measured_past_its_limit_is_named_in_degrees_as_before(
         f"elbow is 5.0 deg beyond its limit: bring it back within [{math.degrees(arm.lower[2]):.1f}, "
         f"{math.degrees(arm.upper[2]):.1f}] deg first"
     )
+
+
+def test_a_plan_starts_at_a_limit_1_deg_or_1_mm_beyond_it() -> None:
+    """START_TOLERANCE is 1 deg, 1 mm on a prismatic joint (unscaled, a slide 17 mm beyond its limit started
+    a plan): the rail's carriage 0.9 mm beyond starts at 1000 mm, 2.5 mm beyond is refused in mm; the waist
+    1.5 deg beyond is refused in degrees."""
+    from armctl.motion.planning import start_within_limits
+
+    rail = load("linear_rail")
+    assert start_within_limits(rail, [1.0009]).tolist() == [1.0]
+    with pytest.raises(PlanningError) as caught:
+        start_within_limits(rail, [1.0025])
+    assert str(caught.value) == "carriage is 2.5 mm beyond its limit: bring it back within [0.0, 1000.0] mm first"
+    q = ARM.home.copy()
+    q[0] = ARM.upper[0] + math.radians(0.9)
+    assert start_within_limits(ARM, q)[0] == ARM.upper[0]
+    q[0] = ARM.upper[0] + math.radians(1.5)
+    with pytest.raises(PlanningError) as caught:
+        start_within_limits(ARM, q)
+    low, high = math.degrees(ARM.lower[0]), math.degrees(ARM.upper[0])
+    assert (
+        str(caught.value)
+        == f"waist is 1.5 deg beyond its limit: bring it back within [{low:.1f}, {high:.1f}] deg first"
+    )

@@ -192,3 +192,15 @@ def test_samples_at_a_limit_are_smoothed_without_crossing_it() -> None:
     )
     assert np.all(result.trajectory.q <= ARM.upper + 1e-12)
     assert result.max_deviation <= 2 * TICK + 1e-12
+
+
+def test_the_smoothing_of_a_prismatic_joint_is_said_in_mm() -> None:
+    """A rail move read back through its encoder (40 mm per 4096 ticks): its fit's distance from the samples
+    is the prismatic joints' (m), said in mm; there is no revolute joint to say degrees for."""
+    rail = load("linear_rail")
+    plan = joint_move(rail, np.array([0.5]), np.array([0.52]), dt=DT)
+    tick = 0.04 / 4096
+    result = retime_measured(rail, Trajectory(plan.t, np.round(plan.q / tick) * tick))
+    assert result.max_deviation == 0.0 and result.max_deviation_m > 0.0
+    unchanged = dataclasses.replace(result, slowed=())
+    assert unchanged.summary() == f"timing unchanged (smoothed within {result.max_deviation_m * 1000:.3f} mm)"

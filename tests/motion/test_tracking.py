@@ -94,3 +94,14 @@ def test_a_redundant_task_drifts_away_from_a_limit_in_its_null_space_not_onto_it
     assert room_plain[-1] < np.radians(4.0)  # the nearest solution drifts onto the limit (measured 3.1 deg)
     assert room_avoiding[-1] > np.radians(15.0)  # the secondary task keeps it away (measured 21.8 deg)
     assert room_avoiding.min() >= room_avoiding[0] - 1e-9  # and never closer than it started
+
+
+def test_a_prismatic_joints_branch_jump_is_20_mm_and_said_in_mm() -> None:
+    """BRANCH_JUMP is 20 deg, 20 mm on a prismatic joint: the rail's carriage asked to move 25 mm between two
+    samples has jumped (unscaled, a slide could jump 349 mm unnoticed); 15 mm has not."""
+    rail = load("linear_rail")
+    _, failures = track_poses(rail, np.array([rail.fk([0.5]), rail.fk([0.515])]), [0.5])
+    assert failures == []
+    _, failures = track_poses(rail, np.array([rail.fk([0.5]), rail.fk([0.525])]), [0.5])
+    assert len(failures) == 1 and failures[0].index == 1 and failures[0].jump == pytest.approx(0.025)
+    assert failures[0].reason(rail) == "carriage would jump 25 mm (a branch change or a singularity)"

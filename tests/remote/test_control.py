@@ -197,3 +197,23 @@ def test_trajectory_gripper_and_torque_jobs(served) -> None:
     arm_served.submit(Job("torque", TorqueRequest(True), Replies()))
     arm_served.step()
     assert arm_served.status()["torque"] is True
+
+
+def test_a_streams_first_target_on_a_prismatic_joint_is_within_2_mm() -> None:
+    """The start tolerance is 2 deg, 2 mm on a prismatic joint (unscaled, a rail's first target could be
+    34.9 mm off): 5 mm away is refused in mm, 1.5 mm away starts the stream."""
+    rail = load("linear_rail")
+    backend = MujocoBackend(rail)
+    backend.connect()
+    try:
+        arm_served = ServedArm(
+            backend, Lease(0.2, clock=backend.now), lambda _: None, rate_hz=1 / DT, log=lambda _: None
+        )
+        q = arm_served.controller.q
+        with pytest.raises(RemoteError, match="first target") as far:
+            arm_served.push_target(StreamTarget(0.0, q + 0.005, None))
+        assert "carriage is 5.0 mm away (at most 2); " in str(far.value)
+        arm_served.push_target(StreamTarget(0.0, q + 0.0015, None))
+        assert arm_served.status()["streaming"] is True
+    finally:
+        backend.close()

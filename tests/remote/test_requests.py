@@ -137,3 +137,24 @@ def test_trajectory_refusals() -> None:
     assert "unknown" in refused(_json({"joint_names": names, "t": [0], "positions": [[0] * 6], "v": []}))
     assert "malformed" in _refused(lambda: parse_trajectory(ARM, b"\x00\x01\x00\x00" + bytes(8), "application/cdr"))
     assert "number" in refused(_trajectory_json(names, [0, math.pi], [[0.0] * 6, [None] * 6]))
+
+
+def test_trajectory_limits_of_a_prismatic_joint_are_in_mm() -> None:
+    """The rail's carriage (limits 0–1000 mm): a point up to 2 mm beyond a limit is clamped to it, as a
+    trajectory file's is (2 deg, 2 mm on a prismatic joint); 30 mm beyond is refused in mm (unscaled, the 2 deg
+    tolerance let a slide through 34.9 mm beyond)."""
+    rail = load("linear_rail")
+
+    def rail_trajectory(end: float) -> bytes:
+        return _trajectory_json(["carriage"], [0.0, 30.0], [[0.5], [end]])
+
+    assert parse_trajectory(rail, rail_trajectory(1.0015), "application/json").q[-1, 0] == 1.0
+    message = _refused(lambda: parse_trajectory(rail, rail_trajectory(1.03), "application/json"))
+    assert message.endswith("trajectory point 1: carriage = 1030.00 mm is beyond its upper limit"), message
+    # a revolute joint's still in degrees: 3 deg beyond the waist's limit
+    waist = ARM.upper[0] + math.radians(3.0)
+    q = [[0.0] * 6, [waist] + [0.0] * 5]
+    message = _refused(
+        lambda: parse_trajectory(ARM, _trajectory_json(list(ARM.joint_names), [0, 30], q), "application/json")
+    )
+    assert message.endswith(f"trajectory point 1: waist = {math.degrees(waist):.2f} deg is beyond its upper limit")
