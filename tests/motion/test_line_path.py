@@ -122,3 +122,11 @@ def test_a_line_into_a_prismatic_joints_limit_names_it_in_mm() -> None:
     with pytest.raises(PlanningError, match="runs into a joint limit") as caught:
         line_move(planar, start.q, goal, dt=0.01, mask=mask)
     assert "y is at its lower limit (-300.0 mm) (the line needs more)" in str(caught.value)
+
+
+def test_an_unfold_says_each_joints_move_in_its_unit() -> None:
+    from armctl.motion.line_path import Unfold
+
+    unfold = Unfold(0.5, ("x", "theta"), (0.012, math.radians(-30.0)), 0.0004, 0.0, (True, False))
+    assert unfold.describe() == "unfolded at 50% of the way (x +12 mm, theta -30 deg), the tool within 0.40 mm"
+    assert "(waist +30 deg)" in Unfold(0.5, ("waist",), (math.radians(30.0),), 0.0004, 0.0).describe()

@@ -252,3 +252,13 @@ def test_m_toggles_step_mode_but_not_while_moving(session) -> None:
     s.settle()
     assert s.c.pose()[0, 3] - x0 == pytest.approx(0.010, abs=1 * MM)
     assert "+x 10 mm (base): done" in s.teleop.message
+
+
+def test_at_a_prismatic_joints_limit_the_stop_names_it_in_mm(session) -> None:
+    """The rail's carriage 10 mm short of its 1000 mm end, +x held: it stops there, saying so in mm."""
+    s = session("linear_rail", q=np.array([0.99]))
+    s.run(1.5, "w")
+    stops = [m for m in s.messages if "stopped at" in m]
+    assert stops and stops[0] == "+x 20 mm/s (base) stopped at a joint limit (carriage at 1000.0 mm)", s.messages
+    s.settle()
+    assert np.all(s.arm.within_limits(np.array(s.sent)))
