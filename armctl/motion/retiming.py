@@ -56,7 +56,8 @@ _SLOWED = 1e-3
 
 def measurement_tolerance(arm: Arm, ticks: float = MEASUREMENT_TICKS) -> NDArray[np.float64]:
     """How far (n,) rad a smoothed measured path may lie from the measured samples: ``ticks`` encoder ticks of
-    each joint's servo (0.088° on a 4096-tick X-series servo).
+    each joint's servo (0.088° on a 4096-tick X-series servo; a prismatic joint's in m: its servo's lead per
+    tick, 0.0098 mm on the 40 mm-per-turn rail, or, without a lead, as many mm as a revolute tick is degrees).
 
     Why one tick: a reading is the true angle rounded to a tick, so the truth lies within ±½ tick of every
     sample. Measured on plans near their limits read back through 4096-tick encoders (tests/motion/
@@ -69,7 +70,14 @@ def measurement_tolerance(arm: Arm, ticks: float = MEASUREMENT_TICKS) -> NDArray
         [j.servo.model.ticks_per_rev if j.servo is not None else _DEFAULT_TICKS_PER_REV for j in arm.joints],
         dtype=float,
     )
-    return ticks * 2.0 * np.pi / per_rev
+    # what one servo revolution is worth in q: 2π rad, a prismatic joint's lead (m), else 2π · MM_PER_DEG m
+    per_turn = np.array(
+        [
+            j.servo.lead if j.prismatic and j.servo is not None and j.servo.lead is not None else 2.0 * np.pi * k
+            for j, k in zip(arm.joints, arm.per_radian)
+        ]
+    )
+    return ticks * per_turn / per_rev
 
 
 # ------------------------------------------------------------------------------------------- local re-timing

@@ -194,13 +194,19 @@ def test_samples_at_a_limit_are_smoothed_without_crossing_it() -> None:
     assert result.max_deviation <= 2 * TICK + 1e-12
 
 
-def test_the_smoothing_of_a_prismatic_joint_is_said_in_mm() -> None:
-    """A rail move read back through its encoder (40 mm per 4096 ticks): its fit's distance from the samples
-    is the prismatic joints' (m), said in mm; there is no revolute joint to say degrees for."""
+def test_a_prismatic_joints_measurement_tolerance_is_its_encoder_tick_in_m_said_in_mm() -> None:
+    """The rail's tick is 40 mm / 4096 = 0.0098 mm (read as an angle's, 2π/4096, it was 1.5 mm). A rail move
+    read back through that encoder keeps its timing, smoothed within one tick plus 2 ms at its top speed (with
+    the 1.5 mm band the fit cut its ends: 17 % slower), said in mm: there is no revolute joint to say deg for."""
+    from armctl.motion.retiming import MEASUREMENT_TIME_UNCERTAINTY
+
     rail = load("linear_rail")
-    plan = joint_move(rail, np.array([0.5]), np.array([0.52]), dt=DT)
     tick = 0.04 / 4096
+    assert measurement_tolerance(rail).tolist() == [tick]
+    assert measurement_tolerance(ARM) * 4096 / (2 * math.pi) == pytest.approx(np.ones(6), rel=1e-15)
+    plan = joint_move(rail, np.array([0.5]), np.array([0.52]), dt=DT)
+    top = float(np.max(np.abs(np.diff(plan.q[:, 0])) / DT))
     result = retime_measured(rail, Trajectory(plan.t, np.round(plan.q / tick) * tick))
-    assert result.max_deviation == 0.0 and result.max_deviation_m > 0.0
-    unchanged = dataclasses.replace(result, slowed=())
-    assert unchanged.summary() == f"timing unchanged (smoothed within {result.max_deviation_m * 1000:.3f} mm)"
+    assert result.slowed == () and result.max_deviation == 0.0
+    assert 0.0 < result.max_deviation_m <= tick + MEASUREMENT_TIME_UNCERTAINTY * top
+    assert result.summary() == f"timing unchanged (smoothed within {result.max_deviation_m * 1000:.3f} mm)"
