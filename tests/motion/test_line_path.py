@@ -105,3 +105,28 @@ def test_a_line_through_the_hole_of_an_annular_workspace_is_the_workspace_edge()
     with pytest.raises(PlanningError, match=r"leaves the reachable workspace at \d+% of the way") as info:
         line_move(arm, q0, goal, dt=0.01, mask=POSITION_ONLY)
     assert "singular" not in str(info.value)
+
+
+def test_a_line_into_a_prismatic_joints_limit_names_it_in_mm() -> None:
+    """Planar x, y slides and a turning θ (tests/data/planar_xy_theta.toml), the tool 0.2 m out along θ: its
+    yaw turning 150° → 30° at y = −150 mm puts joint y = −150 − 200·sin(yaw) mm at −250 mm at both ends (both
+    reachable) but past its −300 mm limit at yaw 90°, so the line runs into y's limit, said in mm."""
+    import armctl
+    from tests.helpers import ROOT
+
+    planar = armctl.load_arm(ROOT / "tests" / "data" / "planar_xy_theta.toml")
+    mask = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0])
+    start = planar.ik(pose([0.0, -0.15, 0.0], [0.0, 0.0, math.radians(150.0)]), mask=mask, seed=0)
+    assert start.success and start.q[1] == pytest.approx(-0.25)
+    goal = pose([0.05, -0.15, 0.0], [0.0, 0.0, math.radians(30.0)])
+    with pytest.raises(PlanningError, match="runs into a joint limit") as caught:
+        line_move(planar, start.q, goal, dt=0.01, mask=mask)
+    assert "y is at its lower limit (-300.0 mm) (the line needs more)" in str(caught.value)
+
+
+def test_an_unfold_says_each_joints_move_in_its_unit() -> None:
+    from armctl.motion.line_path import Unfold
+
+    unfold = Unfold(0.5, ("x", "theta"), (0.012, math.radians(-30.0)), 0.0004, 0.0, (True, False))
+    assert unfold.describe() == "unfolded at 50% of the way (x +12 mm, theta -30 deg), the tool within 0.40 mm"
+    assert "(waist +30 deg)" in Unfold(0.5, ("waist",), (math.radians(30.0),), 0.0004, 0.0).describe()
