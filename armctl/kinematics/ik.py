@@ -29,11 +29,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armctl.interrupts import InterruptibleKernels
 from armctl.transforms import rotvec_from_matrix
 
 if TYPE_CHECKING:
-    from types import ModuleType
-
     from armctl.model.arm import Arm
 
 __all__ = [
@@ -231,16 +230,17 @@ def _rotvec_single(R: NDArray[np.float64]) -> NDArray[np.float64] | tuple[float,
     return scale * x, scale * y, scale * z
 
 
-_KERNEL: ModuleType | None = None
+_KERNEL: InterruptibleKernels | None = None
 
 
-def _kernel() -> ModuleType:
-    """:mod:`armctl.kinematics._ik_kernel`, imported on first use (it imports numba, which ``import armctl`` must not)."""
+def _kernel() -> InterruptibleKernels:
+    """:mod:`armctl.kinematics._ik_kernel`, imported on first use (it imports numba, which ``import armctl`` must
+    not), its calls interruptible by Ctrl-C (:mod:`armctl.interrupts`)."""
     global _KERNEL
     if _KERNEL is None:
         from armctl.kinematics import _ik_kernel as ik_kernel
 
-        _KERNEL = ik_kernel
+        _KERNEL = InterruptibleKernels(ik_kernel)
     return _KERNEL
 
 

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armctl.interrupts import InterruptibleKernels
 from armctl.text import fmt_xyz_mm
 
 if TYPE_CHECKING:
@@ -334,10 +335,9 @@ def checks_anything(arm: Arm) -> bool:
 def outside_now(arm: Arm, Q: ArrayLike) -> NDArray[np.bool_]:
     """:func:`outside` for the few configurations ``Q`` (M, n) rad of one control tick, compiled (numba): the same
     tests, ~100× faster for one configuration. The first call in a fresh environment compiles for a few seconds."""
-    from armctl.motion._collision_kernel import outside_many
 
     Q = np.array(Q, dtype=float, order="C", ndmin=2)  # a writable copy: one compiled signature, whatever the input
-    return outside_many(Q, *_packed(arm))
+    return _kernels().outside_many(Q, *_packed(arm))
 
 
 def braking_outside(
@@ -346,15 +346,23 @@ def braking_outside(
     """The first configuration (n,) rad of joints at ``q`` (n,) rad and of their stop from ``v`` (n,) rad/s —
     each joint braking by ``a`` (n,) rad/s² × ``dt`` s a tick, every tick until all are at rest — that leaves
     ``arm``'s workspace (as :func:`outside`), or None: one compiled call a tick."""
-    from armctl.motion._collision_kernel import braking_screen
-
-    k, samples = braking_screen(
+    k, samples = _kernels().braking_screen(
         np.array(q, dtype=float), np.array(v, dtype=float), np.array(a, dtype=float), float(dt), *_packed(arm)
     )
     return None if k < 0 else samples[k]
 
 
 _PACKED: dict[int, tuple[object, tuple[object, ...]]] = {}
+_KERNELS: list[InterruptibleKernels] = []
+
+
+def _kernels() -> InterruptibleKernels:
+    """:mod:`armctl.motion._collision_kernel` (numba: imported on first use), its calls interruptible by Ctrl-C."""
+    if not _KERNELS:
+        from armctl.motion import _collision_kernel
+
+        _KERNELS.append(InterruptibleKernels(_collision_kernel))
+    return _KERNELS[0]
 
 
 def _packed(arm: Arm) -> tuple[object, ...]:
