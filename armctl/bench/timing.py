@@ -181,7 +181,7 @@ def _line_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[s
     usage: list[float] = []
     line_error: list[float] = []
     solve_ms: list[float] = []
-    refused = gate_limited = 0
+    refused = gate_limited = optimal_failed = 0
     for _ in range(50 * n):
         if len(planner) == n:
             break
@@ -193,7 +193,11 @@ def _line_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[s
             refused += 1
             continue
         t0 = time.perf_counter()
-        best = time_optimal(plan.q, v, a, dt=dt, bounds=(arm.lower, arm.upper))
+        try:  # TOPP-RA may find the plan's own samples too sharp a path to time at this period: no reference
+            best = time_optimal(plan.q, v, a, dt=dt, bounds=(arm.lower, arm.upper))
+        except PlanningError:
+            optimal_failed += 1
+            continue
         solve_ms.append((time.perf_counter() - t0) * 1e3)
         planner.append(plan.duration)
         optimal.append(best.duration)
@@ -208,6 +212,7 @@ def _line_moves(arm: Arm, rng: np.random.Generator, n: int, dt: float) -> dict[s
         optimal,
         {
             "refused_by_planner": refused,
+            "optimal_failed": optimal_failed,
             "optimal_gate_limited": gate_limited,
             "optimal_tick_usage_max": float(max(usage, default=0.0)),
             "max_line_error_mm": float(max(line_error, default=0.0)) * 1000.0,

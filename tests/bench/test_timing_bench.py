@@ -43,3 +43,26 @@ def test_joint_moves_through_the_table_are_refused_and_counted_not_fatal() -> No
     moves = _joint_moves(load("open_manipulator_x"), np.random.default_rng(0), 60, 0.01)
     assert moves["moves"] == 60 and moves["refused_by_planner"] >= 1
     assert 1.0 <= moves["ratio_median"] <= moves["ratio_worst"]
+
+
+def test_a_line_the_reference_cannot_time_is_counted_not_fatal(monkeypatch) -> None:
+    """``armctl bench --timing`` died on textbook_planar_abc (the 30th line of seed 0, 47 s in): TOPP-RA found a
+    planned line's own samples too sharp to time at the control period ("1.035× the limits between 7998
+    gridpoints"). Such a move has no reference: it is counted, not fatal (that refusal is injected here)."""
+    import numpy as np
+
+    import armctl.motion.timing as timing
+    from armctl.bench.timing import _line_moves
+    from armctl.errors import PlanningError
+
+    real, calls = timing.time_optimal, []
+
+    def refuses_the_first(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise PlanningError("the path bends too sharply to be timed within the limits at this control period")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(timing, "time_optimal", refuses_the_first)
+    lines = _line_moves(load("open_manipulator_x"), np.random.default_rng(1), 2, 0.01)
+    assert lines["moves"] == 2 and lines["optimal_failed"] == 1 and len(calls) == 3
