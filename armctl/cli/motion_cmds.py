@@ -32,7 +32,7 @@ from armctl.motion.trajectory import Trajectory
 from armctl.text import fmt_joint
 
 if TYPE_CHECKING:
-    from armctl.motion.controller import Controller
+    from armctl.motion.controller import Controller, ServoResponse
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
@@ -334,7 +334,7 @@ def run_replay(args: argparse.Namespace) -> int:
             with ProgressBar("approach") as bar:  # slowly to the first sample, from wherever the arm is
                 controller.follow(approach, progress=bar)
             with ProgressBar("replay") as bar:
-                lead = gripper_lag(arm)
+                lead = gripper_lead(arm)
                 report = controller.replay(trajectory, speed=speed, source=args.file, progress=bar, gripper_lead=lead)
         except Interrupted as stop:  # the partial report on stdout; the one-line "interrupted" is main()'s
             ticks = stop.report.ticks if stop.report is not None else 0
@@ -387,6 +387,18 @@ def run_replay(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def gripper_lead(arm: Arm) -> ServoResponse | None:
+    """The gripper servo's nominal drive (:func:`armctl.dynamics.drives.gripper_drive`: its P, D and I gains,
+    back-EMF, friction, rotor and finger inertia) as replay inverts it; None for an arm without a gripper."""
+    if arm.gripper is None:
+        return None
+    from armctl.dynamics.drives import GRIPPER_INERTIA, gripper_drive
+    from armctl.motion.controller import ServoResponse
+
+    d = gripper_drive(arm)
+    return ServoResponse(gripper_lag(arm), (d.armature + GRIPPER_INERTIA) / d.kp, d.ki / d.kp, d.imax)
 
 
 def gripper_lag(arm: Arm) -> float:

@@ -43,7 +43,7 @@ from armctl.model.servos import DEFAULT_SERVO, ServoModel
 if TYPE_CHECKING:
     from armctl.model.arm import Arm
 
-__all__ = ["Drive", "drives", "gripper_drive"]
+__all__ = ["Drive", "GRIPPER_INERTIA", "drives", "gripper_drive"]
 
 P_GAIN_DEFAULT, PWM_LIMIT = 800, 885  # Dynamixel X firmware defaults (Position P Gain, PWM Limit)
 ARMATURE_REF, FRICTION_REF = 0.045, 0.1  # XM430-W350: kg·m², N·m·s/rad (see module docstring)
@@ -169,7 +169,10 @@ def _carried_masses(arm: Arm) -> list[float]:
     return [sum(own[i:]) + gripper_mass(arm) for i in range(arm.n)]
 
 
-def gripper_drive(arm: Arm, inertia: float = 1e-4) -> Drive:
+GRIPPER_INERTIA = 1e-4  # kg·m²: the gripper servo's load, its horn and two fingers
+
+
+def gripper_drive(arm: Arm, inertia: float = GRIPPER_INERTIA) -> Drive:
     """The gripper servo's :class:`Drive` (its load, ``inertia`` kg·m²: the horn and two fingers)."""
     g = arm.gripper
     model = g.servo.model if g is not None and g.servo is not None else DEFAULT_SERVO

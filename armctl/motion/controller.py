@@ -35,7 +35,15 @@ if TYPE_CHECKING:
     from armctl.motion.backend import Backend
     from armctl.motion.trajectory_file import TrajectoryWriter
 
-__all__ = ["Controller", "RunReport", "APPROACH_SPEED", "REPORT_HISTORY", "GRIPPER_TOLERANCE"]
+__all__ = [
+    "Controller",
+    "RunReport",
+    "APPROACH_SPEED",
+    "REPORT_HISTORY",
+    "GRIPPER_TOLERANCE",
+    "ServoResponse",
+    "servo_inverse",
+]
 
 APPROACH_SPEED = 0.25  # fraction of the speed limits used to reach a replay's first sample
 # After a late tick a stream catches up with its own clock by playing faster — at most this many times as fast,
@@ -48,6 +56,8 @@ MAX_CATCH_UP, CATCH_UP_RAMP = 1.25, 0.01
 # behind sim-bus farther from the path, 1.1-1.3 deg against 0.6-1.1 deg for two 0.3 s stalls.)
 STALL = 0.1
 GRIPPER_TOLERANCE = math.radians(2.0)  # rad: a gripper this close to its target got there
+SMOOTHING = 3  # samples either side over which a replayed gripper's speed and acceleration are fitted
+GRIPPER_REST = 0.2  # s: a replayed gripper that moved less than the settle tolerance this long has stopped
 GRIPPER_SETTLE = 0.5  # s a gripper move may take beyond what its velocity limit needs
 SETTLE_TICKS = 1.01  # encoder ticks: the finest settle tolerance a servo's reading can meet (see Controller)
 REPORT_HISTORY = 4096  # ticks a RunReport keeps (41 s at 100 Hz); older ticks are counted, not kept
@@ -230,7 +240,7 @@ class Controller:
         *,
         progress: Progress | None = None,
         settle: bool = True,
-        gripper_lead: float = 0.0,
+        gripper_lead: ServoResponse | None = None,
     ) -> RunReport:
         """Stream ``trajectory`` (times relative to its first sample) through the gate, one sample per tick of
         ``dt``, on its own clock. A tick that comes late (a busy machine) sends the next sample, not the one then
@@ -246,7 +256,8 @@ class Controller:
         once (the backend sends nothing more after a fault).
         """
         report = RunReport(self.arm.n)
-        if gripper_lead > 0.0:
+        g_final = None if trajectory.gripper is None else float(trajectory.gripper[-1])  # where it must end
+        if gripper_lead is not None:
             trajectory = self._gripper_led(trajectory, gripper_lead)
         stops_before = self.backend.protective_stops
         gc.collect()
@@ -284,8 +295,7 @@ class Controller:
                     report.late = max(0.0, (self.backend.now() - origin) - tau - on_time)
                     break
             if settle:
-                g_final = None if trajectory.gripper is None else float(trajectory.gripper[-1])
-                self._settle(trajectory.q[-1], report, tau, g_final)
+                self._settle(trajectory.q[-1], report, tau, g_final, exact=gripper_lead is not None)
         except KeyboardInterrupt:
             self.stop()
             raise Interrupted(report) from None
@@ -295,16 +305,15 @@ class Controller:
             self.on_notice(report.stall_summary())
         return report
 
-    @staticmethod
-    def _gripper_led(trajectory: Trajectory, lead: float) -> Trajectory:
-        """``trajectory`` with its gripper played ``lead`` s early (its last sample held): the same path and
-        speeds, so within the same limits. (Commanding ``g + lead·ġ``, the inverse of a first-order lag, asks
-        more than the gripper's acceleration limit at the start of a close: the gate then cuts it.)"""
-        g = trajectory.gripper
-        if g is None or len(trajectory) < 2:
+    def _gripper_led(self, trajectory: Trajectory, lead: ServoResponse) -> Trajectory:
+        """``trajectory`` with its gripper replaced by the command that makes the gripper servo retrace it
+        (:func:`servo_inverse` with ``lead`` = (T1 s, T2 s²)), clamped into the gripper's range. The gate still
+        limits its speed (and cuts what the servo could not have done: a recorded move is one it did)."""
+        g, limits = trajectory.gripper, self.arm.gripper
+        if g is None or limits is None or len(trajectory) < 3:
             return trajectory
-        led = np.interp(np.minimum(trajectory.t + lead, trajectory.t[-1]), trajectory.t, g)
-        return Trajectory(trajectory.t, trajectory.q, led)
+        command = np.clip(servo_inverse(trajectory.t, g, lead), limits.lower, limits.upper)
+        return Trajectory(trajectory.t, trajectory.q, command)
 
     def _log(self, report: RunReport, command: GatedCommand, t: float) -> None:
         report.log(t, command.q, self._q, command.limited)
@@ -317,22 +326,28 @@ class Controller:
         gripper: float | None = None,
         *,
         timeout: float = 2.0,
+        exact: bool = False,
     ) -> None:
         """Hold the final command until every measured joint is within ``settle_tolerance`` rad of it and the
         gripper, given its final command ``gripper`` rad, within :data:`GRIPPER_TOLERANCE` of it or still (closed
         on something) — or ``timeout`` s. (A gripper servo trails a streamed target further than the joints,
-        which have feed-forward: a stream ends before the gripper has got there.)"""
+        which have feed-forward: a stream ends before the gripper has got there.) ``exact`` (a replay, which
+        retraces a file): the gripper must come within ``settle_tolerance`` of its command, or have rested
+        (moved less than that) for :data:`GRIPPER_REST` s — closed on something, or held short of it."""
         tolerance = self.settle_tolerance
-        previous: float | None = None  # the gripper one tick earlier
+        near = tolerance if exact else GRIPPER_TOLERANCE
+        rest = max(2, round(GRIPPER_REST / self.dt)) if exact else 2  # readings that must agree: at rest
+        recent: list[float] = []  # the gripper's last ``rest`` readings
         for k in range(int(timeout / self.dt)):
             measured = self.backend.read_gripper() if gripper is not None else None
+            if measured is not None:
+                recent = [*recent[1 - rest :], measured]
             if np.max(np.abs(self._q - q_final)) <= tolerance:
                 if gripper is None or measured is None:
                     return
-                still = previous is not None and abs(measured - previous) <= 1e-4
-                if abs(measured - gripper) <= GRIPPER_TOLERANCE or still:
+                still = len(recent) == rest and max(recent) - min(recent) <= (tolerance if exact else 1e-4)
+                if abs(measured - gripper) <= near or still:
                     return
-            previous = measured
             self._log(report, self.tick(q_final, gripper), t + (k + 1) * self.dt)
 
     def stop(self) -> None:
@@ -401,7 +416,7 @@ class Controller:
         speed: float = 1.0,
         source: str = "trajectory",
         progress: Progress | None = None,
-        gripper_lead: float = 0.0,
+        gripper_lead: ServoResponse | None = None,
     ) -> RunReport:
         """Approach the first sample slowly from wherever the arm is, then stream ``trajectory`` at its recorded
         timing played ``speed`` times as fast. Checked against the limits before anything moves. The gripper
@@ -478,3 +493,51 @@ def _narrowed(arm: Arm, margin: float) -> Arm:
         for j, m in zip(arm.joints, margin * arm.per_radian)
     )
     return dataclasses.replace(arm, joints=joints)
+
+
+@dataclasses.dataclass(frozen=True)
+class ServoResponse:
+    """A position servo's PID loop on a load, in units of its P gain kp: ``lag`` = b / kp s (b: velocity feedback
+    + back-EMF + friction, N·m·s/rad), ``inertia`` = J / kp s², ``integral`` = ki / kp 1/s and ``windup`` = its
+    integral's clamp, rad·s. The servo moves by J y'' + b y' = kp (goal - y) + ki I, I' = goal - y, |I| <= windup."""
+
+    lag: float
+    inertia: float
+    integral: float = 0.0
+    windup: float = 0.0
+
+
+def servo_inverse(t: NDArray[np.float64], y: NDArray[np.float64], servo: ServoResponse) -> NDArray[np.float64]:
+    """The goal (rad, (m,)) that makes ``servo`` move along ``y`` (rad, sampled at times ``t`` s, (m,)): goal =
+    y + lag · y' + inertia · y'' − integral · I, with the servo's own integral I run along the goals it is sent
+    (y' and y'' of a parabola fitted over :data:`SMOOTHING` samples each side, least squares on the sample times:
+    a recording's stamps jitter and its readings are whole encoder ticks; the servo at rest, its integral empty,
+    at first)."""
+    velocity, acceleration = local_derivatives(t, y, SMOOTHING)
+    base = y + servo.lag * velocity + servo.inertia * acceleration
+    if servo.integral == 0.0:
+        return np.asarray(base, dtype=np.float64)
+    goal = np.empty_like(base)
+    held = 0.0  # the integral, rad·s
+    for k in range(len(t)):
+        goal[k] = base[k] - servo.integral * held
+        if k + 1 < len(t):
+            held = min(max(held + (goal[k] - y[k]) * (t[k + 1] - t[k]), -servo.windup), servo.windup)
+    return goal
+
+
+def local_derivatives(
+    t: NDArray[np.float64], y: NDArray[np.float64], half: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(y', y'') at each sample of ``y`` (m,) at times ``t`` s (m,), m >= 3: those of the parabola fitted by least
+    squares to the samples ``half`` either side (fewer at the ends, at least 3 in all)."""
+    m = len(t)
+    width = min(m, 2 * half + 1)
+    start = np.clip(np.arange(m) - half, 0, m - width)
+    rows = start[:, None] + np.arange(width)[None, :]  # (m, width) sample indices
+    dt = t[rows] - t[:, None]  # about each sample: y ≈ c0 + c1·dt + c2·dt²
+    basis = np.stack([np.ones_like(dt), dt, dt * dt], axis=2)  # (m, width, 3)
+    normal = np.einsum("mwi,mwj->mij", basis, basis)
+    rhs = np.einsum("mwi,mw->mi", basis, y[rows])
+    c = np.linalg.solve(normal, rhs[..., None])[..., 0]
+    return c[:, 1], 2.0 * c[:, 2]

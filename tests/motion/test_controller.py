@@ -266,15 +266,6 @@ def test_a_joint_a_little_beyond_a_limit_starts_there_and_one_far_beyond_is_refu
         start_within_limits(arm, q)
 
 
-def test_a_replayed_gripper_is_commanded_its_servos_lag_ahead_on_the_same_path() -> None:
-    t = np.arange(50) * 0.01
-    g = np.clip(t - 0.1, 0.0, 0.3)  # still, a ramp, still
-    led = Controller._gripper_led(Trajectory(t, np.zeros((50, 2)), g), 0.05)
-    assert led.gripper is not None
-    assert np.allclose(led.gripper, np.clip(t + 0.05 - 0.1, 0.0, 0.3))  # by hand: the ramp 0.05 s earlier
-    assert led.gripper[-1] == g[-1] and np.array_equal(led.q, np.zeros((50, 2)))
-
-
 def test_settling_waits_for_no_less_than_an_encoder_tick_on_servos_only() -> None:
     arm = load("wx250s")  # X-series servos: 4096 ticks a turn
     with MujocoBackend(arm) as backend:
