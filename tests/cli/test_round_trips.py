@@ -4,9 +4,9 @@ For the OpenMANIPULATOR-X and the wx250s, on the twin (``--backend sim``) and th
 emulated bus per arm, shared by its cases), every way of writing a trajectory file — ``record`` with torque off
 and on, ``jog --record``, ``replay --record``, ``gripper --record``, ``teleop --record`` driven in a real terminal
 (tmux) with a gripper close, and ``warp``/``deform`` output — is replayed with default flags (exit 0, the replayed
-joints' path within 1 deg (the gripper within 6 deg, ending within 2 deg) of the file as conditioned: clamped into the limits, cut where a limp arm comes
-to rest on the table, re-timed where too fast; compared at the time shift that fits best, ``align``) and plotted
-(exit 0). A ``warp --by 0 0 0.0001`` of a sim-bus recording changes its duration by less than 1 %.
+joints' path within 1 deg, the gripper within 1 deg at its best shift and at its end, of the file as
+conditioned: clamped into the limits, cut where a limp arm comes to rest on the table, re-timed where too fast;
+compared at the time shift that fits best, ``align``) and plotted (exit 0). A ``warp --by 0 0 0.0001`` of a sim-bus recording changes its duration by less than 1 %.
 
 Teleop runs the installed command in a terminal; the other jobs run ``armctl``'s own entry point in this process
 (the same parser, handler and exit codes, without a second of interpreter start-up each). Short recordings keep
@@ -31,7 +31,6 @@ import pytest
 
 from armctl import cli
 from armctl.motion.conditioning import condition
-from armctl.motion.controller import GRIPPER_TOLERANCE
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import read_trajectory
 from tests.helpers import (
@@ -49,7 +48,7 @@ from tests.helpers import (
 
 ARMS = ("open_manipulator_x", "wx250s")
 TIMEOUT = 120.0  # s: for any one wait, on a loaded machine
-GRIPPER_BOUND = 6.0  # deg: the gripper servo has no feed-forward (see assert_comes_back)
+GRIPPER_BOUND = 1.0  # deg: along the way and at the end, nothing grasped (see assert_comes_back)
 
 
 @pytest.fixture(scope="module", params=ARMS)
@@ -152,13 +151,12 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
     error = path_distance(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q))
     assert math.degrees(error) < 1.0, (path.name, math.degrees(error), result.stdout)
     if expected.gripper is not None and played.gripper is not None:
-        # the gripper ends where the file does (replay's own criterion, GRIPPER_TOLERANCE) and follows it at its
-        # own best shift (replay leads it by its servo's lag, armctl.cli.motion_cmds.gripper_lag) within
-        # GRIPPER_BOUND: its servo has no feed-forward, a recorded close is a P servo's response to a step, and
-        # replayed it is rounded a second time where it starts and stops (measured: 0.9-2.8 deg on the twin,
-        # 4.2 deg through sim-bus, at 250 deg/s); the joints, with feed-forward, are held to 1 deg
+        # the gripper follows the file at its own best shift and ends where the file does, both within
+        # GRIPPER_BOUND: replay commands it the goal that makes its servo's drive model retrace the file
+        # (armctl.cli.motion_cmds.gripper_lead), and waits for it to come to rest (nothing is grasped here, so
+        # tighter than GRIPPER_TOLERANCE, which lets a close on an object count as done)
         end = abs(float(played.gripper[-1]) - float(expected.gripper[-1]))
-        assert end <= GRIPPER_TOLERANCE + 1e-9, (path.name, "gripper end", math.degrees(end))
+        assert math.degrees(end) < GRIPPER_BOUND, (path.name, "gripper end", math.degrees(end))
         error = align(gripper_of(expected), gripper_of(played))
         assert math.degrees(error.max()) < GRIPPER_BOUND, (path.name, "gripper", math.degrees(error.max()))
     run_ok("plot", config(arm_name), str(path), "-o", str(tmp_path / f"{path.stem}.png"))
