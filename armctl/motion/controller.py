@@ -249,8 +249,9 @@ class Controller:
         speed and acceleration limits (see :data:`MAX_CATCH_UP`); with no room it stays late, on the same path.
         Ticks later than :data:`STALL` (the host stalled) are counted in the report and, with how late the
         stream ended, announced through ``on_notice`` at the end.
-        ``gripper_lead`` (s): the gripper servo's tracking lag, when it has no feed-forward (see :meth:`replay`),
-        made up by commanding the gripper that much ahead of the joints.
+        ``gripper_lead``: the gripper servo's loop (:class:`ServoResponse`), when it has no feed-forward (see
+        :meth:`replay`): the gripper is commanded the goal that makes that servo retrace the trajectory's gripper
+        (:func:`servo_inverse`), and at the end must reach its last sample or rest (see :meth:`_settle`).
 
         Ctrl-C brings the arm to rest and raises :class:`Interrupted`; a :class:`BackendError` propagates at
         once (the backend sends nothing more after a fault).
@@ -307,7 +308,7 @@ class Controller:
 
     def _gripper_led(self, trajectory: Trajectory, lead: ServoResponse) -> Trajectory:
         """``trajectory`` with its gripper replaced by the command that makes the gripper servo retrace it
-        (:func:`servo_inverse` with ``lead`` = (T1 s, T2 s²)), clamped into the gripper's range. The gate still
+        (:func:`servo_inverse` of ``lead``), clamped into the gripper's range. The gate still
         limits its speed (and cuts what the servo could not have done: a recorded move is one it did)."""
         g, limits = trajectory.gripper, self.arm.gripper
         if g is None or limits is None or len(trajectory) < 3:
@@ -419,9 +420,9 @@ class Controller:
         gripper_lead: ServoResponse | None = None,
     ) -> RunReport:
         """Approach the first sample slowly from wherever the arm is, then stream ``trajectory`` at its recorded
-        timing played ``speed`` times as fast. Checked against the limits before anything moves. The gripper
-        is led by ``gripper_lead`` s (its servo's tracking lag: a recorded gripper is where the servo was, and a
-        position servo without feed-forward trails a moving target by that much; see :meth:`follow`)."""
+        timing played ``speed`` times as fast. Checked against the limits before anything moves. A recorded
+        gripper is where its servo was: with ``gripper_lead``, the servo's loop, the gripper is sent the goals
+        that make it move so again (a servo without feed-forward trails a moving goal; see :meth:`follow`)."""
         if not speed > 0:
             raise ParameterError(f"speed must be positive, got {speed}")
         check_limits(self.arm, trajectory, source=source, speed=speed)

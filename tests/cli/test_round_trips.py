@@ -75,6 +75,7 @@ def backend_flags(backend: str, port: str) -> list[str]:
 # timeouts under load are being changed apart, armctl.dynamixel.link.)
 HOST_STALLS = ("no answer (timeout)", "no answer to Ping", "by the Bus Watchdog")
 RETRIES, RETRY_PAUSE = 5, 1.0  # attempts, s between them
+HOST_GAP = 0.1  # s between two samples of a recording: the host stalled (armctl.motion.controller.STALL)
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -139,13 +140,29 @@ def gripper_of(trajectory: Trajectory) -> Trajectory:
     return Trajectory(trajectory.t, trajectory.gripper[:, None])
 
 
+def moving_gap(trajectory: Trajectory) -> float:
+    """The longest time (s) between two samples of a recording across which its gripper moved (0 if it never
+    did)."""
+    assert trajectory.gripper is not None
+    moved = np.diff(trajectory.gripper) != 0.0
+    return float(np.diff(trajectory.t)[moved].max(initial=0.0))
+
+
 def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Path) -> None:
     """``replay`` (default flags) exits 0 and follows the file as conditioned within 1 deg; ``plot`` exits 0."""
     arm = load(arm_name)
     replayed = tmp_path / f"{path.stem}-replayed.csv"
-    result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed), "--force")
     expected = condition(arm, read_trajectory(path, arm), source=str(path)).trajectory
-    played = read_trajectory(replayed, arm)
+    moves = expected.gripper is not None and np.ptp(expected.gripper) > 0.0
+    for attempt in range(RETRIES):
+        if attempt:
+            time.sleep(RETRY_PAUSE)
+        result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed), "--force")
+        played = read_trajectory(replayed, arm)
+        # the gripper is compared in time: a replay the host stalled (a gap in its own recording) is replayed
+        # again, as a job that met HOST_STALLS is (its joints, compared along the path, need not be)
+        if not moves or float(np.diff(played.t).max()) <= HOST_GAP:
+            break
     # in space, along the path: a busy machine delays ticks and the stream then catches up (a timing that
     # varies, up to 1.7 deg at one best shift on a loaded host), not a path that differs
     error = path_distance(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q))
@@ -157,8 +174,11 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
         # tighter than GRIPPER_TOLERANCE, which lets a close on an object count as done)
         end = abs(float(played.gripper[-1]) - float(expected.gripper[-1]))
         assert math.degrees(end) < GRIPPER_BOUND, (path.name, "gripper end", math.degrees(end))
-        error = align(gripper_of(expected), gripper_of(played))
-        assert math.degrees(error.max()) < GRIPPER_BOUND, (path.name, "gripper", math.degrees(error.max()))
+        # (a file recorded through a host stall while its gripper moved does not say how it moved in the gap:
+        # nothing can retrace that, so only its end is judged)
+        if moving_gap(expected) <= HOST_GAP:
+            error = align(gripper_of(expected), gripper_of(played))
+            assert math.degrees(error.max()) < GRIPPER_BOUND, (path.name, "gripper", math.degrees(error.max()))
     run_ok("plot", config(arm_name), str(path), "-o", str(tmp_path / f"{path.stem}.png"))
 
 
