@@ -75,7 +75,10 @@ def backend_flags(backend: str, port: str) -> list[str]:
 # timeouts under load are being changed apart, armctl.dynamixel.link.)
 HOST_STALLS = ("no answer (timeout)", "no answer to Ping", "by the Bus Watchdog")
 RETRIES, RETRY_PAUSE = 5, 1.0  # attempts, s between them
-HOST_GAP = 0.1  # s between two samples of a recording: the host stalled it (armctl.motion.controller.STALL)
+# s between two samples of a recording (2.5 control periods: a sample or more is missing, the host stalled the
+# recorder): a gripper closing at 250 deg/s moves 6 deg in such a gap, which the file does not hold (measured: a
+# 59 ms gap during a teleop close left 2.1 deg that no replay could retrace, 5 times in 5)
+HOST_GAP = 0.025
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -172,11 +175,12 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
     The gripper follows the file at its own best shift and ends where the file does, both within GRIPPER_BOUND:
     replay commands it the goal that makes its servo's drive model retrace the file
     (armctl.cli.motion_cmds.gripper_lead) and waits for it to come to rest (nothing is grasped here: tighter
-    than GRIPPER_TOLERANCE, which lets a close on an object count as done). Being compared in time, through
-    sim-bus it is replayed again after a miss (at most RETRIES times in all): the emulator is another process on
-    the wall clock, and a busy host delays the stream and slows the emulator, gaps or none (measured beside two
-    busy loops: 0.6-4.4 deg, 1.5-25 deg with the old lead; 0.2-0.6 deg on a quieter host). On the twin
-    (simulated time) one replay is judged."""
+    than GRIPPER_TOLERANCE, which lets a close on an object count as done). Through sim-bus a replay that
+    misses (the gripper, or the joints' path by 1 deg or more) is replayed again, at most RETRIES times in all:
+    the emulator is another process on the wall clock, and a busy host delays the stream and starves the
+    emulator's physics (gripper beside two busy loops: 0.6-4.4 deg, 1.5-25 deg with the old lead; 0.2-0.6 deg
+    on a quieter host; the joints 1.0-2.4 deg at load 6-8, 0.1-0.9 deg at load 2). A replay that misses every
+    time still fails. On the twin (simulated time) one replay is judged, strictly."""
     arm = load(arm_name)
     replayed = tmp_path / f"{path.stem}-replayed.csv"
     expected = condition(arm, read_trajectory(path, arm), source=str(path)).trajectory
@@ -186,14 +190,13 @@ def assert_comes_back(arm_name: str, flags: list[str], path: Path, tmp_path: Pat
             time.sleep(RETRY_PAUSE)
         result = run_ok("replay", config(arm_name), str(path), *flags, "--record", str(replayed), "--force")
         played = read_trajectory(replayed, arm)
-        misses.append(gripper_misses(expected, played))
+        # the joints in space, along the path: a busy machine delays ticks and the stream then catches up (a
+        # timing that varies, up to 1.7 deg at one best shift on a loaded host), not a path that differs
+        error = math.degrees(path_distance(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q)))
+        misses.append(gripper_misses(expected, played) + ([f"joints {error:.2f} deg"] if error >= 1.0 else []))
         if not misses[-1] or "--port" not in flags:
             break
-    assert not misses[-1], (path.name, misses)
-    # in space, along the path: a busy machine delays ticks and the stream then catches up (a timing that
-    # varies, up to 1.7 deg at one best shift on a loaded host), not a path that differs
-    error = path_distance(Trajectory(expected.t, expected.q), Trajectory(played.t, played.q))
-    assert math.degrees(error) < 1.0, (path.name, math.degrees(error), result.stdout)
+    assert not misses[-1], (path.name, misses, result.stdout)
     run_ok("plot", config(arm_name), str(path), "-o", str(tmp_path / f"{path.stem}.png"))
 
 
