@@ -34,6 +34,7 @@ from armctl.errors import (
     TrajectoryError,
     UnreachableError,
     UsageError,
+    WatchdogStop,
 )
 from armctl.kinematics.ik import IKResult, IKStatus
 from armctl.model.arm import Arm, Bus, DHConvention, Gripper, Joint, OperatingMode, Servo
@@ -84,6 +85,7 @@ __all__ = [
     "BackendError",
     "CommunicationError",
     "PortLost",
+    "WatchdogStop",
     "LeaderLost",
     "FollowerFault",
     "ProtocolError",
