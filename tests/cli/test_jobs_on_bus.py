@@ -166,7 +166,7 @@ def test_a_jog_held_up_past_the_watchdog_mid_motion_resumes_and_reaches_its_goal
     arm = load(NAME)
     with VirtualBus.from_arm(arm) as bus:
         proc = subprocess.Popen(
-            [*command_line(), "jog", CONFIG, "--to", "0.12", "0.12", "0.2", "--speed", "0.1", "--json"]
+            [*command_line(), "jog", CONFIG, "--to", "0.12", "0.12", "0.2", "--speed", "0.25", "--json"]
             + ["--backend", "dynamixel", "--port", bus.port],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

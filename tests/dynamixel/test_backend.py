@@ -682,7 +682,7 @@ def _slow_move_with_stalls(rig, stalls: int, during=None):
     notices: list[str] = []
     controller = Controller(backend, on_notice=notices.append)
     goal = np.clip(arm.home + np.radians([30, 0, 0, 0]), arm.lower, arm.upper)
-    plan = joint_move(arm, controller.q, goal, dt=controller.dt, speed=0.1)  # slow: always near its last goal
+    plan = joint_move(arm, controller.q, goal, dt=controller.dt, speed=0.2)  # slow: always near its last goal
     seen: list[tuple[list[int], float]] = []
     at = [0.2 + 0.15 * k for k in range(stalls)]
 
