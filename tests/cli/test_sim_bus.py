@@ -59,22 +59,19 @@ def test_the_readme_jog_takes_the_same_branch_on_sim_bus_as_on_the_twin(sim_bus)
 
 
 def test_scan_over_every_rate_lists_each_servo_once(sim_bus) -> None:
+    """A bus at 57600 bps (not the arm's 1 Mbps): a scan over every standard rate, below and above it, finds
+    each servo once, there only; asked at 1 Mbps alone, nobody answers. (One bus for both: each rate a scan
+    tries costs the SDK's broadcast-ping wait, about 11 s for all eight.)"""
     arm = load("open_manipulator_x")
-    port, _ = sim_bus(config("open_manipulator_x"), "--physics", "profile")
+    port, banner = sim_bus(config("open_manipulator_x"), "--physics", "profile", "--baud", "57600")
+    assert "57600 bps only" in banner
+    assert run("scan", "--port", port, "--baud", "1000000").returncode == 1  # nobody answers at 1 Mbps
     result = run("scan", "--port", port, "--json")
     assert result.returncode == 0, result.stderr
     servos = json.loads(result.stdout)["servos"]
     ids = [s["id"] for s in servos]
     assert sorted(ids) == sorted(c.servo.id for c in (*arm.joints, arm.gripper) if c.servo is not None)
-    assert {s["baud"] for s in servos} == {arm.bus.baudrate}
-
-
-def test_a_bus_at_another_rate_is_found_there_only(sim_bus) -> None:
-    port, banner = sim_bus(config("open_manipulator_x"), "--physics", "profile", "--baud", "57600")
-    assert "57600 bps only" in banner
-    assert run("scan", "--port", port, "--baud", "1000000").returncode == 1  # nobody answers at 1 Mbps
-    found = json.loads(run("scan", "--port", port, "--baud", "57600", "--json").stdout)["servos"]
-    assert len(found) == 5
+    assert {s["baud"] for s in servos} == {57600}
 
 
 def test_start_limp_is_torque_off(sim_bus) -> None:
