@@ -28,15 +28,17 @@ def run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 
 def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
-    """(size, mtime) of every file under ``folder`` but the virtualenv and caches."""
+    """(size, mtime) of every file under ``folder`` but the virtualenv and caches (never walked into: the
+    virtualenv alone holds some 20 000 files)."""
     out = {}
-    for path in folder.rglob("*"):
-        parts = path.relative_to(folder).parts
-        if parts[0] in (".venv", ".git") or "__pycache__" in parts or ".pytest_cache" in parts:
-            continue
-        if path.is_file() and not path.is_symlink():
-            st = path.stat()
-            out[str(path)] = (st.st_size, st.st_mtime_ns)
+    for top, dirs, files in os.walk(folder):
+        skip = {"__pycache__", ".pytest_cache"} | ({".venv", ".git"} if Path(top) == folder else set())
+        dirs[:] = [d for d in dirs if d not in skip]
+        for name in (f for f in files if f not in skip):  # (.git is a file in a worktree)
+            path = Path(top, name)
+            if path.is_file() and not path.is_symlink():
+                st = path.stat()
+                out[str(path)] = (st.st_size, st.st_mtime_ns)
     return out
 
 
