@@ -32,7 +32,8 @@ from armctl.motion.trajectory import Trajectory
 from armctl.text import fmt_joint
 
 if TYPE_CHECKING:
-    from armctl.motion.controller import Controller, ServoResponse
+    from armctl.motion.controller import Controller
+    from armctl.motion.servo_inverse import ServoResponse
 
 # a jog has reached its goal when the measured tool is this close (m, rad)
 REACHED_POSITION, REACHED_ROTATION = 1e-3, math.radians(0.5)
@@ -395,7 +396,7 @@ def gripper_lead(arm: Arm) -> ServoResponse | None:
     if arm.gripper is None:
         return None
     from armctl.dynamics.drives import GRIPPER_INERTIA, gripper_drive
-    from armctl.motion.controller import ServoResponse
+    from armctl.motion.servo_inverse import ServoResponse
 
     d = gripper_drive(arm)
     return ServoResponse(gripper_lag(arm), (d.armature + GRIPPER_INERTIA) / d.kp, d.ki / d.kp, d.imax)

@@ -13,7 +13,8 @@ import pytest
 
 from armctl import cli
 from armctl.cli.motion_cmds import gripper_lead
-from armctl.motion.controller import Controller, ServoResponse, local_derivatives, servo_inverse
+from armctl.motion.controller import Controller
+from armctl.motion.servo_inverse import ServoResponse, local_derivatives, servo_inverse
 from armctl.motion.trajectory import Trajectory
 from armctl.motion.trajectory_file import TrajectoryWriter, read_trajectory
 from armctl.twin.backend import MujocoBackend
