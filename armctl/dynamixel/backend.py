@@ -425,7 +425,11 @@ class DynamixelBackend(Backend):
 
     @contextmanager
     def _io(self) -> Iterator[None]:
-        """Latch every BackendError raised by a transaction (Ctrl-C is not a fault: close() still runs)."""
+        """Latch every BackendError raised by a transaction (Ctrl-C is not a fault: close() still runs). The
+        servos last heard from armctl when its last instruction went out, not when a reply was read (the process
+        may stall between the two): :attr:`_last_io` is the latest Sync request's send time, or the start of the
+        transaction for one with none."""
+        started = time.monotonic()
         try:
             yield
         except BackendError as exc:
@@ -435,7 +439,12 @@ class DynamixelBackend(Backend):
             if named is exc:
                 raise
             raise named from None
-        self._last_io = time.monotonic()
+        self._last_io = max(started, self._last_sent())
+
+    def _last_sent(self) -> float:
+        """When the link's last Sync Read or Sync Write request went out (monotonic s)."""
+        link = self.link
+        return max(link.sync_read_sent, link.sync_write_sent)
 
     def _named(self, exc: BackendError) -> BackendError:
         """``exc`` with its servo called by joint (``servo 3 (shoulder, secondary)``) when the link only knew the id."""
@@ -456,7 +465,7 @@ class DynamixelBackend(Backend):
     def _present_ticks(self) -> NDArray[np.int64]:
         """Present Position of every servo (map order), one Sync Read; status errors become faults."""
         ticks = self._decode_present(self.link.sync_read(self._reader, what="Present Position"))
-        self._last_io = time.monotonic()
+        self._last_io = self.link.sync_read_sent  # when the request went out (see _io)
         return ticks
 
     def _decode_present(self, replies: dict[int, tuple[bytes, int]]) -> NDArray[np.int64]:
@@ -566,7 +575,7 @@ class DynamixelBackend(Backend):
     def _sync_write_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]) -> None:
         self.link.sync_write(self._encode_goal(ids, ticks))
         self._last_goal.update(zip(ids, ticks.tolist()))
-        self._last_io = time.monotonic()
+        self._last_io = self.link.sync_write_sent  # when it went out (see _io)
 
     def _encode_goal(self, ids: tuple[int, ...], ticks: NDArray[np.int64]) -> GroupSyncWrite:
         """The Goal Position GroupSyncWrite, filled with ``ticks`` for ``ids``."""

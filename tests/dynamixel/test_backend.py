@@ -772,3 +772,32 @@ def test_a_stall_while_holding_still_resumes_from_where_the_arm_is_and_says_so(r
     assert report.resumed_stops >= 1 and backend.protective_stops >= report.resumed_stops
     assert any("stopped the arm at rest" in n and "continuing" in n for n in notices), notices
     assert np.abs(controller.q - goal).max() < math.radians(1.0)
+
+
+def test_a_stall_while_a_read_awaits_its_reply_is_seen_by_the_next_command(rig, monkeypatch):
+    """The process held up after a Sync Read's request went out (SIGSTOP while it waited for the reply, a busy
+    host): the servos count silence from that request, so their watchdogs fire; the reply, read late, must not
+    count as fresh contact. Seen in CI: the next goals went to servos that refused them, the jog ended 178 mm short
+    instead of resuming."""
+    from armctl.errors import WatchdogStop
+
+    arm = dataclasses.replace(load("open_manipulator_x"), workspace=Workspace())
+    bus, backend = rig(arm)
+    gate = backend.safety_gate(CONTROL_DT)
+    drive(backend, arm.home, 0.2)
+    read = backend.link.sync_read
+    stalls = iter([0.3])
+
+    def late_reply(reader, **kwargs):
+        replies = read(reader, **kwargs)
+        time.sleep(next(stalls, 0.0))  # three watchdog periods after the request went out
+        return replies
+
+    monkeypatch.setattr(backend.link, "sync_read", late_reply)
+    target = arm.home + np.radians([20.0, 0, 0, 0])
+    with pytest.raises(WatchdogStop, match="stopped by the Bus Watchdog while moving"):
+        for _ in range(100):
+            backend.command_positions(gate(target))
+            backend.wait(CONTROL_DT)
+            backend.read_positions()
+    assert all(s.read("Bus Watchdog") == -1 for s in bus.servos)
