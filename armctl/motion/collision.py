@@ -353,16 +353,17 @@ def braking_outside(
 
 
 _PACKED: dict[int, tuple[object, tuple[object, ...]]] = {}
-_KERNELS: list[InterruptibleKernels] = []
+_KERNELS: InterruptibleKernels | None = None
 
 
 def _kernels() -> InterruptibleKernels:
     """:mod:`armctl.motion._collision_kernel` (numba: imported on first use), its calls interruptible by Ctrl-C."""
-    if not _KERNELS:
+    global _KERNELS
+    if _KERNELS is None:
         from armctl.motion import _collision_kernel
 
-        _KERNELS.append(InterruptibleKernels(_collision_kernel))
-    return _KERNELS[0]
+        _KERNELS = InterruptibleKernels(_collision_kernel)
+    return _KERNELS
 
 
 def _packed(arm: Arm) -> tuple[object, ...]:

@@ -301,8 +301,8 @@ class Controller:
                 except WatchdogStop as stop:  # the servos stopped themselves: resume from where they came to rest
                     tau, rate = sent, 1.0
                     self._resume_after_stop(stop, report, trajectory, t0 + tau)
-                    origin = previous = self.backend.now()
-                    origin -= tau
+                    previous = self.backend.now()
+                    origin = previous - tau  # the stream's clock goes on from the sample resumed at
                     continue
                 sent = tau
                 self._log(report, command, tau)
